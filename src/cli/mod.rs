@@ -1,0 +1,182 @@
+//! The command line: argument parsing, file reading, rendering and exit codes.
+//!
+//! Exit codes (the same for every subcommand):
+//! - 0: success;
+//! - 1: the input was rejected (diagnostics on stderr);
+//! - 2: usage or I/O error (bad options, unreadable file).
+
+use clap::{Parser, Subcommand};
+use std::io::{IsTerminal, Read};
+use std::process::ExitCode;
+
+mod check;
+
+/// Exit statuses, decided here only.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Exit {
+    /// Success.
+    Ok = 0,
+    /// The mission file (or other input) was rejected.
+    Rejected = 1,
+    /// Usage or I/O error.
+    Usage = 2,
+}
+
+impl From<Exit> for ExitCode {
+    fn from(e: Exit) -> Self {
+        ExitCode::from(e as u8)
+    }
+}
+
+#[derive(Parser)]
+#[command(
+    name = "stlc",
+    version,
+    about = "Compile Signal Temporal Logic missions for UAV fleets",
+    long_about = "Compile Signal Temporal Logic (STL) missions for fleets of multi-rotor UAVs.\n\n\
+        A mission file (.stl) declares regions, agents or fleets, planner settings and one \
+        `mission` formula; see docs/language.md.\n\n\
+        Exit status: 0 success, 1 input rejected (diagnostics on stderr), 2 usage or I/O error."
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Parse and check a mission file; print a summary, or every problem found.
+    Check(check::Args),
+}
+
+/// When to colour diagnostics.
+#[derive(Clone, Copy, Debug, clap::ValueEnum, Default)]
+pub enum Color {
+    /// When stderr is a terminal and NO_COLOR is not set.
+    #[default]
+    Auto,
+    /// Always.
+    Always,
+    /// Never.
+    Never,
+}
+
+impl Color {
+    fn enabled(self) -> bool {
+        match self {
+            Color::Always => true,
+            Color::Never => false,
+            Color::Auto => {
+                std::io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none()
+            }
+        }
+    }
+}
+
+/// Parses the command line and runs the subcommand.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let exit = match cli.command {
+        Command::Check(args) => check::run(args),
+    };
+    exit.into()
+}
+
+/// A source file read from disk or standard input.
+pub struct Source {
+    /// The name shown in diagnostics: the path, or `<stdin>`.
+    pub name: String,
+    /// The text.
+    pub text: String,
+}
+
+/// Reads `path` (`-` for standard input). On failure prints the error and returns the exit code.
+pub fn read_source(path: &str) -> Result<Source, Exit> {
+    let (name, bytes) = if path == "-" {
+        let mut buf = Vec::new();
+        if let Err(e) = std::io::stdin().read_to_end(&mut buf) {
+            eprintln!("error: cannot read standard input: {e}");
+            return Err(Exit::Usage);
+        }
+        ("<stdin>".to_string(), buf)
+    } else {
+        match std::fs::read(path) {
+            Ok(b) => (path.to_string(), b),
+            Err(e) => {
+                eprintln!("error: cannot read `{path}`: {}", io_reason(&e));
+                return Err(Exit::Usage);
+            }
+        }
+    };
+    match String::from_utf8(bytes) {
+        Ok(text) => Ok(Source { name, text }),
+        Err(e) => {
+            let at = e.utf8_error().valid_up_to();
+            eprintln!("error: `{name}` is not valid UTF-8 (first bad byte at offset {at})");
+            Err(Exit::Rejected)
+        }
+    }
+}
+
+fn io_reason(e: &std::io::Error) -> String {
+    match e.kind() {
+        std::io::ErrorKind::NotFound => "no such file".into(),
+        std::io::ErrorKind::PermissionDenied => "permission denied".into(),
+        std::io::ErrorKind::IsADirectory => "it is a directory".into(),
+        _ => e.to_string(),
+    }
+}
+
+/// Compiles on a thread with a large stack: right-associative chains such as `a -> b -> ...`
+/// nest as deep as they are long, and the checker recurses on them.
+pub fn compile(src: &str, opts: &stlc::sema::Options) -> stlc::Compiled {
+    std::thread::scope(|s| {
+        std::thread::Builder::new()
+            .stack_size(256 << 20)
+            .spawn_scoped(s, || stlc::compile(src, opts))
+            .expect("spawning the compiler thread")
+            .join()
+            .unwrap_or_else(|p| std::panic::resume_unwind(p))
+    })
+}
+
+/// Prints diagnostics to stderr.
+pub fn report(diags: &[stlc::diag::Diagnostic], src: &Source, color: Color) {
+    if diags.is_empty() {
+        return;
+    }
+    let width = if color.enabled() { 100 } else { 80 };
+    let style = stlc::diag::RenderStyle {
+        color: color.enabled(),
+        width,
+    };
+    eprint!("{}", stlc::diag::render(diags, &src.name, &src.text, style));
+    let errors = diags.iter().filter(|d| d.is_error()).count();
+    let warnings = diags.len() - errors;
+    let plural = |n: usize, w: &str| {
+        if n == 1 {
+            format!("1 {w}")
+        } else {
+            format!("{n} {w}s")
+        }
+    };
+    match (errors, warnings) {
+        (0, w) => eprintln!("{}: {}", src.name, plural(w, "warning")),
+        (e, 0) => eprintln!("{}: {}", src.name, plural(e, "error")),
+        (e, w) => eprintln!(
+            "{}: {}, {}",
+            src.name,
+            plural(e, "error"),
+            plural(w, "warning")
+        ),
+    }
+}
+
+/// Whether any diagnostic is about the command line rather than the file.
+pub fn is_usage(diags: &[stlc::diag::Diagnostic]) -> bool {
+    use stlc::diag::Code;
+    diags.iter().any(|d| {
+        matches!(d.code, Code::AgentsWithoutFleet | Code::AgentsAmbiguous)
+            || (d.code == Code::FleetSize && d.primary.is_none())
+    })
+}

@@ -1,0 +1,9 @@
+//! Phase 2: [`ast::File`](crate::syntax::ast::File) to [`Mission`]: names, kinds, types,
+//! params, macro and quantifier expansion, intervals, horizon.
+
+mod check;
+pub mod mission;
+pub mod print;
+
+pub use check::{MAX_FLEET, MAX_FORMULA_NODES, Options, check};
+pub use mission::*;

@@ -1,0 +1,6 @@
+//! Phase 1: text to [`ast::File`]. Owns the pest grammar (`grammar/stl.pest`) and syntax errors.
+
+pub mod ast;
+mod parser;
+
+pub use parser::{MAX_NESTING, Parsed, parse};

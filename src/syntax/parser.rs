@@ -1,0 +1,831 @@
+//! The pest parser and the lowering of its parse tree into [`ast`](super::ast).
+//!
+//! pest [`Pair`]s never leave this module. Parsing never fails: problems become diagnostics, and
+//! the parser goes on with the next item after a syntax error.
+
+use super::ast::*;
+use crate::diag::{Code, Diagnostic};
+use crate::span::Span;
+use pest::Parser;
+use pest::iterators::Pair;
+
+#[derive(pest_derive::Parser)]
+#[grammar = "../grammar/stl.pest"]
+struct StlParser;
+
+/// How deep `(`, `[` and `{` may nest before the front end refuses the file.
+pub const MAX_NESTING: usize = 256;
+
+/// The words that start an item; the parser resumes at one of them after a syntax error.
+const ITEM_KEYWORDS: &[&str] = &[
+    "param", "region", "agent", "fleet", "planner", "let", "mission",
+];
+
+/// The result of parsing: the items that parsed, the names of those that did not, and what was
+/// wrong.
+#[derive(Debug, Default)]
+pub struct Parsed {
+    /// The items that parsed.
+    pub file: File,
+    /// Items that failed to parse, as `(keyword, name)` when a name could be read. The checker
+    /// does not report uses of these names as unknown, since they were defined, only badly.
+    pub broken: Vec<(String, Option<String>)>,
+    /// Syntax diagnostics.
+    pub diagnostics: Vec<Diagnostic>,
+}
+
+/// Parses a whole mission file.
+pub fn parse(src: &str) -> Parsed {
+    let mut out = Parsed::default();
+    let limit = match prescan(src) {
+        Ok(limit) => limit,
+        Err(d) => {
+            out.diagnostics.push(d);
+            return out;
+        }
+    };
+    let (src_full, src) = (src, &src[..limit.end]);
+    if let Some(d) = limit.diag {
+        out.diagnostics.push(d);
+    }
+    pest::set_error_detail(true);
+    let mut pos = 0;
+    while pos <= src.len() {
+        let rest = &src[pos..];
+        match StlParser::parse(Rule::next_item, rest) {
+            Ok(mut pairs) => {
+                let top = pairs.next().expect("next_item always yields its pair");
+                let Some(inner) = top.into_inner().next() else {
+                    break;
+                };
+                if inner.as_rule() == Rule::end_of_input {
+                    break;
+                }
+                let end = inner.as_span().end();
+                let mut lower = Lower {
+                    base: pos,
+                    diags: &mut out.diagnostics,
+                };
+                out.file.items.push(lower.item(inner));
+                pos += end;
+            }
+            Err(e) => {
+                let at = pos + error_pos(&e);
+                out.diagnostics.push(syntax_error(src_full, at, &e));
+                out.broken.push(item_head(rest));
+                match resync(src, pos, at) {
+                    Some(next) => pos = next,
+                    None => break,
+                }
+            }
+        }
+    }
+    out
+}
+
+struct Limit {
+    end: usize,
+    diag: Option<Diagnostic>,
+}
+
+/// Finds unterminated block comments (parsing stops there) and refuses nesting deeper than
+/// [`MAX_NESTING`] (so that no later recursive pass can run out of stack).
+fn prescan(src: &str) -> Result<Limit, Diagnostic> {
+    let b = src.as_bytes();
+    let (mut i, mut depth) = (0, 0usize);
+    while i < b.len() {
+        match b[i] {
+            b'/' if b.get(i + 1) == Some(&b'/') => {
+                while i < b.len() && b[i] != b'\n' {
+                    i += 1;
+                }
+            }
+            b'/' if b.get(i + 1) == Some(&b'*') => match src[i + 2..].find("*/") {
+                Some(off) => i += 2 + off + 1,
+                None => {
+                    let d = Diagnostic::new(
+                        Code::UnterminatedComment,
+                        Span::new(i, i + 2),
+                        "block comment is never closed",
+                    )
+                    .label("this `/*` has no matching `*/`")
+                    .help("close the comment with `*/` (block comments do not nest)");
+                    return Ok(Limit {
+                        end: i,
+                        diag: Some(d),
+                    });
+                }
+            },
+            b'(' | b'[' | b'{' => {
+                depth += 1;
+                if depth > MAX_NESTING {
+                    return Err(Diagnostic::new(
+                        Code::NestingTooDeep,
+                        Span::new(i, i + 1),
+                        format!("brackets nested more than {MAX_NESTING} deep"),
+                    )
+                    .label("too deep")
+                    .help("split the formula with `let` definitions"));
+                }
+            }
+            b')' | b']' | b'}' => depth = depth.saturating_sub(1),
+            _ => {}
+        }
+        i += 1;
+    }
+    Ok(Limit {
+        end: src.len(),
+        diag: None,
+    })
+}
+
+fn error_pos(e: &pest::error::Error<Rule>) -> usize {
+    match e.location {
+        pest::error::InputLocation::Pos(p) => p,
+        pest::error::InputLocation::Span((p, _)) => p,
+    }
+}
+
+/// The next place after a syntax error at `at` where an item keyword starts a line.
+fn resync(src: &str, item_start: usize, at: usize) -> Option<usize> {
+    let mut line_start = src[..at].rfind('\n').map_or(0, |i| i + 1);
+    loop {
+        let line_end = src[line_start..]
+            .find('\n')
+            .map_or(src.len(), |i| line_start + i);
+        let line = &src[line_start..line_end];
+        let indent = line.len() - line.trim_start().len();
+        let q = line_start + indent;
+        if q >= at && q > item_start && starts_item(&src[q..]) {
+            return Some(q);
+        }
+        if line_end >= src.len() {
+            return None;
+        }
+        line_start = line_end + 1;
+    }
+}
+
+fn starts_item(text: &str) -> bool {
+    ITEM_KEYWORDS.iter().any(|k| {
+        text.starts_with(k)
+            && !text[k.len()..].starts_with(|c: char| c.is_ascii_alphanumeric() || c == '_')
+    })
+}
+
+/// The keyword and name of an item that failed to parse, when they can be read.
+fn item_head(text: &str) -> (String, Option<String>) {
+    let mut words = text
+        .split(|c: char| !(c.is_ascii_alphanumeric() || c == '_'))
+        .filter(|w| !w.is_empty());
+    let kw = words.next().unwrap_or("").to_string();
+    let name = if kw == "planner" || kw == "mission" {
+        None
+    } else {
+        words.next().map(String::from)
+    };
+    (kw, name)
+}
+
+/// What a rule is called in an "expected ..." list, or `None` to leave it out.
+fn describe(rule: Rule) -> Option<&'static str> {
+    use Rule::*;
+    Some(match rule {
+        ident | formula_ref => "a name",
+        number | quantity => "a number",
+        unit => "a time unit",
+        kw_param => "`param`",
+        kw_region => "`region`",
+        kw_agent => "`agent`",
+        kw_agents => "`agents`",
+        kw_fleet => "`fleet`",
+        kw_planner => "`planner`",
+        kw_let => "`let`",
+        kw_mission => "`mission`",
+        kw_box => "`box`",
+        kw_ball => "`ball`",
+        kw_forall => "`forall`",
+        kw_exists => "`exists`",
+        kw_pair => "`pair`",
+        kw_in => "`in`",
+        kw_always => "`always`",
+        kw_eventually => "`eventually`",
+        kw_until => "`until`",
+        kw_not => "`not`",
+        kw_and | and_op => "`&&`",
+        kw_or | or_op => "`||`",
+        kw_implies | implies_op => "`->`",
+        kw_iff | iff_op => "`<->`",
+        kw_true => "`true`",
+        kw_false => "`false`",
+        kw_except => "`except`",
+        letter_u => "`U[a, b]`",
+        until_op => "`until[a, b]`",
+        cmp_op => "a comparison (`<=`, `>=`, `<`, `>`)",
+        add_op | mul_op => "an arithmetic operator",
+        interval => "an interval `[a, b]`",
+        formula | imp_chain | or_chain | and_chain | until_chain | unary | atom => "a formula",
+        expr | sum | product | neg_term | postfix | primary => "a term",
+        region_expr | box_expr | ball_expr | region_ref => "a region",
+        field | assign_field | in_field => "a field",
+        set_expr | set_literal => "a set (a fleet, `agents` or `{a, b}`)",
+        end_of_input | EOI => "end of input",
+        param_item | region_item | agent_item | fleet_item | planner_item | let_item
+        | mission_item => {
+            "an item (`param`, `region`, `agent`, `fleet`, `planner`, `let`, `mission`)"
+        }
+        _ => return None,
+    })
+}
+
+fn syntax_error(src: &str, at: usize, e: &pest::error::Error<Rule>) -> Diagnostic {
+    let mut expected: Vec<String> = Vec::new();
+    let mut push = |s: String| {
+        if !expected.contains(&s) {
+            expected.push(s);
+        }
+    };
+    if let pest::error::ErrorVariant::ParsingError { positives, .. } = &e.variant {
+        for r in positives {
+            if let Some(d) = describe(*r) {
+                push(d.to_string());
+            }
+        }
+    }
+    if let Some(attempts) = e.parse_attempts() {
+        for t in attempts.expected_tokens() {
+            // Keywords and operators are described by their rules above; keep punctuation.
+            let token = t.to_string();
+            if !token.is_empty() && token.chars().all(|c| "(){}[];:,=".contains(c)) {
+                push(format!("`{token}`"));
+            }
+        }
+    }
+    if expected.iter().any(|x| x == "a formula" || x == "a term") {
+        expected.retain(|x| x != "`(`" && x != "`[`");
+    }
+    let found = token_at(src, at);
+    let message = if expected.is_empty() {
+        format!("unexpected {found}")
+    } else {
+        format!("expected {}", join_or(&expected))
+    };
+    let width = if at < src.len() {
+        found_len(src, at)
+    } else {
+        0
+    };
+    let near = src[..at].trim_end();
+    let wants_semi = expected.iter().any(|x| x == "`;`");
+    let mut d = if wants_semi && src[near.len()..at].contains('\n') {
+        // The `;` is missing at the end of the previous line: point there, not at the next item.
+        Diagnostic::new(Code::Syntax, Span::new(near.len(), near.len()), message)
+            .label("expected `;` here")
+            .also(Span::new(at, at + width), format!("found {found}"))
+    } else {
+        Diagnostic::new(Code::Syntax, Span::new(at, at + width), message)
+            .label(format!("found {found}"))
+    };
+    if wants_semi && !near.ends_with(';') && !near.ends_with('}') {
+        d = d.help("items end with `;` (blocks with `}`)");
+    }
+    if found == "`==`" || found == "`!=`" || found == "`=`" {
+        d = d.help("predicates compare with `<`, `<=`, `>`, `>=`; for equality use a band, e.g. `abs(a.x - 1) <= 0.05`");
+    }
+    d
+}
+
+fn join_or(items: &[String]) -> String {
+    match items {
+        [] => String::new(),
+        [a] => a.clone(),
+        [init @ .., last] => format!("{} or {}", init.join(", "), last),
+    }
+}
+
+fn found_len(src: &str, at: usize) -> usize {
+    let rest = &src[at..];
+    let word = rest
+        .char_indices()
+        .take_while(|(_, c)| c.is_ascii_alphanumeric() || *c == '_' || *c == '.')
+        .last()
+        .map_or(0, |(i, c)| i + c.len_utf8());
+    if word > 0 {
+        return word;
+    }
+    for op in ["<->", "->", "==", "!=", "<=", ">=", "&&", "||"] {
+        if rest.starts_with(op) {
+            return op.len();
+        }
+    }
+    rest.chars().next().map_or(0, char::len_utf8)
+}
+
+fn token_at(src: &str, at: usize) -> String {
+    if at >= src.len() {
+        return "end of input".to_string();
+    }
+    let text = &src[at..at + found_len(src, at)];
+    match text {
+        "\n" | "\r" => "end of line".into(),
+        t => format!("`{}`", t.escape_debug()),
+    }
+}
+
+/// Lowering state: the offset of the parsed text in the file, and where problems go.
+struct Lower<'d> {
+    base: usize,
+    diags: &'d mut Vec<Diagnostic>,
+}
+
+type P<'i> = Pair<'i, Rule>;
+
+impl Lower<'_> {
+    fn span(&self, p: &P) -> Span {
+        let s = p.as_span();
+        Span::new(self.base + s.start(), self.base + s.end())
+    }
+
+    fn ident(&self, p: P) -> Ident {
+        debug_assert_eq!(p.as_rule(), Rule::ident);
+        Ident {
+            name: p.as_str().to_string(),
+            span: self.span(&p),
+        }
+    }
+
+    fn item(&mut self, p: P) -> Item {
+        let span = self.span(&p);
+        let rule = p.as_rule();
+        let mut it = p.into_inner();
+        let kw = it.next().expect("items start with a keyword");
+        let kind = match rule {
+            Rule::param_item => {
+                let name = self.ident(it.next().unwrap());
+                ItemKind::Param {
+                    name,
+                    value: self.expr(it.next().unwrap()),
+                }
+            }
+            Rule::region_item => {
+                let name = self.ident(it.next().unwrap());
+                ItemKind::Region {
+                    name,
+                    shape: self.region_expr(it.next().unwrap()),
+                }
+            }
+            Rule::agent_item => {
+                let name = self.ident(it.next().unwrap());
+                ItemKind::Agent {
+                    name,
+                    fields: it.map(|f| self.field(f)).collect(),
+                }
+            }
+            Rule::fleet_item => {
+                let name = self.ident(it.next().unwrap());
+                let size = self.expr(it.next().unwrap());
+                ItemKind::Fleet {
+                    name,
+                    size,
+                    fields: it.map(|f| self.field(f)).collect(),
+                }
+            }
+            Rule::planner_item => ItemKind::Planner {
+                keyword: self.span(&kw),
+                fields: it.map(|f| self.field(f)).collect(),
+            },
+            Rule::let_item => {
+                let name = self.ident(it.next().unwrap());
+                let mut next = it.next().unwrap();
+                let params = if next.as_rule() == Rule::let_params {
+                    let ps = next.into_inner().map(|i| self.ident(i)).collect();
+                    next = it.next().unwrap();
+                    Some(ps)
+                } else {
+                    None
+                };
+                ItemKind::Let {
+                    name,
+                    params,
+                    body: self.formula(next),
+                }
+            }
+            Rule::mission_item => ItemKind::Mission {
+                keyword: self.span(&kw),
+                body: self.formula(it.next().unwrap()),
+            },
+            r => unreachable!("not an item: {r:?}"),
+        };
+        Item { kind, span }
+    }
+
+    fn field(&mut self, p: P) -> Field {
+        let span = self.span(&p);
+        let inner = p.into_inner().next().unwrap();
+        let rule = inner.as_rule();
+        let mut it = inner.into_inner();
+        let name = self.ident(it.next().unwrap());
+        let kind = match rule {
+            Rule::assign_field => {
+                let v = it.next().unwrap().into_inner().next().unwrap();
+                FieldKind::Assign(match v.as_rule() {
+                    Rule::region_expr => Value::Region(self.region_expr(v)),
+                    _ => Value::Expr(self.expr(v)),
+                })
+            }
+            Rule::in_field => {
+                it.next(); // `in`
+                let region = self.region_ref(it.next().unwrap());
+                let except = match it.next() {
+                    Some(e) => e.into_inner().skip(1).map(|r| self.region_ref(r)).collect(),
+                    None => Vec::new(),
+                };
+                FieldKind::In { region, except }
+            }
+            r => unreachable!("not a field: {r:?}"),
+        };
+        Field { name, kind, span }
+    }
+
+    fn region_expr(&mut self, p: P) -> RegionExpr {
+        let span = self.span(&p);
+        let inner = p.into_inner().next().unwrap();
+        let shape = if inner.as_rule() == Rule::box_expr {
+            ShapeKind::Box
+        } else {
+            ShapeKind::Ball
+        };
+        let mut it = inner.into_inner().skip(1);
+        let a = self.expr(it.next().unwrap());
+        let b = self.expr(it.next().unwrap());
+        RegionExpr { shape, a, b, span }
+    }
+
+    fn region_ref(&mut self, p: P) -> RegionRef {
+        let inner = p.into_inner().next().unwrap();
+        match inner.as_rule() {
+            Rule::ident => RegionRef::Name(self.ident(inner)),
+            _ => RegionRef::Inline(self.region_expr(inner)),
+        }
+    }
+
+    fn arg(&mut self, p: P) -> Arg {
+        let inner = p.into_inner().next().unwrap();
+        match inner.as_rule() {
+            Rule::region_expr => Arg::Region(self.region_expr(inner)),
+            _ => Arg::Expr(self.expr(inner)),
+        }
+    }
+
+    // ------------------------------------------------------------ formulas
+
+    fn formula(&mut self, p: P) -> Formula {
+        debug_assert_eq!(p.as_rule(), Rule::formula);
+        self.imp_chain(p.into_inner().next().unwrap())
+    }
+
+    fn imp_chain(&mut self, p: P) -> Formula {
+        let mut operands = Vec::new();
+        let mut ops = Vec::new();
+        for c in p.into_inner() {
+            match c.as_rule() {
+                Rule::imp_op => ops.push(c.into_inner().next().unwrap().as_rule()),
+                _ => operands.push(self.or_chain(c)),
+            }
+        }
+        // Right associative: a -> b -> c is a -> (b -> c).
+        let mut acc = operands.pop().unwrap();
+        while let Some(lhs) = operands.pop() {
+            let span = lhs.span.to(acc.span);
+            let op = ops.pop().unwrap();
+            let kind = if op == Rule::implies_op {
+                FormulaKind::Implies(Box::new(lhs), Box::new(acc))
+            } else {
+                FormulaKind::Iff(Box::new(lhs), Box::new(acc))
+            };
+            acc = Formula { kind, span };
+        }
+        acc
+    }
+
+    fn nary(
+        &mut self,
+        p: P,
+        sub: fn(&mut Self, P) -> Formula,
+        make: fn(Vec<Formula>) -> FormulaKind,
+    ) -> Formula {
+        let span = self.span(&p);
+        let parts: Vec<Formula> = p
+            .into_inner()
+            .filter(|c| !matches!(c.as_rule(), Rule::or_op | Rule::and_op))
+            .map(|c| sub(self, c))
+            .collect();
+        if parts.len() == 1 {
+            parts.into_iter().next().unwrap()
+        } else {
+            Formula {
+                kind: make(parts),
+                span,
+            }
+        }
+    }
+
+    fn or_chain(&mut self, p: P) -> Formula {
+        self.nary(p, Self::and_chain, FormulaKind::Or)
+    }
+
+    fn and_chain(&mut self, p: P) -> Formula {
+        self.nary(p, Self::until_chain, FormulaKind::And)
+    }
+
+    fn until_chain(&mut self, p: P) -> Formula {
+        let mut it = p.into_inner();
+        let mut acc = self.unary(it.next().unwrap());
+        let mut first_op: Option<Span> = None;
+        while let Some(op) = it.next() {
+            let op_span = self.span(&op);
+            let interval = op.into_inner().find(|c| c.as_rule() == Rule::interval);
+            let interval = interval.map(|i| self.interval(i));
+            let rhs = self.unary(it.next().unwrap());
+            if let Some(first) = first_op {
+                self.diags.push(
+                    Diagnostic::new(Code::UntilChain, op_span, "`until` is not associative")
+                        .label("second `until` in a row")
+                        .also(first, "first `until`")
+                        .help("add parentheses: `(A U[a, b] B) U[c, d] C` or `A U[a, b] (B U[c, d] C)`"),
+                );
+            } else {
+                first_op = Some(op_span);
+            }
+            let span = acc.span.to(rhs.span);
+            acc = Formula {
+                kind: FormulaKind::Until {
+                    interval,
+                    op_span,
+                    lhs: Box::new(acc),
+                    rhs: Box::new(rhs),
+                },
+                span,
+            };
+        }
+        acc
+    }
+
+    fn unary(&mut self, p: P) -> Formula {
+        let mut prefixes = Vec::new();
+        let mut atom = None;
+        for c in p.into_inner() {
+            match c.as_rule() {
+                Rule::prefix_op => prefixes.push(c),
+                _ => atom = Some(self.atom(c)),
+            }
+        }
+        let mut acc = atom.unwrap();
+        while let Some(op) = prefixes.pop() {
+            let op_span = self.span(&op);
+            let span = op_span.to(acc.span);
+            let inner = op.into_inner().next().unwrap();
+            let rule = inner.as_rule();
+            let interval = inner.into_inner().find(|c| c.as_rule() == Rule::interval);
+            let interval = interval.map(|i| self.interval(i));
+            let body = Box::new(acc);
+            let kind = match rule {
+                Rule::not_op => FormulaKind::Not(body),
+                Rule::always_op => FormulaKind::Always {
+                    interval,
+                    op_span,
+                    body,
+                },
+                _ => FormulaKind::Eventually {
+                    interval,
+                    op_span,
+                    body,
+                },
+            };
+            acc = Formula { kind, span };
+        }
+        acc
+    }
+
+    fn interval(&mut self, p: P) -> Interval {
+        let span = self.span(&p);
+        let mut it = p.into_inner();
+        let lo = self.expr(it.next().unwrap());
+        let hi = self.expr(it.next().unwrap());
+        Interval { lo, hi, span }
+    }
+
+    fn atom(&mut self, p: P) -> Formula {
+        let inner = p.into_inner().next().unwrap();
+        let span = self.span(&inner);
+        let kind = match inner.as_rule() {
+            Rule::kw_true => FormulaKind::True,
+            Rule::kw_false => FormulaKind::False,
+            Rule::paren_formula => return self.formula(inner.into_inner().next().unwrap()),
+            Rule::formula_ref => FormulaKind::Ref(self.ident(inner.into_inner().next().unwrap())),
+            Rule::macro_call => {
+                let mut it = inner.into_inner();
+                let name = self.ident(it.next().unwrap());
+                FormulaKind::Call {
+                    name,
+                    args: it.map(|a| self.arg(a)).collect(),
+                }
+            }
+            Rule::predicate => {
+                let mut it = inner.into_inner();
+                let lhs = self.expr(it.next().unwrap());
+                let op_pair = it.next().unwrap();
+                let op_span = self.span(&op_pair);
+                let op = match op_pair.as_str() {
+                    "<=" => CmpOp::Le,
+                    ">=" => CmpOp::Ge,
+                    "==" => CmpOp::Eq,
+                    "!=" => CmpOp::Ne,
+                    "<" => CmpOp::Lt,
+                    _ => CmpOp::Gt,
+                };
+                let rhs = self.expr(it.next().unwrap());
+                FormulaKind::Pred {
+                    lhs,
+                    op,
+                    op_span,
+                    rhs,
+                }
+            }
+            Rule::membership => {
+                let mut it = inner.into_inner();
+                let agent = self.expr(it.next().unwrap());
+                it.next(); // `in`
+                FormulaKind::In {
+                    agent,
+                    region: self.region_ref(it.next().unwrap()),
+                }
+            }
+            Rule::quantifier => {
+                let mut it = inner.into_inner();
+                let quant = match it.next().unwrap().into_inner().next().unwrap().as_rule() {
+                    Rule::kw_forall => Quant::Forall,
+                    _ => Quant::Exists,
+                };
+                let b = it.next().unwrap().into_inner().next().unwrap();
+                let binder = match b.as_rule() {
+                    Rule::pair_binder => {
+                        let mut bi = b.into_inner().skip(1);
+                        let x = self.ident(bi.next().unwrap());
+                        Binder::Pair(x, self.ident(bi.next().unwrap()))
+                    }
+                    _ => Binder::One(self.ident(b)),
+                };
+                it.next(); // `in`
+                let s = it.next().unwrap().into_inner().next().unwrap();
+                let set = match s.as_rule() {
+                    Rule::kw_agents => SetExpr::All(self.span(&s)),
+                    Rule::ident => SetExpr::Fleet(self.ident(s)),
+                    _ => {
+                        let sp = self.span(&s);
+                        SetExpr::Literal(s.into_inner().map(|e| self.expr(e)).collect(), sp)
+                    }
+                };
+                let body = Box::new(self.formula(it.next().unwrap()));
+                FormulaKind::Quant {
+                    quant,
+                    binder,
+                    set,
+                    body,
+                }
+            }
+            r => unreachable!("not an atom: {r:?}"),
+        };
+        Formula { kind, span }
+    }
+
+    // ------------------------------------------------------------ terms
+
+    fn expr(&mut self, p: P) -> Expr {
+        debug_assert_eq!(p.as_rule(), Rule::expr);
+        self.binary(p.into_inner().next().unwrap())
+    }
+
+    /// `sum` and `product`: left-associative chains.
+    fn binary(&mut self, p: P) -> Expr {
+        let mut it = p.into_inner();
+        let first = it.next().unwrap();
+        let mut acc = self.operand(first);
+        while let Some(op) = it.next() {
+            let op_span = self.span(&op);
+            let op = match op.as_str() {
+                "+" => BinOp::Add,
+                "-" => BinOp::Sub,
+                "*" => BinOp::Mul,
+                _ => BinOp::Div,
+            };
+            let rhs = self.operand(it.next().unwrap());
+            let span = acc.span.to(rhs.span);
+            acc = Expr {
+                kind: ExprKind::Binary {
+                    op,
+                    op_span,
+                    lhs: Box::new(acc),
+                    rhs: Box::new(rhs),
+                },
+                span,
+            };
+        }
+        acc
+    }
+
+    fn operand(&mut self, p: P) -> Expr {
+        match p.as_rule() {
+            Rule::product => self.binary(p),
+            Rule::neg_term => self.neg_term(p),
+            r => unreachable!("not an operand: {r:?}"),
+        }
+    }
+
+    fn neg_term(&mut self, p: P) -> Expr {
+        let mut negs = Vec::new();
+        let mut acc = None;
+        for c in p.into_inner() {
+            match c.as_rule() {
+                Rule::neg => negs.push(self.span(&c)),
+                _ => acc = Some(self.postfix(c)),
+            }
+        }
+        let mut acc = acc.unwrap();
+        while let Some(n) = negs.pop() {
+            let span = n.to(acc.span);
+            acc = Expr {
+                kind: ExprKind::Neg(Box::new(acc)),
+                span,
+            };
+        }
+        acc
+    }
+
+    fn postfix(&mut self, p: P) -> Expr {
+        let mut it = p.into_inner();
+        let mut acc = self.primary(it.next().unwrap());
+        for a in it {
+            let span = acc.span.to(self.span(&a));
+            let field = self.ident(a.into_inner().next().unwrap());
+            acc = Expr {
+                kind: ExprKind::Field {
+                    base: Box::new(acc),
+                    field,
+                },
+                span,
+            };
+        }
+        acc
+    }
+
+    fn primary(&mut self, p: P) -> Expr {
+        let inner = p.into_inner().next().unwrap();
+        let span = self.span(&inner);
+        let kind = match inner.as_rule() {
+            Rule::quantity => {
+                let mut it = inner.into_inner();
+                let num = it.next().unwrap();
+                let value: f64 = num.as_str().parse().unwrap_or(f64::INFINITY);
+                let value = if value.is_finite() {
+                    value
+                } else {
+                    self.diags.push(
+                        Diagnostic::new(Code::NumberRange, span, "number is too large")
+                            .label("does not fit a 64-bit float"),
+                    );
+                    0.0
+                };
+                let unit = it.next().map(|u| {
+                    if u.as_str() == "ms" {
+                        Unit::Ms
+                    } else {
+                        Unit::S
+                    }
+                });
+                ExprKind::Number { value, unit }
+            }
+            Rule::ident => ExprKind::Name(self.ident(inner)),
+            Rule::paren_expr => return self.expr(inner.into_inner().next().unwrap()),
+            Rule::vector => ExprKind::Vector(inner.into_inner().map(|e| self.expr(e)).collect()),
+            Rule::indexed => {
+                let mut it = inner.into_inner();
+                let name = self.ident(it.next().unwrap());
+                ExprKind::Index {
+                    name,
+                    index: Box::new(self.expr(it.next().unwrap())),
+                }
+            }
+            Rule::call => {
+                let mut it = inner.into_inner();
+                let name = self.ident(it.next().unwrap());
+                ExprKind::Call {
+                    name,
+                    args: it.map(|a| self.arg(a)).collect(),
+                }
+            }
+            r => unreachable!("not a primary: {r:?}"),
+        };
+        Expr { kind, span }
+    }
+}
