@@ -363,24 +363,20 @@ pub fn render(diags: &[Diagnostic], name: &str, src: &str, style: RenderStyle) -
     } else {
         GraphicalTheme::unicode_nocolor()
     };
-    let handler = GraphicalReportHandler::new_themed(theme)
-        .with_width(style.width)
-        .with_links(false)
-        .with_wrap_lines(true);
     let source = miette::NamedSource::new(name, src.to_string());
     let mut out = String::new();
     for d in diags {
-        let mut help = d.help.clone();
-        for n in &d.notes {
-            let line = format!("note: {n}");
-            help = Some(match help {
-                Some(h) => format!("{h}\n{line}"),
-                None => line,
-            });
+        let mut handler = GraphicalReportHandler::new_themed(theme.clone())
+            .with_width(style.width)
+            .with_links(false)
+            .with_wrap_lines(true);
+        if !d.notes.is_empty() {
+            let notes: Vec<String> = d.notes.iter().map(|n| format!("note: {n}")).collect();
+            handler = handler.with_footer(notes.join("\n"));
         }
         let report = Report {
             diag: d,
-            help,
+            help: d.help.clone(),
             source: &source,
         };
         // Writing into a String cannot fail.

@@ -113,8 +113,8 @@ struct LetInfo<'a> {
     body: &'a ast::Formula,
     /// The inferred kind of each parameter and the span of its first use.
     kinds: Vec<Option<(ParamKind, Span)>>,
-    /// Part of a recursive cycle: never expanded.
-    recursive: bool,
+    /// Recursive, or its parameters are used inconsistently (reported once): never expanded.
+    unusable: bool,
 }
 
 /// A value computed from a term.
@@ -147,6 +147,8 @@ struct Checker<'a> {
     time_context: bool,
     nodes: usize,
     too_large: bool,
+    /// Named regions whose definition is invalid (already reported).
+    bad_regions: Vec<RegionId>,
 }
 
 /// Checks a parsed file. Returns the mission when there is no error, and every diagnostic.
@@ -171,6 +173,7 @@ pub fn check(parsed: &crate::syntax::Parsed, opts: &Options) -> (Option<Mission>
         time_context: false,
         nodes: 0,
         too_large: false,
+        bad_regions: Vec::new(),
     };
     let mission = c.run(&parsed.file, parsed);
     let errors = crate::diag::has_errors(&c.diags) || crate::diag::has_errors(&parsed.diagnostics);
@@ -267,7 +270,7 @@ impl<'a> Checker<'a> {
                         kinds: vec![None; params.len()],
                         params,
                         body,
-                        recursive: false,
+                        unusable: false,
                     });
                     self.define(name, Global::Let(id));
                 }
@@ -294,17 +297,18 @@ impl<'a> Checker<'a> {
         for i in 0..self.params.len() {
             self.param_value(i, None);
         }
-        if let Some((fields, _)) = planner_item {
-            self.planner(fields);
-        }
         let mut region_id = 0;
         for item in &file.items {
             if let ast::ItemKind::Region { shape, .. } = &item.kind {
-                if let Some(s) = self.shape(shape, &Vec::new()) {
-                    self.regions[region_id].shape = s;
+                match self.shape(shape, &Vec::new()) {
+                    Some(s) => self.regions[region_id].shape = s,
+                    None => self.bad_regions.push(region_id),
                 }
                 region_id += 1;
             }
+        }
+        if let Some((fields, _)) = planner_item {
+            self.planner(fields);
         }
         self.vehicles(file);
         self.macros();
@@ -644,6 +648,7 @@ impl<'a> Checker<'a> {
                     self.wrong_kind(id.span, Self::binding_kind(b), "a region", None);
                     None
                 }
+                Some(Err(Global::Region(r))) if self.bad_regions.contains(&r) => None,
                 Some(Err(Global::Region(r))) => Some(r),
                 Some(Err(g)) => {
                     self.wrong_kind(id.span, g.kind(), "a region", None);
@@ -714,12 +719,7 @@ impl<'a> Checker<'a> {
                         self.planner.workspace = Some((lo, hi));
                     }
                 }
-                ("workspace", _, Some(e)) => self.wrong_kind(
-                    e.span,
-                    "a term",
-                    "a box",
-                    Some("the workspace is `box(lo, hi)`".into()),
-                ),
+                ("workspace", _, Some(e)) => self.workspace_name(e),
                 (_, ast::Value::Region(r), _) => {
                     self.wrong_kind(r.span, "a region", "a number", None);
                 }
@@ -821,6 +821,24 @@ impl<'a> Checker<'a> {
             }
             self.push(d);
             self.planner_ok = false;
+        }
+    }
+
+    /// `workspace = NAME;` naming a box region.
+    fn workspace_name(&mut self, e: &'a ast::Expr) {
+        let help =
+            || Some("the workspace is `box(lo, hi)` or the name of a box region".to_string());
+        let ExprKind::Name(id) = &e.kind else {
+            return self.wrong_kind(e.span, "a term", "a box", help());
+        };
+        match self.lookup(&id.name, &Vec::new()) {
+            Some(Err(Global::Region(r))) if self.bad_regions.contains(&r) => {}
+            Some(Err(Global::Region(r))) => match self.regions[r].shape {
+                Shape::Box { lo, hi } => self.planner.workspace = Some((lo, hi)),
+                Shape::Ball { .. } => self.wrong_kind(e.span, "a ball", "a box", help()),
+            },
+            Some(Err(g)) => self.wrong_kind(e.span, g.kind(), "a box", help()),
+            _ => self.unknown(id, &Vec::new(), "region"),
         }
     }
 
@@ -1089,11 +1107,10 @@ impl<'a> Checker<'a> {
         fleet_size: Option<Span>,
     ) -> Option<Vec<Start>> {
         // A list of vectors: one start per fleet member.
-        if let ExprKind::Vector(items) = &e.kind {
-            if fleet_size.is_some()
-                && items
-                    .first()
-                    .is_some_and(|i| matches!(i.kind, ExprKind::Vector(_)))
+        if let (ExprKind::Vector(items), Some(size_span)) = (&e.kind, fleet_size) {
+            if items
+                .first()
+                .is_some_and(|i| matches!(i.kind, ExprKind::Vector(_)))
             {
                 let pts: Vec<Option<Vector3<f64>>> =
                     items.iter().map(|i| self.vec3(i, &Vec::new())).collect();
@@ -1101,7 +1118,7 @@ impl<'a> Checker<'a> {
                     self.push(
                         Diagnostic::new(Code::StartCount, e.span, format!("{} starts for a fleet of {n}", items.len()))
                             .label("one start per member is needed")
-                            .also(fleet_size.unwrap(), "fleet size")
+                            .also(size_span, "fleet size")
                             .help("give one `[x, y, z]` per member, or `start in REGION;` for random starts"),
                     );
                     return None;
@@ -1185,7 +1202,7 @@ impl<'a> Checker<'a> {
         // Check every body once on its own, with parameters unknown: reports problems in macros
         // that are never called, and those that do not depend on the arguments.
         for i in 0..n {
-            if self.lets[i].recursive {
+            if self.lets[i].unusable {
                 continue;
             }
             let mut env: Env = Vec::new();
@@ -1221,15 +1238,15 @@ impl<'a> Checker<'a> {
     }
 
     fn shadow_warning(&mut self, id: &Ident) {
-        let (_, global) = self.globals[id.name.as_str()];
+        let (g, global) = self.globals[id.name.as_str()];
         self.push(
             Diagnostic::new(
                 Code::ShadowedName,
                 id.span,
-                format!("`{}` hides the global name of the same name", id.name),
+                format!("`{}` hides {} of the same name", id.name, g.kind()),
             )
             .label("inside, the name means this")
-            .also(global, "the global")
+            .also(global, "hidden")
             .help("rename it to keep both visible"),
         );
     }
@@ -1293,9 +1310,9 @@ impl<'a> Checker<'a> {
                         .note(format!("cycle: {}", path.join(" -> "))),
                     );
                     for k in members {
-                        self.lets[k].recursive = true;
+                        self.lets[k].unusable = true;
                     }
-                    self.lets[j].recursive = true;
+                    self.lets[j].unusable = true;
                 }
                 0 => {
                     stack.push((i, span));
@@ -1352,6 +1369,7 @@ impl<'a> Checker<'a> {
                         .label(format!("{what} is needed here"))
                         .help("macro arguments are agents, regions or numbers"),
                     );
+                    self.lets[i].unusable = true;
                     continue;
                 }
             };
@@ -1368,6 +1386,7 @@ impl<'a> Checker<'a> {
                         .also(first, format!("used as {} here", k.article()))
                         .help("a parameter stands for one kind of thing: an agent, a region or a number"),
                     );
+                    self.lets[i].unusable = true;
                 }
                 _ => {}
             }
@@ -1389,12 +1408,12 @@ impl<'a> Checker<'a> {
                     Code::MacroArity,
                     call,
                     format!(
-                        "`{}` takes {takes} but {} were given",
+                        "`{}` takes {takes} but {} given",
                         name.name,
-                        args.len()
+                        given(args.len())
                     ),
                 )
-                .label(format!("{} arguments", args.len()))
+                .label(plural(args.len(), "argument"))
                 .also(
                     name.span,
                     format!("defined as `{}({})`", name.name, sig.join(", ")),
@@ -1423,10 +1442,7 @@ impl<'a> Checker<'a> {
                     }),
                 ) => self.region_arg(id, env, p, kind.unwrap().1),
                 (Some((ParamKind::Agent, first)), ast::Arg::Expr(e)) => {
-                    match self.agent_ref(e, env, Some((p, first))) {
-                        Some(a) => Some(Binding::Agent(a)),
-                        None => None,
-                    }
+                    self.agent_ref(e, env, Some((p, first))).map(Binding::Agent)
                 }
                 (Some((ParamKind::Number, _)), ast::Arg::Expr(e)) => {
                     self.time(e, env).map(Binding::Number)
@@ -1968,7 +1984,7 @@ impl<'a> Checker<'a> {
                 return bad;
             }
         };
-        if self.lets[li].recursive || self.calls.iter().any(|&(l, _)| l == li) {
+        if self.lets[li].unusable || self.calls.iter().any(|&(l, _)| l == li) {
             return bad;
         }
         let Some(mut inner) = self.bind_args(li, span, args, env) else {
@@ -2345,9 +2361,9 @@ impl<'a> Checker<'a> {
                 Diagnostic::new(
                     Code::MacroArity,
                     span,
-                    format!("`{fname}` takes {takes} but {} were given", args.len()),
+                    format!("`{fname}` takes {takes} but {} given", given(args.len())),
                 )
-                .label(format!("{} arguments", args.len())),
+                .label(plural(args.len(), "argument")),
             );
             return Val::Error;
         }
@@ -2468,6 +2484,22 @@ impl<'a> Checker<'a> {
                 Val::Scalar(term(k, span))
             }
         }
+    }
+}
+
+fn plural(n: usize, what: &str) -> String {
+    if n == 1 {
+        format!("1 {what}")
+    } else {
+        format!("{n} {what}s")
+    }
+}
+
+fn given(n: usize) -> String {
+    if n == 1 {
+        "1 was".to_string()
+    } else {
+        format!("{n} were")
     }
 }
 

@@ -40,7 +40,9 @@ pub fn parse(src: &str) -> Parsed {
     let limit = match prescan(src) {
         Ok(limit) => limit,
         Err(d) => {
-            out.diagnostics.push(d);
+            // Nothing was parsed: later phases must not report what is "missing".
+            out.diagnostics.push(*d);
+            out.broken.push(("mission".to_string(), None));
             return out;
         }
     };
@@ -90,7 +92,7 @@ struct Limit {
 
 /// Finds unterminated block comments (parsing stops there) and refuses nesting deeper than
 /// [`MAX_NESTING`] (so that no later recursive pass can run out of stack).
-fn prescan(src: &str) -> Result<Limit, Diagnostic> {
+fn prescan(src: &str) -> Result<Limit, Box<Diagnostic>> {
     let b = src.as_bytes();
     let (mut i, mut depth) = (0, 0usize);
     while i < b.len() {
@@ -119,13 +121,15 @@ fn prescan(src: &str) -> Result<Limit, Diagnostic> {
             b'(' | b'[' | b'{' => {
                 depth += 1;
                 if depth > MAX_NESTING {
-                    return Err(Diagnostic::new(
-                        Code::NestingTooDeep,
-                        Span::new(i, i + 1),
-                        format!("brackets nested more than {MAX_NESTING} deep"),
-                    )
-                    .label("too deep")
-                    .help("split the formula with `let` definitions"));
+                    return Err(Box::new(
+                        Diagnostic::new(
+                            Code::NestingTooDeep,
+                            Span::new(i, i + 1),
+                            format!("brackets nested more than {MAX_NESTING} deep"),
+                        )
+                        .label("too deep")
+                        .help("split the formula with `let` definitions"),
+                    ));
                 }
             }
             b')' | b']' | b'}' => depth = depth.saturating_sub(1),

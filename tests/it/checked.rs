@@ -1,0 +1,158 @@
+//! The checked form of small formulas: precedence, associativity, quantifier and macro
+//! expansion, constant folding.
+
+const PRELUDE: &str = "
+region G = box([0, 0, 0], [1, 1, 1]);
+region H = ball([0, 0, 1], 0.5);
+fleet q[3] { start in G; }
+agent a { start = [0, 0, 0]; }
+agent b { start = [1, 1, 1]; }
+param p = 2;
+let reach(d, R, T) = eventually[0, T] (d in R);
+let near(x, y) = dist(x, y) <= p;
+";
+
+const CASES: &[&str] = &[
+    "a in G || b in G && a.x > 1",
+    "(a in G || b in G) && a.x > 1",
+    "a in G -> b in G -> a.x >= 0",
+    "a in G <-> b in G || a in H",
+    "!a in G && b in G",
+    "not a in G or b in G",
+    "G[0, 1] a in G && F[0, 2] b in G",
+    "always[0, 1] eventually[0, 2] a in G",
+    "G[0,2]F[0,1] a in G",
+    "a in G U[0, 1] b in G && a.x >= 0",
+    "a in G until[0, 1] (b in G U[0, 2] a in H)",
+    "!(a in G) U[1, 2] b in G",
+    "forall d in q: d in G && d.z <= 1",
+    "(forall d in q: d in G) && a in G",
+    "forall pair (x, y) in q: dist(x, y) >= 0.2",
+    "exists d in {a, b}: d in H",
+    "forall d in agents: d.vel.z <= 0.5",
+    "exists pair (x, y) in {a, q[2], b}: dist_inf(x, y) <= 1",
+    "(a in G && b in G) && (a in H && (b in H && q[1] in G))",
+    "a.x - 2 * b.x + p >= 1",
+    "norm(a.pos - b.pos) <= 3 && norm_inf(a.vel) <= 0.5",
+    "abs(a.vel.x) <= 0.5 * p && min(a.x, b.x, 3) >= p / 4",
+    "(a.pos - [1, 2, 3]).z >= -(p + 1)",
+    "a in box([0, 0, 0], [2, 2, 2]) && b in ball([1, 1, 1], p)",
+    "G[500ms, 2s] a in G && F[0, p] b in G",
+    "true && false || a in G",
+    "reach(a, G, 3) && reach(q[2], H, p)",
+    "forall d in q: near(d, a)",
+    "G[0, 1] (a.acc.z >= -9.81 / p)",
+];
+
+#[test]
+fn checked_forms() {
+    let mut out = String::new();
+    for case in CASES {
+        let src = format!("{PRELUDE}mission {case};\n");
+        let res = stlc::compile(&src, &Default::default());
+        let errors: Vec<String> = res
+            .diagnostics
+            .iter()
+            .filter(|d| d.is_error())
+            .map(|d| d.message.clone())
+            .collect();
+        assert!(errors.is_empty(), "{case}: {errors:?}");
+        let m = res.mission.unwrap();
+        out.push_str(&format!(
+            "{case}\n  => {}\n  horizon {} s\n",
+            stlc::sema::print::formula(&m, &m.formula),
+            m.horizon
+        ));
+    }
+    snap!("checked_forms", out);
+}
+
+fn checked(formula: &str) -> String {
+    let src = format!("{PRELUDE}mission {formula};\n");
+    let res = stlc::compile(&src, &Default::default());
+    let m = res
+        .mission
+        .unwrap_or_else(|| panic!("{formula}: {:?}", res.diagnostics));
+    stlc::sema::print::formula(&m, &m.formula)
+}
+
+#[test]
+fn letter_forms_and_keywords_mean_the_same() {
+    let pairs = [
+        ("always[0, 1] a in G", "G[0, 1] a in G"),
+        ("eventually[0, 1] a in G", "F[0, 1] a in G"),
+        ("a in G until[0, 1] b in G", "a in G U[0, 1] b in G"),
+        ("not a in G", "!a in G"),
+        ("a in G and b in G", "a in G && b in G"),
+        ("a in G or b in G", "a in G || b in G"),
+        ("a in G implies b in G", "a in G -> b in G"),
+        ("a in G iff b in G", "a in G <-> b in G"),
+        ("a.x < 1", "a.x <= 1"),
+        ("a.x > 1", "a.x >= 1"),
+        ("G[0,2]F[0,1] a in G", "G[0, 2] F[0, 1] a in G"),
+        (
+            "a.x >= 0 /* c */ && // line\n a.y >= 0",
+            "a.x >= 0 && a.y >= 0",
+        ),
+    ];
+    for (x, y) in pairs {
+        assert_eq!(checked(x), checked(y), "{x} vs {y}");
+    }
+}
+
+#[test]
+fn regrouping_and_or_gives_the_same_checked_formula() {
+    assert_eq!(
+        checked("(a in G && b in G) && a in H"),
+        checked("a in G && (b in G && a in H)")
+    );
+    assert_eq!(
+        checked("(a in G || b in G) || a in H"),
+        checked("a in G || (b in G || a in H)")
+    );
+}
+
+#[test]
+fn regions_and_letters_may_be_called_g_f_u() {
+    let src = "region U = box([0, 0, 0], [1, 1, 1]);\nregion F = box([2, 2, 0], [3, 3, 1]);\nagent G { start = [0, 0, 2]; }\nmission G[0, 8] !(G in U) && F[0, 8] (G in F);\n";
+    let res = stlc::compile(src, &Default::default());
+    let m = res.mission.unwrap();
+    assert_eq!(
+        stlc::sema::print::formula(&m, &m.formula),
+        "(G[0, 8] !(G in U)) && (F[0, 8] (G in F))"
+    );
+}
+
+#[test]
+fn durations_and_numbers() {
+    let src = "param t = 1500ms;\nparam s = .5;\nparam e = 2.5E-1;\nagent a { start = [0, 0, 0]; }\nplanner { tau = 0.5s; dt = 50ms; }\nmission eventually[s, t] a.x >= e;\n";
+    let m = stlc::compile(src, &Default::default()).mission.unwrap();
+    assert_eq!(
+        stlc::sema::print::formula(&m, &m.formula),
+        "F[0.5, 1.5] (a.pos.x >= 0.25)"
+    );
+    assert_eq!(m.horizon, 1.5);
+    assert_eq!(m.segments, 3);
+    assert_eq!(m.samples, 31);
+}
+
+#[test]
+fn horizon_follows_the_contract() {
+    // G[a,b] A: b + hrz(A); A U[a,b] B: b + max(hrz(A), hrz(B)); boolean operators: the maximum.
+    let cases = [
+        ("a.x >= 0", 0.0, 1),
+        ("G[0, 2] F[1, 3] a in G", 5.0, 5),
+        ("(G[0, 1] a in G) U[0, 2] (F[0, 4] b in G)", 6.0, 6),
+        ("F[0, 2.5] a in G || G[0, 1] b in G", 2.5, 3),
+        ("!(F[0, 7] a in G) -> a in H", 7.0, 7),
+    ];
+    for (f, hrz, n) in cases {
+        let src = format!("{PRELUDE}mission {f};\n");
+        let m = stlc::compile(&src, &Default::default()).mission.unwrap();
+        assert_eq!(
+            (m.horizon, m.segments, m.samples),
+            (hrz, n, n * 20 + 1),
+            "{f}"
+        );
+    }
+}

@@ -1,0 +1,9 @@
+//! The integration tests: one binary, one module per concern.
+
+#[macro_use]
+mod common;
+mod checked;
+mod cli;
+mod diagnostics;
+mod properties;
+mod specs;

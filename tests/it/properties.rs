@@ -1,0 +1,146 @@
+//! Random input never panics the front end.
+
+use proptest::prelude::*;
+
+const TOKENS: &[&str] = &[
+    "param",
+    "region",
+    "agent",
+    "fleet",
+    "planner",
+    "let",
+    "mission",
+    "box",
+    "ball",
+    "forall",
+    "exists",
+    "pair",
+    "in",
+    "agents",
+    "always",
+    "eventually",
+    "until",
+    "not",
+    "and",
+    "or",
+    "implies",
+    "iff",
+    "true",
+    "false",
+    "except",
+    "G",
+    "F",
+    "U",
+    "a",
+    "uav",
+    "R",
+    "start",
+    "vel",
+    "acc",
+    "tau",
+    "dt",
+    "workspace",
+    "pos",
+    "x",
+    "norm",
+    "dist",
+    "min",
+    "inf",
+    "0",
+    "1",
+    "2.5",
+    ".5",
+    "1e-3",
+    "500ms",
+    "2s",
+    "1e400",
+    "(",
+    ")",
+    "[",
+    "]",
+    "{",
+    "}",
+    ",",
+    ";",
+    ":",
+    ".",
+    "=",
+    "==",
+    "!=",
+    "<",
+    "<=",
+    ">",
+    ">=",
+    "+",
+    "-",
+    "*",
+    "/",
+    "!",
+    "&&",
+    "||",
+    "->",
+    "<->",
+    "//",
+    "/*",
+    "*/",
+    "\n",
+];
+
+fn compile(src: &str) {
+    let out = stlc::compile(src, &Default::default());
+    // Rendering must not panic either, whatever the spans.
+    let _ = stlc::diag::render(
+        &out.diagnostics,
+        "x.stl",
+        src,
+        stlc::diag::RenderStyle::plain(),
+    );
+    if out.mission.is_none() {
+        assert!(
+            stlc::diag::has_errors(&out.diagnostics),
+            "rejected without an error: {src:?}"
+        );
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 512, ..ProptestConfig::default() })]
+
+    #[test]
+    fn random_bytes_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..200)) {
+        compile(&String::from_utf8_lossy(&bytes));
+    }
+
+    #[test]
+    fn random_tokens_never_panic(toks in proptest::collection::vec(proptest::sample::select(TOKENS), 0..60)) {
+        compile(&toks.join(" "));
+    }
+
+    #[test]
+    fn tokens_after_a_valid_prelude_never_panic(toks in proptest::collection::vec(proptest::sample::select(TOKENS), 0..40)) {
+        let src = format!("region R = box([0,0,0],[1,1,1]);\nfleet uav[2] {{ start in R; }}\nagent a {{ start = [0,0,0]; }}\nlet m(d, Q) = F[0,1] (d in Q);\nmission {};\n", toks.join(" "));
+        compile(&src);
+    }
+}
+
+#[test]
+fn deep_and_long_inputs_do_not_overflow() {
+    // Right-associative chains nest as deep as they are long.
+    let chain = vec!["a.x >= 0"; 2000].join(" -> ");
+    let src = format!("agent a {{ start = [0, 0, 0]; }}\nmission {chain};\n");
+    let out = std::thread::Builder::new()
+        .stack_size(64 << 20)
+        .spawn(move || stlc::compile(&src, &Default::default()).mission.is_some())
+        .unwrap()
+        .join()
+        .unwrap();
+    assert!(out);
+    // Brackets deeper than the limit are refused with a diagnostic, not a crash.
+    let deep = format!(
+        "agent a {{ start = [0, 0, 0]; }}\nmission {}a.x >= 0{};\n",
+        "(".repeat(100_000),
+        ")".repeat(100_000)
+    );
+    let out = stlc::compile(&deep, &Default::default());
+    assert_eq!(out.diagnostics[0].code, stlc::diag::Code::NestingTooDeep);
+}
