@@ -140,3 +140,17 @@ fn errors_inside_macros_point_into_the_body_and_at_the_use() {
     assert_eq!(d.primary.as_ref().unwrap().span.text(src), "d.pos");
     assert_eq!(d.secondary[0].span.text(src), "m(a)");
 }
+
+#[test]
+fn every_code_is_documented() {
+    let doc = std::fs::read_to_string(crate::common::root("docs/language.md")).unwrap();
+    let missing: Vec<&str> = Code::ALL
+        .iter()
+        .map(|c| c.as_str())
+        .filter(|c| !doc.contains(&format!("`{c}`")))
+        .collect();
+    assert!(
+        missing.is_empty(),
+        "codes missing from docs/language.md: {missing:?}"
+    );
+}
