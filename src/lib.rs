@@ -25,9 +25,11 @@
 #![forbid(unsafe_code)]
 
 pub mod diag;
+pub mod ir;
 pub mod sema;
 pub mod span;
 pub mod syntax;
+pub mod traj;
 
 /// The result of [`compile`].
 #[derive(Debug)]

@@ -23,27 +23,14 @@ pub struct Args {
 
 /// Runs `stlc check`.
 pub fn run(args: Args) -> Exit {
-    let src = match super::read_source(&args.file) {
-        Ok(s) => s,
-        Err(e) => return e,
-    };
-    let opts = stlc::sema::Options {
-        agents: args.agents.map(|n| n as usize),
-    };
-    let out = super::compile(&src.text, &opts);
-    super::report(&out.diagnostics, &src, args.color);
-    if super::is_usage(&out.diagnostics) {
-        return Exit::Usage;
-    }
-    let warned = args.deny_warnings && !out.diagnostics.is_empty();
-    match out.mission {
-        Some(m) if !warned => {
+    match super::load_mission(&args.file, args.agents, args.color, args.deny_warnings) {
+        Ok((src, m)) => {
             if !args.quiet {
                 println!("ok: {}", src.name);
                 print!("{}", stlc::sema::print::summary(&m));
             }
             Exit::Ok
         }
-        _ => Exit::Rejected,
+        Err(e) => e,
     }
 }

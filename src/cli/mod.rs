@@ -3,13 +3,16 @@
 //! Exit codes (the same for every subcommand):
 //! - 0: success;
 //! - 1: the input was rejected (diagnostics on stderr);
-//! - 2: usage or I/O error (bad options, unreadable file).
+//! - 2: usage or I/O error (bad options, unreadable file);
+//! - 3: the input was evaluated (or planned) and does not satisfy the mission.
 
 use clap::{Parser, Subcommand};
 use std::io::{IsTerminal, Read};
 use std::process::ExitCode;
 
 mod check;
+mod dump_ir;
+mod eval;
 
 /// Exit statuses, decided here only.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -20,6 +23,8 @@ pub enum Exit {
     Rejected = 1,
     /// Usage or I/O error.
     Usage = 2,
+    /// Evaluated, and the mission is not satisfied.
+    Unsatisfied = 3,
 }
 
 impl From<Exit> for ExitCode {
@@ -47,6 +52,10 @@ struct Cli {
 enum Command {
     /// Parse and check a mission file; print a summary, or every problem found.
     Check(check::Args),
+    /// Print the tape (the lowered mission) one instruction per line.
+    DumpIr(dump_ir::Args),
+    /// Exact and smooth robustness of a trajectory file (or a plan.json).
+    Eval(eval::Args),
 }
 
 /// When to colour diagnostics.
@@ -78,6 +87,8 @@ pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let exit = match cli.command {
         Command::Check(args) => check::run(args),
+        Command::DumpIr(args) => dump_ir::run(args),
+        Command::Eval(args) => eval::run(args),
     };
     exit.into()
 }
@@ -169,6 +180,77 @@ pub fn report(diags: &[stlc::diag::Diagnostic], src: &Source, color: Color) {
             plural(e, "error"),
             plural(w, "warning")
         ),
+    }
+}
+
+/// Reads and checks a mission, printing its diagnostics. Returns the source, the mission and
+/// the diagnostics, or the exit code when it cannot be used.
+pub fn load_mission(
+    file: &str,
+    agents: Option<u64>,
+    color: Color,
+    deny_warnings: bool,
+) -> Result<(Source, stlc::sema::Mission), Exit> {
+    let src = read_source(file)?;
+    let opts = stlc::sema::Options {
+        agents: agents.map(|n| n as usize),
+    };
+    let out = compile(&src.text, &opts);
+    report(&out.diagnostics, &src, color);
+    if is_usage(&out.diagnostics) {
+        return Err(Exit::Usage);
+    }
+    match out.mission {
+        Some(m) if !deny_warnings || out.diagnostics.is_empty() => Ok((src, m)),
+        _ => Err(Exit::Rejected),
+    }
+}
+
+/// Lowers a mission to a tape, printing the reason when it cannot be.
+pub fn lower(
+    m: &stlc::sema::Mission,
+    smoothing: stlc::ir::Smoothing,
+) -> Result<stlc::ir::Tape, Exit> {
+    stlc::ir::lower(m, smoothing).map_err(|e| {
+        eprintln!("error: {e}");
+        Exit::Rejected
+    })
+}
+
+/// Options shared by the subcommands that evaluate robustness.
+#[derive(clap::Args, Clone, Copy)]
+pub struct SmoothArgs {
+    /// Smoothing constant k of the smooth robustness (default: the file's `k`, else 50).
+    #[arg(long, value_name = "K")]
+    pub k: Option<f64>,
+    /// Smooth semantics: `lse` (log-sum-exp, FBL/FBDL) or `under` (Gilpin-Kurtz-Lin: LSE min,
+    /// Boltzmann max; never above the exact robustness).
+    #[arg(long, value_enum, default_value_t = SmoothingArg::Lse)]
+    pub smoothing: SmoothingArg,
+}
+
+/// `--smoothing` values.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum SmoothingArg {
+    /// Log-sum-exp soft-min and soft-max.
+    Lse,
+    /// Log-sum-exp soft-min, Boltzmann-weighted soft-max: under-approximates.
+    Under,
+}
+
+impl SmoothArgs {
+    /// The smoothing and the constant k to use for mission `m`.
+    pub fn resolve(&self, m: &stlc::sema::Mission) -> Result<(stlc::ir::Smoothing, f64), Exit> {
+        let k = self.k.or(m.planner.k).unwrap_or(stlc::ir::DEFAULT_K);
+        if !(k.is_finite() && k > 0.0) {
+            eprintln!("error: `--k` must be a positive number, found {k}");
+            return Err(Exit::Usage);
+        }
+        let s = match self.smoothing {
+            SmoothingArg::Lse => stlc::ir::Smoothing::Lse,
+            SmoothingArg::Under => stlc::ir::Smoothing::Under,
+        };
+        Ok((s, k))
     }
 }
 

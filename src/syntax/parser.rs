@@ -625,7 +625,12 @@ impl Lower<'_> {
         let kind = match inner.as_rule() {
             Rule::kw_true => FormulaKind::True,
             Rule::kw_false => FormulaKind::False,
-            Rule::paren_formula => return self.formula(inner.into_inner().next().unwrap()),
+            Rule::paren_formula => {
+                // Keep the parentheses in the span: `!(d in U)` reads better than `!(d in U`.
+                let mut f = self.formula(inner.into_inner().next().unwrap());
+                f.span = span;
+                return f;
+            }
             Rule::formula_ref => FormulaKind::Ref(self.ident(inner.into_inner().next().unwrap())),
             Rule::macro_call => {
                 let mut it = inner.into_inner();

@@ -37,6 +37,7 @@ pub fn expected_snapshots() -> Vec<String> {
     let mut names = Vec::new();
     for (stem, _) in stl_files("specs") {
         names.push(format!("spec_{stem}"));
+        names.push(format!("ir_{stem}"));
     }
     names.extend(crate::specs::EXTRA.iter().map(|(n, _, _)| n.to_string()));
     for (stem, _) in stl_files("tests/fixtures/bad") {

@@ -5,5 +5,6 @@ mod common;
 mod checked;
 mod cli;
 mod diagnostics;
+mod ir;
 mod properties;
 mod specs;

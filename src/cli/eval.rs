@@ -1,0 +1,142 @@
+//! `stlc eval FILE TRAJ.json`: the robustness of a given trajectory.
+
+use super::{Color, Exit, SmoothArgs};
+use stlc::sema::print::num;
+
+/// Arguments of `stlc eval`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The mission file.
+    file: String,
+    /// The trajectory: `{"dt": .., "agents": [{"name": "uav[1]", "p": [[x,y,z], ..], "v": .., "a": ..}]}`
+    /// (a plan.json written by `stlc plan` works too). `-` reads standard input.
+    trajectory: String,
+    /// Override the size of the file's fleet.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..=stlc::sema::MAX_FLEET as u64))]
+    agents: Option<u64>,
+    /// Print `{"robustness", "smooth_robustness", "delta", "satisfied"}` as JSON.
+    #[arg(long)]
+    json: bool,
+    #[command(flatten)]
+    smooth: SmoothArgs,
+    /// Colour diagnostics.
+    #[arg(long, value_enum, default_value_t = Color::Auto)]
+    color: Color,
+}
+
+fn json_num(x: f64) -> String {
+    // JSON has no infinities: `true`/`false` missions give +-inf, printed as null.
+    if x.is_finite() {
+        format!("{x}")
+    } else {
+        "null".to_string()
+    }
+}
+
+/// Runs `stlc eval`. Exit 0 when the trajectory satisfies the mission (robustness > 0), 3 when
+/// it does not.
+pub fn run(args: Args) -> Exit {
+    if args.file == "-" && args.trajectory == "-" {
+        eprintln!("error: the mission and the trajectory cannot both be read from standard input");
+        return Exit::Usage;
+    }
+    let (_src, m) = match super::load_mission(&args.file, args.agents, args.color, false) {
+        Ok(x) => x,
+        Err(e) => return e,
+    };
+    let (smoothing, k) = match args.smooth.resolve(&m) {
+        Ok(x) => x,
+        Err(e) => return e,
+    };
+    let tape = match super::lower(&m, smoothing) {
+        Ok(t) => t,
+        Err(e) => return e,
+    };
+    let traj = match super::read_source(&args.trajectory) {
+        Ok(s) => s,
+        Err(e) => return e,
+    };
+    let signals = match stlc::traj::parse(&traj.text, &m, &tape) {
+        Ok(s) => s,
+        Err(errors) => {
+            for e in &errors {
+                match e.position {
+                    Some((l, c)) => eprintln!(
+                        "error[{}]: {}:{l}:{c}: {}",
+                        e.code.as_str(),
+                        traj.name,
+                        e.message
+                    ),
+                    None => eprintln!("error[{}]: {}: {}", e.code.as_str(), traj.name, e.message),
+                }
+            }
+            eprintln!(
+                "{}: {} error{}",
+                traj.name,
+                errors.len(),
+                if errors.len() == 1 { "" } else { "s" }
+            );
+            return Exit::Rejected;
+        }
+    };
+    let mut ev = stlc::ir::Evaluator::new(&tape);
+    let smooth = ev.smooth(&signals, k);
+    let exact = ev.exact(&signals);
+    let (down, up) = tape.error_bound(k);
+    let delta = down.max(up);
+    let satisfied = exact > 0.0;
+    if args.json {
+        println!(
+            "{{\"robustness\": {}, \"smooth_robustness\": {}, \"delta\": {}, \"satisfied\": {satisfied}}}",
+            json_num(exact),
+            json_num(smooth),
+            json_num(delta)
+        );
+    } else {
+        let verdict = if satisfied {
+            "satisfied"
+        } else if exact == 0.0 {
+            "inconclusive (robustness 0)"
+        } else {
+            "violated"
+        };
+        println!("robustness         {}  ({verdict})", num(exact));
+        let kind = match smoothing {
+            stlc::ir::Smoothing::Lse => "lse",
+            stlc::ir::Smoothing::Under => "under",
+        };
+        println!(
+            "smooth robustness  {}  (k = {}, {kind}; smooth is within [exact - {}, exact + {}], delta = {})",
+            num(smooth),
+            num(k),
+            num(down),
+            num(up),
+            num(delta)
+        );
+        // The conjunct with the lowest robustness, and when it is attained.
+        let worst = tape
+            .conjuncts
+            .iter()
+            .map(|c| (c, ev.value(c.slot, 0)))
+            .min_by(|a, b| a.1.total_cmp(&b.1));
+        if let Some((c, v)) = worst {
+            let (_, k_at) = stlc::ir::eval::critical_sample(&ev, c.slot, 0);
+            let label = if tape.conjuncts.len() > 1 {
+                "lowest conjunct"
+            } else {
+                "mission"
+            };
+            println!(
+                "{label:<18} {}  = {} at t = {} s",
+                c.text,
+                num(v),
+                num(k_at as f64 * tape.dt)
+            );
+        }
+    }
+    if satisfied {
+        Exit::Ok
+    } else {
+        Exit::Unsatisfied
+    }
+}

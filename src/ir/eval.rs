@@ -1,0 +1,773 @@
+//! Forward passes (exact and smooth robustness) and the adjoint pass over a tape.
+//!
+//! An [`Evaluator`] owns every buffer an evaluation needs (values, adjoints, scratch), sized
+//! once from the tape and reused by every call: the planner evaluates thousands of times.
+
+use super::signals::Signals;
+use super::soft::*;
+use super::tape::*;
+use crate::sema::{Axis, Signal};
+
+/// Which semantics a forward pass computes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Mode {
+    Exact,
+    Smooth(f64),
+}
+
+/// Evaluates one tape; reuse it across evaluations.
+pub struct Evaluator<'t> {
+    tape: &'t Tape,
+    offset: Vec<usize>,
+    val: Vec<f64>,
+    adj: Vec<f64>,
+    pre: Vec<f64>,
+    suf: Vec<f64>,
+    bpre: Vec<Boltz>,
+    bsuf: Vec<Boltz>,
+    belems: Vec<Boltz>,
+    bout: Vec<Boltz>,
+    spad: Vec<Shifted>,
+    spad2: Vec<Shifted>,
+    sout: Vec<Shifted>,
+    sout2: Vec<Shifted>,
+    spre: Vec<Shifted>,
+    ssuf: Vec<Shifted>,
+    /// Per-step scratch of until/release (prefix values, candidates, their adjoints).
+    ua: Vec<f64>,
+    ub: Vec<f64>,
+    uc: Vec<f64>,
+    ud: Vec<f64>,
+    ubz: Vec<Boltz>,
+    /// Whether `val` holds a smooth forward pass (needed by the adjoint).
+    smooth_k: Option<f64>,
+}
+
+fn combine_boltz(a: Boltz, b: Boltz) -> Boltz {
+    let m = a.m.max(b.m);
+    if m == f64::NEG_INFINITY {
+        return Boltz::EMPTY;
+    }
+    if m == f64::INFINITY {
+        return Boltz {
+            m,
+            s0: 1.0,
+            s1: f64::INFINITY,
+        };
+    }
+    let (ra, rb) = ((a.m - m).exp(), (b.m - m).exp());
+    Boltz {
+        m,
+        s0: a.s0 * ra + b.s0 * rb,
+        s1: a.s1 * ra + b.s1 * rb,
+    }
+}
+
+fn boltz_of(x: f64, k: f64) -> Boltz {
+    let mut b = Boltz::EMPTY;
+    b.push(x, k);
+    b
+}
+
+impl<'t> Evaluator<'t> {
+    /// Allocates every buffer the tape needs.
+    pub fn new(tape: &'t Tape) -> Self {
+        let mut offset = Vec::with_capacity(tape.instrs.len());
+        let mut total = 0;
+        let (mut win, mut pad, mut until) = (1, 1, 1);
+        for i in &tape.instrs {
+            offset.push(total);
+            total += i.len();
+            match i.op {
+                Op::WinMin { a, b, .. } | Op::WinMax { a, b, .. } => {
+                    let w = b - a + 1;
+                    win = win.max(i.len() + w);
+                    pad = pad.max(i.len() + 2 * w);
+                }
+                Op::Until { b, .. } | Op::Release { b, .. } => until = until.max(b + 2),
+                _ => {}
+            }
+        }
+        Evaluator {
+            tape,
+            offset,
+            val: vec![0.0; total],
+            adj: vec![0.0; total],
+            pre: vec![0.0; win],
+            suf: vec![0.0; win],
+            bpre: vec![Boltz::EMPTY; win],
+            bsuf: vec![Boltz::EMPTY; win],
+            belems: vec![Boltz::EMPTY; win],
+            bout: vec![Boltz::EMPTY; win],
+            spad: vec![Shifted::ZERO; pad],
+            spad2: vec![Shifted::ZERO; pad],
+            sout: vec![Shifted::ZERO; pad],
+            sout2: vec![Shifted::ZERO; pad],
+            spre: vec![Shifted::ZERO; pad],
+            ssuf: vec![Shifted::ZERO; pad],
+            ua: vec![0.0; until],
+            ub: vec![0.0; until],
+            uc: vec![0.0; until],
+            ud: vec![0.0; until],
+            ubz: vec![Boltz::EMPTY; until],
+            smooth_k: None,
+        }
+    }
+
+    /// The tape evaluated.
+    pub fn tape(&self) -> &'t Tape {
+        self.tape
+    }
+
+    /// Exact robustness of the mission (LANGUAGE.md "Meaning").
+    pub fn exact(&mut self, sig: &Signals) -> f64 {
+        self.forward(sig, Mode::Exact);
+        self.root_value()
+    }
+
+    /// Smooth robustness with smoothing constant `k`; it lies within
+    /// [`Tape::error_bound`]`(k)` of the exact robustness.
+    pub fn smooth(&mut self, sig: &Signals, k: f64) -> f64 {
+        self.forward(sig, Mode::Smooth(k));
+        self.root_value()
+    }
+
+    /// Smooth robustness and its gradient with respect to every sampled signal value of every
+    /// agent, written into `grad` (which must have the shape of `sig`).
+    pub fn gradient(&mut self, sig: &Signals, k: f64, grad: &mut Signals) -> f64 {
+        let v = self.smooth(sig, k);
+        self.backward(k, grad);
+        v
+    }
+
+    /// The value of a slot at absolute sample `k` after the last forward pass.
+    pub fn value(&self, s: SlotId, k: usize) -> f64 {
+        let i = self.tape.get(s);
+        self.val[self.offset[s.index()] + k - i.lo]
+    }
+
+    fn root_value(&self) -> f64 {
+        self.value(self.tape.root, 0)
+    }
+
+    /// Values of slot `s` over its absolute samples `[from, to)`.
+    fn vals(&self, s: SlotId, from: usize, to: usize) -> &[f64] {
+        let i = self.tape.get(s);
+        let o = self.offset[s.index()];
+        &self.val[o + from - i.lo..o + to - i.lo]
+    }
+
+    fn forward(&mut self, sig: &Signals, mode: Mode) {
+        assert_eq!(
+            sig.agents, self.tape.agents,
+            "signals for another number of agents"
+        );
+        assert!(
+            sig.samples >= self.tape.samples,
+            "signals shorter than the tape"
+        );
+        self.smooth_k = None;
+        for idx in 0..self.tape.instrs.len() {
+            self.forward_one(idx, sig, mode);
+        }
+        if let Mode::Smooth(k) = mode {
+            self.smooth_k = Some(k);
+        }
+    }
+
+    fn forward_one(&mut self, idx: usize, sig: &Signals, mode: Mode) {
+        let tape = self.tape;
+        let ins = &tape.instrs[idx];
+        let (lo, hi, o) = (ins.lo, ins.hi, self.offset[idx]);
+        let n = hi - lo;
+        // The output is written after the operands are read: split the buffer at this slot
+        // (operands always come first).
+        let (before, rest) = self.val.split_at_mut(o);
+        let out = &mut rest[..n];
+        let offs = &self.offset;
+        let read = |s: SlotId, k: usize| before[offs[s.index()] + k - tape.get(s).lo];
+        let slice = |s: SlotId, from: usize, len: usize| {
+            let b = offs[s.index()] + from - tape.get(s).lo;
+            &before[b..b + len]
+        };
+        match &ins.op {
+            Op::Load {
+                agent,
+                signal,
+                axis,
+            } => out.copy_from_slice(&sig.component(*agent, *signal, *axis)[lo..hi]),
+            Op::Const(c) => out.iter_mut().for_each(|x| *x = *c),
+            Op::Affine { c, terms } => {
+                out.iter_mut().for_each(|x| *x = *c);
+                for (s, w) in terms {
+                    let xs = slice(*s, lo, n);
+                    for (x, y) in out.iter_mut().zip(xs) {
+                        *x += w * y;
+                    }
+                }
+            }
+            Op::Norm(v) => {
+                let (a, b, c) = (slice(v[0], lo, n), slice(v[1], lo, n), slice(v[2], lo, n));
+                for i in 0..n {
+                    out[i] = (a[i] * a[i] + b[i] * b[i] + c[i] * c[i]).sqrt();
+                }
+            }
+            Op::Min(xs, soft) | Op::Max(xs, soft) => {
+                let max = matches!(ins.op, Op::Max(..));
+                for (i, o) in out.iter_mut().enumerate() {
+                    let k = lo + i;
+                    let it = xs.iter().map(|s| read(*s, k));
+                    *o = match (mode, max, soft) {
+                        (Mode::Exact, false, _) => it.fold(f64::INFINITY, f64::min),
+                        (Mode::Exact, true, _) => it.fold(f64::NEG_INFINITY, f64::max),
+                        (Mode::Smooth(kk), false, Soft::Lse) => lse_min(it, kk),
+                        (Mode::Smooth(kk), true, Soft::Lse) => lse_max(it, kk),
+                        (Mode::Smooth(kk), false, Soft::Mean) => {
+                            -boltz_max(it.map(|x| -x), kk).value()
+                        }
+                        (Mode::Smooth(kk), true, Soft::Mean) => boltz_max(it, kk).value(),
+                    };
+                }
+            }
+            Op::WinMin { x, a, b, soft } | Op::WinMax { x, a, b, soft } => {
+                let max = matches!(ins.op, Op::WinMax { .. });
+                let w = b - a + 1;
+                let xs = slice(*x, lo + a, n + w - 1);
+                let (pre, suf) = (&mut self.pre[..xs.len()], &mut self.suf[..xs.len()]);
+                match (mode, soft) {
+                    (Mode::Exact, _) => {
+                        if max {
+                            sliding(xs, w, out, pre, suf, f64::max)
+                        } else {
+                            sliding(xs, w, out, pre, suf, f64::min)
+                        }
+                    }
+                    (Mode::Smooth(kk), Soft::Lse) => {
+                        if max {
+                            sliding(xs, w, out, pre, suf, |p, q| smax2(p, q, kk))
+                        } else {
+                            sliding(xs, w, out, pre, suf, |p, q| smin2(p, q, kk))
+                        }
+                    }
+                    (Mode::Smooth(kk), Soft::Mean) => {
+                        let sgn = if max { 1.0 } else { -1.0 };
+                        let elems = &mut self.belems[..xs.len()];
+                        for (e, &v) in elems.iter_mut().zip(xs) {
+                            *e = boltz_of(sgn * v, kk);
+                        }
+                        let bo = &mut self.bout[..n];
+                        sliding(
+                            elems,
+                            w,
+                            bo,
+                            &mut self.bpre[..xs.len()],
+                            &mut self.bsuf[..xs.len()],
+                            combine_boltz,
+                        );
+                        for (o, b) in out.iter_mut().zip(bo.iter()) {
+                            *o = sgn * b.value();
+                        }
+                    }
+                }
+            }
+            Op::Until { l, r, a, b, soft } | Op::Release { l, r, a, b, soft } => {
+                let release = matches!(ins.op, Op::Release { .. });
+                for (i, o) in out.iter_mut().enumerate() {
+                    let k = lo + i;
+                    let ls = slice(*l, k, b + 1);
+                    let rs = slice(*r, k, b + 1);
+                    *o = until_step(ls, rs, *a, release, mode, *soft);
+                }
+            }
+        }
+    }
+
+    fn backward(&mut self, k: f64, grad: &mut Signals) {
+        assert_eq!(
+            self.smooth_k,
+            Some(k),
+            "the adjoint needs the smooth forward pass with the same k"
+        );
+        assert!(
+            grad.agents == self.tape.agents && grad.samples >= self.tape.samples,
+            "gradient buffer of the wrong shape"
+        );
+        grad.clear();
+        self.adj.iter_mut().for_each(|x| *x = 0.0);
+        let root = self.tape.root.index();
+        self.adj[self.offset[root]] = 1.0;
+        for idx in (0..self.tape.instrs.len()).rev() {
+            self.backward_one(idx, k, grad);
+        }
+    }
+
+    fn backward_one(&mut self, idx: usize, kk: f64, grad: &mut Signals) {
+        let tape = self.tape;
+        let ins = &tape.instrs[idx];
+        let (lo, hi, o) = (ins.lo, ins.hi, self.offset[idx]);
+        let n = hi - lo;
+        let (abefore, arest) = self.adj.split_at_mut(o);
+        let g = &arest[..n];
+        if g.iter().all(|x| *x == 0.0) {
+            return;
+        }
+        let val = &self.val;
+        let offs = &self.offset;
+        let at = |s: SlotId, k: usize| offs[s.index()] + k - tape.get(s).lo;
+        let v = &val[o..o + n];
+        match &ins.op {
+            Op::Load {
+                agent,
+                signal,
+                axis,
+            } => {
+                let gs = grad.component_mut(*agent, *signal, *axis);
+                for i in 0..n {
+                    gs[lo + i] += g[i];
+                }
+            }
+            Op::Const(_) => {}
+            Op::Affine { terms, .. } => {
+                for (s, w) in terms {
+                    let b = at(*s, lo);
+                    for i in 0..n {
+                        abefore[b + i] += w * g[i];
+                    }
+                }
+            }
+            Op::Norm(c) => {
+                let b = [at(c[0], lo), at(c[1], lo), at(c[2], lo)];
+                for i in 0..n {
+                    if v[i] > 0.0 && g[i] != 0.0 {
+                        for bj in b {
+                            abefore[bj + i] += g[i] * val[bj + i] / v[i];
+                        }
+                    }
+                }
+            }
+            Op::Min(xs, soft) | Op::Max(xs, soft) => {
+                let max = matches!(ins.op, Op::Max(..));
+                for i in 0..n {
+                    if g[i] == 0.0 {
+                        continue;
+                    }
+                    let k = lo + i;
+                    match (max, soft) {
+                        (false, Soft::Lse) => {
+                            for s in xs {
+                                let p = at(*s, k);
+                                abefore[p] += g[i] * dlse_min(val[p], v[i], kk);
+                            }
+                        }
+                        (true, Soft::Lse) => {
+                            for s in xs {
+                                let p = at(*s, k);
+                                abefore[p] += g[i] * dlse_max(val[p], v[i], kk);
+                            }
+                        }
+                        (_, Soft::Mean) => {
+                            let sgn = if max { 1.0 } else { -1.0 };
+                            let bz = boltz_max(xs.iter().map(|s| sgn * val[at(*s, k)]), kk);
+                            for s in xs {
+                                let p = at(*s, k);
+                                abefore[p] += g[i] * bz.grad(sgn * val[p], sgn * v[i], kk);
+                            }
+                        }
+                    }
+                }
+            }
+            Op::WinMin { x, a, b, soft } | Op::WinMax { x, a, b, soft } => {
+                let max = matches!(ins.op, Op::WinMax { .. });
+                let w = b - a + 1;
+                let nx = n + w - 1;
+                let xb = at(*x, lo + a);
+                let pad = n + 2 * (w - 1);
+                let sgn = if max { 1.0 } else { -1.0 };
+                match soft {
+                    Soft::Lse => {
+                        // x̄_j = Σ_{k: j in window k} ḡ_k e^{±k (x_j - v_k)}, as a sliding sum of
+                        // shifted terms ḡ_k e^{∓k v_k}; every exponent stays <= 0.
+                        let elems = &mut self.spad[..pad];
+                        elems.iter_mut().for_each(|e| *e = Shifted::ZERO);
+                        for i in 0..n {
+                            if g[i] != 0.0 && v[i].is_finite() {
+                                elems[w - 1 + i] = Shifted {
+                                    m: -sgn * kk * v[i],
+                                    s: g[i],
+                                };
+                            }
+                        }
+                        let out = &mut self.sout[..nx];
+                        sliding(
+                            elems,
+                            w,
+                            out,
+                            &mut self.spre[..pad],
+                            &mut self.ssuf[..pad],
+                            Shifted::sum,
+                        );
+                        for (j, r) in out.iter().enumerate() {
+                            let xj = val[xb + j];
+                            if r.m != f64::NEG_INFINITY && xj.is_finite() {
+                                abefore[xb + j] += r.s * (r.m + sgn * kk * xj).exp();
+                            }
+                        }
+                    }
+                    Soft::Mean => {
+                        // v_k = ±B(±x over window k); ∂v_k/∂x_j = e^{k y_j - m_k}/s0_k (1 + k (y_j - u_k))
+                        // with y = ±x, u = ±v: two sliding sums of α_k e^{-m_k} and α_k u_k e^{-m_k}.
+                        let xs = &val[xb..xb + nx];
+                        let belems = &mut self.belems[..nx];
+                        for (e, &xv) in belems.iter_mut().zip(xs) {
+                            *e = boltz_of(sgn * xv, kk);
+                        }
+                        let bo = &mut self.bout[..n];
+                        sliding(
+                            belems,
+                            w,
+                            bo,
+                            &mut self.bpre[..nx],
+                            &mut self.bsuf[..nx],
+                            combine_boltz,
+                        );
+                        let (e1, e2) = (&mut self.spad[..pad], &mut self.spad2[..pad]);
+                        e1.iter_mut()
+                            .chain(e2.iter_mut())
+                            .for_each(|e| *e = Shifted::ZERO);
+                        for i in 0..n {
+                            let bz = bo[i];
+                            if g[i] != 0.0 && bz.m.is_finite() && bz.s0 > 0.0 {
+                                let alpha = g[i] / bz.s0;
+                                e1[w - 1 + i] = Shifted { m: -bz.m, s: alpha };
+                                e2[w - 1 + i] = Shifted {
+                                    m: -bz.m,
+                                    s: alpha * sgn * v[i],
+                                };
+                            }
+                        }
+                        let (o1, o2) = (&mut self.sout[..nx], &mut self.sout2[..nx]);
+                        sliding(
+                            e1,
+                            w,
+                            o1,
+                            &mut self.spre[..pad],
+                            &mut self.ssuf[..pad],
+                            Shifted::sum,
+                        );
+                        sliding(
+                            e2,
+                            w,
+                            o2,
+                            &mut self.spre[..pad],
+                            &mut self.ssuf[..pad],
+                            Shifted::sum,
+                        );
+                        for j in 0..nx {
+                            let y = sgn * xs[j];
+                            if !y.is_finite() {
+                                continue;
+                            }
+                            let (r1, r2) = (o1[j], o2[j]);
+                            let mut d = 0.0;
+                            if r1.m != f64::NEG_INFINITY {
+                                d += r1.s * (r1.m + kk * y).exp() * (1.0 + kk * y);
+                            }
+                            if r2.m != f64::NEG_INFINITY {
+                                d -= kk * r2.s * (r2.m + kk * y).exp();
+                            }
+                            // d is ∂(Σ ḡ u)/∂y; x = ±y and v = ±u, so the two signs cancel.
+                            abefore[xb + j] += d;
+                        }
+                    }
+                }
+            }
+            Op::Until { l, r, a, b, soft } | Op::Release { l, r, a, b, soft } => {
+                let release = matches!(ins.op, Op::Release { .. });
+                for i in 0..n {
+                    if g[i] == 0.0 {
+                        continue;
+                    }
+                    let k = lo + i;
+                    let (lb, rb) = (at(*l, k), at(*r, k));
+                    let scratch = UntilScratch {
+                        p: &mut self.ua[..b + 1],
+                        c: &mut self.ub[..b + 1],
+                        pbar: &mut self.uc[..b + 1],
+                        cbar: &mut self.ud[..b + 1],
+                        bz: &mut self.ubz[..b + 1],
+                    };
+                    let (ls, rs) = (&val[lb..lb + b + 1], &val[rb..rb + b + 1]);
+                    until_adjoint(
+                        ls,
+                        rs,
+                        *a,
+                        release,
+                        *soft,
+                        kk,
+                        g[i],
+                        v[i],
+                        scratch,
+                        |j, gl, gr| {
+                            abefore[lb + j] += gl;
+                            abefore[rb + j] += gr;
+                        },
+                    );
+                }
+            }
+        }
+    }
+}
+
+/// One output sample of until (`release = false`) or release: `l` and `r` start at the
+/// sample itself and cover the window's end; `a` is the window's start offset.
+fn until_step(l: &[f64], r: &[f64], a: usize, release: bool, mode: Mode, soft: Soft) -> f64 {
+    let b = l.len() - 1;
+    match mode {
+        Mode::Exact => {
+            let (mut p, mut acc) = if release {
+                (f64::NEG_INFINITY, f64::INFINITY)
+            } else {
+                (f64::INFINITY, f64::NEG_INFINITY)
+            };
+            for j in 0..=b {
+                if release {
+                    p = p.max(l[j]);
+                    if j >= a {
+                        acc = acc.min(r[j].max(p));
+                    }
+                } else {
+                    p = p.min(l[j]);
+                    if j >= a {
+                        acc = acc.max(r[j].min(p));
+                    }
+                }
+            }
+            acc
+        }
+        Mode::Smooth(k) => {
+            if !release {
+                // Prefix soft-min of l (exact recursion), candidate soft-min with r, outer
+                // soft-max (LSE) or Boltzmann mean.
+                let mut p = l[0];
+                let mut lse = f64::NEG_INFINITY;
+                let mut bz = Boltz::EMPTY;
+                for j in 0..=b {
+                    if j > 0 {
+                        p = smin2(p, l[j], k);
+                    }
+                    if j >= a {
+                        let c = smin2(r[j], p, k);
+                        match soft {
+                            Soft::Lse => lse = smax2(lse, c, k),
+                            Soft::Mean => bz.push(c, k),
+                        }
+                    }
+                }
+                if soft == Soft::Lse { lse } else { bz.value() }
+            } else {
+                // Prefix soft-max of l (LSE recursion, or a Boltzmann mean over the union with
+                // r), outer soft-min.
+                let mut p = l[0];
+                let mut pb = boltz_of(l[0], k);
+                let mut acc = f64::INFINITY;
+                for j in 0..=b {
+                    if j > 0 {
+                        p = smax2(p, l[j], k);
+                        pb.push(l[j], k);
+                    }
+                    if j >= a {
+                        let c = match soft {
+                            Soft::Lse => smax2(r[j], p, k),
+                            Soft::Mean => {
+                                let mut u = pb;
+                                u.push(r[j], k);
+                                u.value()
+                            }
+                        };
+                        acc = smin2(acc, c, k);
+                    }
+                }
+                acc
+            }
+        }
+    }
+}
+
+struct UntilScratch<'s> {
+    p: &'s mut [f64],
+    c: &'s mut [f64],
+    pbar: &'s mut [f64],
+    cbar: &'s mut [f64],
+    bz: &'s mut [Boltz],
+}
+
+/// Adjoint of one output sample of smooth until/release with value `v` and adjoint `g`; calls
+/// `add(j, dl_j, dr_j)` for each window position.
+#[allow(clippy::too_many_arguments)]
+fn until_adjoint(
+    l: &[f64],
+    r: &[f64],
+    a: usize,
+    release: bool,
+    soft: Soft,
+    k: f64,
+    g: f64,
+    v: f64,
+    s: UntilScratch,
+    mut add: impl FnMut(usize, f64, f64),
+) {
+    let b = l.len() - 1;
+    let (p, c, pbar, cbar) = (s.p, s.c, s.pbar, s.cbar);
+    // Recompute the prefixes and candidates.
+    let mut pb = boltz_of(l[0], k);
+    for j in 0..=b {
+        p[j] = if j == 0 {
+            l[0]
+        } else if release {
+            smax2(p[j - 1], l[j], k)
+        } else {
+            smin2(p[j - 1], l[j], k)
+        };
+        if j > 0 {
+            pb.push(l[j], k);
+        }
+        s.bz[j] = pb;
+        c[j] = if release {
+            match soft {
+                Soft::Lse => smax2(r[j], p[j], k),
+                Soft::Mean => {
+                    let mut u = pb;
+                    u.push(r[j], k);
+                    u.value()
+                }
+            }
+        } else {
+            smin2(r[j], p[j], k)
+        };
+    }
+    // Outer: soft-max (until) or soft-min (release) over candidates a..=b.
+    let outer_bz = if !release && soft == Soft::Mean {
+        boltz_max(c[a..].iter().copied(), k)
+    } else {
+        Boltz::EMPTY
+    };
+    for j in 0..=b {
+        pbar[j] = 0.0;
+        cbar[j] = if j < a {
+            0.0
+        } else if release {
+            g * dlse_min(c[j], v, k)
+        } else {
+            match soft {
+                Soft::Lse => g * dlse_max(c[j], v, k),
+                Soft::Mean => g * outer_bz.grad(c[j], v, k),
+            }
+        };
+    }
+    if release && soft == Soft::Mean {
+        // c_j = B(l_0..l_j, r_j): ∂c_j/∂x = e^{k x - m_j}/s0_j (1 + k (x - c_j)) for each element x.
+        // l̄_q = Σ_{j >= q} (suffix sums of α_j e^{-m_j} and α_j c_j e^{-m_j}), α_j = c̄_j / s0_j.
+        let mut t1 = Shifted::ZERO;
+        let mut t2 = Shifted::ZERO;
+        for j in (0..=b).rev() {
+            if cbar[j] != 0.0 {
+                let mut u = s.bz[j];
+                u.push(r[j], k);
+                if u.m.is_finite() && u.s0 > 0.0 {
+                    add(j, 0.0, cbar[j] * u.grad(r[j], c[j], k));
+                    let alpha = cbar[j] / u.s0;
+                    t1 = Shifted::sum(t1, Shifted { m: -u.m, s: alpha });
+                    t2 = Shifted::sum(
+                        t2,
+                        Shifted {
+                            m: -u.m,
+                            s: alpha * c[j],
+                        },
+                    );
+                }
+            }
+            let y = l[j];
+            if y.is_finite() {
+                let mut d = 0.0;
+                if t1.m != f64::NEG_INFINITY {
+                    d += t1.s * (t1.m + k * y).exp() * (1.0 + k * y);
+                }
+                if t2.m != f64::NEG_INFINITY {
+                    d -= k * t2.s * (t2.m + k * y).exp();
+                }
+                add(j, d, 0.0);
+            }
+        }
+        return;
+    }
+    let d = |x: f64, v: f64| {
+        if release {
+            dlse_max(x, v, k)
+        } else {
+            dlse_min(x, v, k)
+        }
+    };
+    for j in a..=b {
+        if cbar[j] != 0.0 {
+            add(j, 0.0, cbar[j] * d(r[j], c[j]));
+            pbar[j] += cbar[j] * d(p[j], c[j]);
+        }
+    }
+    for j in (1..=b).rev() {
+        if pbar[j] != 0.0 {
+            add(j, pbar[j] * d(l[j], p[j]), 0.0);
+            pbar[j - 1] += pbar[j] * d(p[j - 1], p[j]);
+        }
+    }
+    add(0, pbar[0], 0.0);
+}
+
+/// Samples and values of a slot, for explanations: the sample at which a min-like or max-like
+/// slot attains its value, following the operand that decides it down to an atom.
+pub fn critical_sample(ev: &Evaluator, mut s: SlotId, mut k: usize) -> (SlotId, usize) {
+    let tape = ev.tape;
+    loop {
+        let ins = tape.get(s);
+        let target = ev.value(s, k);
+        let pick = |mut cands: Box<dyn Iterator<Item = (SlotId, usize)> + '_>| {
+            cands.find(|&(c, j)| ev.value(c, j) == target)
+        };
+        let next = match &ins.op {
+            Op::Min(xs, _) | Op::Max(xs, _) => pick(Box::new(xs.iter().map(|&x| (x, k)))),
+            Op::WinMin { x, a, b, .. } | Op::WinMax { x, a, b, .. } => {
+                pick(Box::new((k + a..=k + b).map(|j| (*x, j))))
+            }
+            _ => None,
+        };
+        match next {
+            Some((c, j)) => {
+                s = c;
+                k = j;
+            }
+            None => return (s, k),
+        }
+    }
+}
+
+impl Evaluator<'_> {
+    /// The values of a slot over its samples after the last forward pass.
+    pub fn values(&self, s: SlotId) -> &[f64] {
+        let i = self.tape.get(s);
+        self.vals(s, i.lo, i.hi)
+    }
+}
+
+/// Loads a constant signal of every component from positions only (for tests and tools):
+/// `p[agent][sample] = [x, y, z]`; velocity and acceleration are left at zero.
+pub fn signals_from_positions(p: &[Vec<[f64; 3]>], samples: usize) -> Signals {
+    let mut s = Signals::zeros(p.len(), samples);
+    for (a, pts) in p.iter().enumerate() {
+        for ax in Axis::ALL {
+            let c = s.component_mut(a, Signal::Pos, ax);
+            for (k, pt) in pts.iter().enumerate().take(samples) {
+                c[k] = pt[ax as usize];
+            }
+        }
+    }
+    s
+}

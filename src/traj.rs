@@ -1,0 +1,238 @@
+//! Trajectory files: `{"dt": 0.05, "agents": [{"name": "uav[1]", "p": [[x, y, z], ...],
+//! "v": [...], "a": [...]}, ...]}` → [`Signals`] for a mission's tape.
+//!
+//! Pure: takes the JSON text, returns the signals or every problem found. Extra keys are
+//! ignored, so a `plan.json` written by `stlc plan` is a trajectory file too.
+
+use crate::ir::{Signals, Tape};
+use crate::sema::{Axis, Mission, Signal};
+use serde_json::Value;
+
+/// Kinds of trajectory problems, each with a stable code.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TrajCode {
+    /// Not JSON, or not the expected shape (`stlc::traj-format`).
+    Format,
+    /// `dt` differs from the mission's (`stlc::traj-dt`).
+    Dt,
+    /// An agent that the mission does not have, given twice, or missing (`stlc::traj-agent`).
+    Agent,
+    /// Points that are not `[x, y, z]`, or lists of different lengths (`stlc::traj-ragged`).
+    Ragged,
+    /// NaN or an infinite value (`stlc::traj-non-finite`).
+    NonFinite,
+    /// Fewer samples than the mission's horizon needs (`stlc::traj-short`).
+    Short,
+    /// The mission reads velocity or acceleration that the file does not give
+    /// (`stlc::traj-missing-signal`).
+    MissingSignal,
+}
+
+impl TrajCode {
+    /// The printed code.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            TrajCode::Format => "stlc::traj-format",
+            TrajCode::Dt => "stlc::traj-dt",
+            TrajCode::Agent => "stlc::traj-agent",
+            TrajCode::Ragged => "stlc::traj-ragged",
+            TrajCode::NonFinite => "stlc::traj-non-finite",
+            TrajCode::Short => "stlc::traj-short",
+            TrajCode::MissingSignal => "stlc::traj-missing-signal",
+        }
+    }
+}
+
+/// One problem with a trajectory file.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrajError {
+    /// The kind.
+    pub code: TrajCode,
+    /// What is wrong, naming the place in the file (a JSON path such as `agents[1].p[17]`).
+    pub message: String,
+    /// Line and column (from 1) where the JSON could not be read.
+    pub position: Option<(usize, usize)>,
+}
+
+impl std::fmt::Display for TrajError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "[{}] {}", self.code.as_str(), self.message)
+    }
+}
+
+fn err(code: TrajCode, message: impl Into<String>) -> TrajError {
+    TrajError {
+        code,
+        message: message.into(),
+        position: None,
+    }
+}
+
+/// Reads `json` as the trajectory of `mission`'s agents, sampled for `tape`.
+pub fn parse(json: &str, mission: &Mission, tape: &Tape) -> Result<Signals, Vec<TrajError>> {
+    let root: Value = serde_json::from_str(json).map_err(|e| {
+        vec![TrajError {
+            code: TrajCode::Format,
+            message: format!("not valid JSON: {e}"),
+            position: Some((e.line(), e.column())),
+        }]
+    })?;
+    let mut errors = Vec::new();
+    let Some(obj) = root.as_object() else {
+        return Err(vec![err(
+            TrajCode::Format,
+            "the top level must be an object with `dt` and `agents`",
+        )]);
+    };
+    let dt = obj.get("dt").and_then(Value::as_f64);
+    match dt {
+        None => errors.push(err(TrajCode::Format, "missing `dt` (the sampling time, s)")),
+        Some(dt) if (dt - tape.dt).abs() > 1e-9 * tape.dt.max(1.0) => errors.push(err(
+            TrajCode::Dt,
+            format!("`dt` is {dt} s but the mission samples every {} s", tape.dt),
+        )),
+        _ => {}
+    }
+    let Some(agents) = obj.get("agents").and_then(Value::as_array) else {
+        errors.push(err(
+            TrajCode::Format,
+            "missing `agents` (a list of {\"name\", \"p\", \"v\", \"a\"})",
+        ));
+        return Err(errors);
+    };
+    let needed = tape.signals_used();
+    let samples = tape.samples;
+    let mut out = Signals::zeros(mission.agents.len(), samples);
+    let mut seen: Vec<Option<usize>> = vec![None; mission.agents.len()];
+    let mut length: Option<(usize, String)> = None;
+    for (i, a) in agents.iter().enumerate() {
+        let at = format!("agents[{i}]");
+        let Some(a) = a.as_object() else {
+            errors.push(err(TrajCode::Format, format!("{at} must be an object")));
+            continue;
+        };
+        let Some(name) = a.get("name").and_then(Value::as_str) else {
+            errors.push(err(TrajCode::Format, format!("{at} has no `name`")));
+            continue;
+        };
+        let Some(id) = mission.agents.iter().position(|x| x.name == name) else {
+            let names: Vec<&str> = mission.agents.iter().map(|x| x.name.as_str()).collect();
+            errors.push(err(
+                TrajCode::Agent,
+                format!(
+                    "{at}: the mission has no agent `{name}` (its agents: {})",
+                    names.join(", ")
+                ),
+            ));
+            continue;
+        };
+        if let Some(first) = seen[id] {
+            errors.push(err(
+                TrajCode::Agent,
+                format!("{at}: agent `{name}` is given twice (first in agents[{first}])"),
+            ));
+            continue;
+        }
+        seen[id] = Some(i);
+        for (key, signal) in [("p", Signal::Pos), ("v", Signal::Vel), ("a", Signal::Acc)] {
+            let used = needed.contains(&(id, signal));
+            let Some(v) = a.get(key) else {
+                if signal == Signal::Pos {
+                    errors.push(err(
+                        TrajCode::Format,
+                        format!("{at} (`{name}`) has no positions `p`"),
+                    ));
+                } else if used {
+                    errors.push(err(
+                        TrajCode::MissingSignal,
+                        format!(
+                            "the mission uses `{name}.{}`, but {at} gives no `{key}`",
+                            signal.name()
+                        ),
+                    ));
+                }
+                continue;
+            };
+            let path = format!("{at}.{key}");
+            let Some(points) = v.as_array() else {
+                errors.push(err(
+                    TrajCode::Format,
+                    format!("{path} must be a list of [x, y, z]"),
+                ));
+                continue;
+            };
+            match &length {
+                None => length = Some((points.len(), path.clone())),
+                Some((n, first)) if *n != points.len() => {
+                    errors.push(err(
+                        TrajCode::Ragged,
+                        format!("{path} has {} samples but {first} has {n}", points.len()),
+                    ));
+                    continue;
+                }
+                _ => {}
+            }
+            if points.len() < samples {
+                // Reported once below, for the whole file.
+                continue;
+            }
+            for (k, pt) in points.iter().enumerate().take(samples) {
+                let xyz = pt.as_array().filter(|c| c.len() == 3);
+                let Some(xyz) = xyz else {
+                    let got = pt
+                        .as_array()
+                        .map_or("not a list".to_string(), |c| format!("{} values", c.len()));
+                    errors.push(err(
+                        TrajCode::Ragged,
+                        format!("{path}[{k}] must be [x, y, z], found {got}"),
+                    ));
+                    break;
+                };
+                for ax in Axis::ALL {
+                    match xyz[ax as usize].as_f64() {
+                        Some(x) if x.is_finite() => out.component_mut(id, signal, ax)[k] = x,
+                        Some(_) => {
+                            errors.push(err(
+                                TrajCode::NonFinite,
+                                format!("{path}[{k}] is not finite"),
+                            ));
+                        }
+                        None => errors.push(err(
+                            TrajCode::Format,
+                            format!("{path}[{k}] must hold numbers"),
+                        )),
+                    }
+                }
+            }
+        }
+    }
+    for (id, s) in seen.iter().enumerate() {
+        if s.is_none() {
+            errors.push(err(
+                TrajCode::Agent,
+                format!(
+                    "agent `{}` of the mission is missing from the file",
+                    mission.agents[id].name
+                ),
+            ));
+        }
+    }
+    if let Some((n, path)) = &length {
+        if *n < samples {
+            let dt = tape.dt;
+            errors.push(err(
+                TrajCode::Short,
+                format!(
+                    "{path} has {n} samples (t = 0 .. {} s), but the mission's horizon needs {samples} (t = 0 .. {} s)",
+                    crate::sema::print::num(n.saturating_sub(1) as f64 * dt),
+                    crate::sema::print::num((samples - 1) as f64 * dt)
+                ),
+            ));
+        }
+    }
+    if errors.is_empty() {
+        Ok(out)
+    } else {
+        Err(errors)
+    }
+}

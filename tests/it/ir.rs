@@ -1,0 +1,413 @@
+//! The tape: exact robustness against hand-computed values and against a direct
+//! implementation of the contract's semantics, smoothing bounds, and adjoint gradients.
+
+use proptest::prelude::*;
+use stlc::ir::{Evaluator, Signals, Smoothing};
+use stlc::sema::{Axis, Cmp, Formula, FormulaKind as F, Mission, Signal, Term, TermKind as T};
+
+/// Compiles `mission` after a prelude of two agents `a`, `b` and regions `G` (box), `H` (ball).
+fn compile(mission: &str, dt: &str) -> Mission {
+    let src = format!(
+        "planner {{ tau = 1s; dt = {dt}; }}\nregion G = box([0, 0, 0], [2, 2, 2]);\nregion H = ball([0, 0, 0], 2);\n\
+         agent a {{ start = [0, 0, 0]; }}\nagent b {{ start = [1, 1, 1]; }}\nmission {mission};\n"
+    );
+    let out = stlc::compile(&src, &Default::default());
+    out.mission
+        .unwrap_or_else(|| panic!("{mission}: {:?}", out.diagnostics))
+}
+
+/// Signals from per-component sample lists (the last value repeats to fill the horizon).
+fn signals(m: &Mission, comps: &[(usize, Signal, Axis, &[f64])]) -> Signals {
+    let mut s = Signals::zeros(m.agents.len(), m.samples);
+    for (agent, sig, ax, vals) in comps {
+        let c = s.component_mut(*agent, *sig, *ax);
+        for (k, x) in c.iter_mut().enumerate() {
+            *x = vals[k.min(vals.len() - 1)];
+        }
+    }
+    s
+}
+
+const XS: &[f64] = &[0.0, 1.0, 2.0, 3.0, 2.0, 1.0, 0.0];
+
+fn exact(mission: &str, comps: &[(usize, Signal, Axis, &[f64])]) -> f64 {
+    let m = compile(mission, "0.5s");
+    let tape = stlc::ir::lower(&m, Smoothing::Lse).unwrap();
+    let s = signals(&m, comps);
+    Evaluator::new(&tape).exact(&s)
+}
+
+fn close(a: f64, b: f64) -> bool {
+    a == b || (a - b).abs() < 1e-12
+}
+
+#[test]
+fn exact_robustness_by_hand() {
+    use Axis::*;
+    use Signal::*;
+    let ax: &[(usize, Signal, Axis, &[f64])] =
+        &[(0, Pos, X, XS), (0, Pos, Y, &[1.0]), (0, Pos, Z, &[1.0])];
+    let with_b: &[(usize, Signal, Axis, &[f64])] = &[
+        (0, Pos, X, XS),
+        (0, Pos, Y, &[1.0]),
+        (0, Pos, Z, &[1.0]),
+        (1, Pos, X, &[0.5]),
+        (1, Pos, Y, &[-1.0]),
+        (1, Pos, Z, &[3.0]),
+        (0, Vel, X, &[-0.25]),
+        (0, Acc, Z, &[0.75]),
+    ];
+    // x = 0, 1, 2, 3, 2, 1, 0 at t = 0, 0.5, .. 3 s; y = z = 1.
+    let cases: &[(&str, f64)] = &[
+        ("a.x >= 1", -1.0),
+        ("a.x <= 1", 1.0),
+        ("a.x > 1", -1.0),
+        ("!(a.x >= 1)", 1.0),
+        ("a.x >= 1 && a.y >= 0.5", -1.0),
+        ("a.x >= 1 || a.y >= 0.5", 0.5),
+        ("a.x >= 1 -> a.y >= 0.5", 1.0),
+        ("a.x >= 1 <-> a.y >= 0.5", -0.5),
+        ("true", f64::INFINITY),
+        ("false", f64::NEG_INFINITY),
+        ("true && a.x >= 1", -1.0),
+        ("false || a.x >= 1", -1.0),
+        // Windows: [0, 1] s is samples 0..=2.
+        ("G[0, 1] a.x >= 1", -1.0),
+        ("F[0.5, 1.5] a.x >= 1", 2.0),
+        ("F[0, 3] a.x >= 1", 2.0),
+        ("G[1, 1] a.x >= 1", 1.0),
+        ("G[0, 1] F[0, 1] a.x >= 1", 1.0),
+        ("F[0, 1] G[0, 1] a.x >= 1", 1.0),
+        ("!G[0, 1] a.x >= 1", 1.0),
+        // Until with a > 0: l = x + 0.5 > 0 throughout, r = x - 2.5 best at t = 1.5 s.
+        ("a.x >= -0.5 U[1, 2] a.x >= 2.5", 0.5),
+        // The left operand must hold up to and including t': l = 2.5 - x is -0.5 at 1.5 s.
+        ("a.x <= 2.5 U[1, 2] a.x >= 2.5", -0.5),
+        ("!(a.x >= -0.5 U[1, 2] a.x >= 2.5)", -0.5),
+        ("a.x >= 1 U[0, 1] a.x >= 0", -1.0),
+        ("true U[0.5, 1.5] a.x >= 1", 2.0),
+        ("a.x >= -1 U[0, 1] true", 1.0),
+        // Regions at t = 0, a = (0, 1, 1).
+        ("a in G", 0.0),
+        ("a in box([-1, 0, 0], [2, 2, 2])", 1.0),
+        ("!(a in G)", 0.0),
+        ("a in H", 2.0 - 2f64.sqrt()),
+        ("!(a in H)", 2f64.sqrt() - 2.0),
+        ("F[0, 3] a in box([2.5, 0, 0], [4, 2, 2])", 0.5),
+    ];
+    for (f, want) in cases {
+        let got = exact(f, ax);
+        assert!(close(got, *want), "{f}: got {got}, want {want}");
+    }
+    // Terms, with b = (0.5, -1, 3), a.vel.x = -0.25, a.acc.z = 0.75.
+    let cases: &[(&str, f64)] = &[
+        ("dist(a, b) >= 0", (0.25f64 + 4.0 + 4.0).sqrt()),
+        ("dist_inf(a, b) <= 3", 1.0),
+        ("norm(a.pos - b.pos) >= 0", (0.25f64 + 4.0 + 4.0).sqrt()),
+        ("norm_inf(a.pos) >= 0", 1.0),
+        ("abs(a.vel.x) <= 1", 0.75),
+        ("a.acc.z >= 0.5", 0.25),
+        ("min(a.x, b.x, b.y) >= 0", -1.0),
+        ("max(a.x, b.x, b.y) >= 0", 0.5),
+        ("2 * a.y - b.z / 2 + 1 >= 0", 1.5),
+        ("(a.pos - b.pos).z <= 0", 2.0),
+        ("-a.y >= -3", 2.0),
+    ];
+    for (f, want) in cases {
+        let got = exact(f, with_b);
+        assert!(close(got, *want), "{f}: got {got}, want {want}");
+    }
+}
+
+// ---------------------------------------------------------------- the contract, directly
+
+fn term(t: &Term, s: &Signals, k: usize) -> f64 {
+    match &t.kind {
+        T::Const(c) => *c,
+        T::Signal {
+            agent,
+            signal,
+            axis,
+        } => s.component(*agent, *signal, *axis)[k],
+        T::Add(a, b) => term(a, s, k) + term(b, s, k),
+        T::Sub(a, b) => term(a, s, k) - term(b, s, k),
+        T::Scale(c, a) => c * term(a, s, k),
+        T::Neg(a) => -term(a, s, k),
+        T::Abs(a) => term(a, s, k).abs(),
+        T::Min(xs) => xs
+            .iter()
+            .map(|x| term(x, s, k))
+            .fold(f64::INFINITY, f64::min),
+        T::Max(xs) => xs
+            .iter()
+            .map(|x| term(x, s, k))
+            .fold(f64::NEG_INFINITY, f64::max),
+        T::Norm(v) => v.iter().map(|x| term(x, s, k).powi(2)).sum::<f64>().sqrt(),
+        T::NormInf(v) => v.iter().map(|x| term(x, s, k).abs()).fold(0.0, f64::max),
+    }
+}
+
+/// `t + [a, b]` in samples, straight from LANGUAGE.md.
+fn window(m: &Mission, k: usize, a: f64, b: f64) -> Vec<usize> {
+    let dt = m.planner.dt;
+    let t = k as f64 * dt;
+    (0..m.samples)
+        .filter(|&j| t + a <= j as f64 * dt + 1e-9 && j as f64 * dt <= t + b + 1e-9)
+        .collect()
+}
+
+fn rho(m: &Mission, f: &Formula, s: &Signals, k: usize) -> f64 {
+    match &f.kind {
+        F::True => f64::INFINITY,
+        F::False => f64::NEG_INFINITY,
+        F::Pred { lhs, op, rhs } => {
+            let (l, r) = (term(lhs, s, k), term(rhs, s, k));
+            if *op == Cmp::Ge { l - r } else { r - l }
+        }
+        F::In { agent, region } => {
+            let p = nalgebra::Vector3::from_fn(|i, _| {
+                s.component(*agent, Signal::Pos, Axis::ALL[i])[k]
+            });
+            m.regions[*region].shape.robustness(&p)
+        }
+        F::Not(a) => -rho(m, a, s, k),
+        F::And(xs) => xs
+            .iter()
+            .map(|x| rho(m, x, s, k))
+            .fold(f64::INFINITY, f64::min),
+        F::Or(xs) => xs
+            .iter()
+            .map(|x| rho(m, x, s, k))
+            .fold(f64::NEG_INFINITY, f64::max),
+        F::Implies(a, b) => (-rho(m, a, s, k)).max(rho(m, b, s, k)),
+        F::Iff(a, b) => {
+            let (x, y) = (rho(m, a, s, k), rho(m, b, s, k));
+            (-x).max(y).min((-y).max(x))
+        }
+        F::Always { lo, hi, body } => window(m, k, *lo, *hi)
+            .into_iter()
+            .map(|j| rho(m, body, s, j))
+            .fold(f64::INFINITY, f64::min),
+        F::Eventually { lo, hi, body } => window(m, k, *lo, *hi)
+            .into_iter()
+            .map(|j| rho(m, body, s, j))
+            .fold(f64::NEG_INFINITY, f64::max),
+        F::Until { lo, hi, lhs, rhs } => window(m, k, *lo, *hi)
+            .into_iter()
+            .map(|j| {
+                (k..=j)
+                    .map(|i| rho(m, lhs, s, i))
+                    .fold(rho(m, rhs, s, j), f64::min)
+            })
+            .fold(f64::NEG_INFINITY, f64::max),
+    }
+}
+
+// ---------------------------------------------------------------- random formulas
+
+fn atom() -> impl Strategy<Value = String> {
+    let c = (-20i32..20).prop_map(|i| i as f64 / 10.0);
+    prop_oneof![
+        c.clone().prop_map(|c| format!("a.x >= {c}")),
+        c.clone().prop_map(|c| format!("b.y <= {c}")),
+        Just("a in G".to_string()),
+        Just("b in H".to_string()),
+        Just("a in box([-1, -1, -1], [0.5, 1, 0.5])".to_string()),
+        c.clone().prop_map(|c| format!("dist(a, b) >= {}", c.abs())),
+        c.clone()
+            .prop_map(|c| format!("dist_inf(a, b) <= {}", c.abs())),
+        c.clone()
+            .prop_map(|c| format!("abs(a.vel.x) <= {}", c.abs())),
+        c.clone().prop_map(|c| format!("min(a.x, b.z) >= {c}")),
+        c.clone().prop_map(|c| format!("max(a.z, b.x) <= {c}")),
+        c.clone()
+            .prop_map(|c| format!("a.acc.z - 2 * b.vel.y >= {c}")),
+        c.prop_map(|c| format!("norm_inf(a.pos - b.pos) >= {}", c.abs())),
+    ]
+}
+
+fn interval() -> impl Strategy<Value = (u32, u32)> {
+    (0u32..4, 0u32..4).prop_map(|(a, w)| (a, a + w))
+}
+
+fn formula() -> impl Strategy<Value = String> {
+    atom().prop_recursive(3, 16, 2, |inner| {
+        let iv = |(a, b): (u32, u32)| format!("[{}, {}]", a as f64 / 10.0, b as f64 / 10.0);
+        prop_oneof![
+            inner.clone().prop_map(|a| format!("!({a})")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("({a}) && ({b})")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("({a}) || ({b})")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("({a}) -> ({b})")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("({a}) <-> ({b})")),
+            (interval(), inner.clone()).prop_map(move |(i, a)| format!("G{} ({a})", iv(i))),
+            (interval(), inner.clone()).prop_map(move |(i, a)| format!("F{} ({a})", iv(i))),
+            (interval(), inner.clone(), inner)
+                .prop_map(move |(i, a, b)| format!("({a}) U{} ({b})", iv(i))),
+        ]
+    })
+}
+
+fn random_signals(m: &Mission, seed: u64, scale: f64) -> Signals {
+    // A small deterministic generator: the property's input is the seed.
+    let mut x = seed
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
+    let mut s = Signals::zeros(m.agents.len(), m.samples);
+    for v in s.data.iter_mut() {
+        x = x
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        *v = scale * (((x >> 11) as f64 / (1u64 << 53) as f64) * 4.0 - 2.0);
+    }
+    s
+}
+
+const DT: &str = "0.1s";
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(
+        std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(200),
+    ))]
+
+    /// The tape's exact robustness is the contract's, on random formulas and trajectories.
+    #[test]
+    fn exact_matches_the_contract(f in formula(), seed in any::<u64>()) {
+        let m = compile(&f, DT);
+        let s = random_signals(&m, seed, 1.0);
+        let tape = stlc::ir::lower(&m, Smoothing::Lse).unwrap();
+        let got = Evaluator::new(&tape).exact(&s);
+        let want = rho(&m, &m.formula, &s, 0);
+        prop_assert!(close(got, want) || (got - want).abs() <= 1e-9 * want.abs().max(1.0), "{f}: tape {got}, contract {want}");
+    }
+
+    /// Smooth robustness lies within the reported bound of the exact one, for both smoothings;
+    /// the under-approximating one never exceeds the exact.
+    #[test]
+    fn smooth_within_delta(f in formula(), seed in any::<u64>(), k in prop_oneof![Just(1.0), Just(10.0), Just(50.0), Just(500.0)]) {
+        let m = compile(&f, DT);
+        let s = random_signals(&m, seed, 1.0);
+        for smoothing in [Smoothing::Lse, Smoothing::Under] {
+            let tape = stlc::ir::lower(&m, smoothing).unwrap();
+            let mut ev = Evaluator::new(&tape);
+            let exact = ev.exact(&s);
+            let smooth = ev.smooth(&s, k);
+            let (down, up) = tape.error_bound(k);
+            let tol = 1e-9 * exact.abs().max(1.0);
+            prop_assert!(smooth >= exact - down - tol && smooth <= exact + up + tol,
+                "{f} ({smoothing:?}, k = {k}): exact {exact}, smooth {smooth}, bound [-{down}, +{up}]");
+            if smoothing == Smoothing::Under {
+                prop_assert!(smooth <= exact + tol, "{f}: under-approximation {smooth} > exact {exact}");
+            }
+        }
+    }
+
+    /// The adjoint gradient equals central finite differences (relative 1e-6), for every
+    /// operator, both smoothings.
+    #[test]
+    fn gradient_matches_finite_differences(f in formula(), seed in any::<u64>(), k in prop_oneof![Just(2.0), Just(10.0)]) {
+        let m = compile(&f, "0.2s");
+        let s = random_signals(&m, seed, 1.0);
+        for smoothing in [Smoothing::Lse, Smoothing::Under] {
+            let tape = stlc::ir::lower(&m, smoothing).unwrap();
+            let mut ev = Evaluator::new(&tape);
+            let mut g = Signals::zeros(s.agents, s.samples);
+            let v = ev.gradient(&s, k, &mut g);
+            prop_assume!(v.is_finite());
+            let h = 1e-5;
+            let mut p = s.clone();
+            for i in 0..s.data.len() {
+                let x = s.data[i];
+                p.data[i] = x + h;
+                let up = ev.smooth(&p, k);
+                p.data[i] = x - h;
+                let dn = ev.smooth(&p, k);
+                p.data[i] = x;
+                let fd = (up - dn) / (2.0 * h);
+                prop_assert!((g.data[i] - fd).abs() <= 1e-6 * fd.abs().max(1.0),
+                    "{f} ({smoothing:?}, k = {k}): d/d[{i}] adjoint {}, finite difference {fd}", g.data[i]);
+            }
+        }
+    }
+
+    /// Large k and large coordinates give finite values and gradients.
+    #[test]
+    fn no_overflow_for_large_k_and_coordinates(f in formula(), seed in any::<u64>(), k in prop_oneof![Just(1e3), Just(1e4)], scale in prop_oneof![Just(1.0), Just(1e2), Just(1e4)]) {
+        let m = compile(&f, DT);
+        let s = random_signals(&m, seed, scale);
+        for smoothing in [Smoothing::Lse, Smoothing::Under] {
+            let tape = stlc::ir::lower(&m, smoothing).unwrap();
+            let mut ev = Evaluator::new(&tape);
+            let mut g = Signals::zeros(s.agents, s.samples);
+            let v = ev.gradient(&s, k, &mut g);
+            prop_assert!(!v.is_nan(), "{f}: smooth robustness is NaN");
+            prop_assert!(g.data.iter().all(|x| x.is_finite()), "{f}: gradient not finite");
+            let e = ev.exact(&s);
+            prop_assert!(!e.is_nan());
+        }
+    }
+}
+
+#[test]
+fn evaluations_reuse_buffers_and_are_deterministic() {
+    let src = std::fs::read_to_string(crate::common::root("specs/reach_avoid.stl")).unwrap();
+    let m = stlc::compile(&src, &stlc::sema::Options { agents: Some(4) })
+        .mission
+        .unwrap();
+    let tape = stlc::ir::lower(&m, Smoothing::Lse).unwrap();
+    let s = random_signals(&m, 7, 1.0);
+    let mut ev = Evaluator::new(&tape);
+    let mut g1 = Signals::zeros(s.agents, s.samples);
+    let mut g2 = g1.clone();
+    let v1 = ev.gradient(&s, 50.0, &mut g1);
+    let _ = ev.exact(&random_signals(&m, 8, 1.0));
+    let v2 = ev.gradient(&s, 50.0, &mut g2);
+    assert_eq!(v1.to_bits(), v2.to_bits());
+    assert_eq!(g1, g2);
+}
+
+#[test]
+fn regrouping_does_not_change_smooth_robustness() {
+    let m1 = compile("(a.x >= 0 && b.y >= 0) && (a in G && b.z <= 1)", DT);
+    let m2 = compile("a.x >= 0 && (b.y >= 0 && (a in G && b.z <= 1))", DT);
+    let s = random_signals(&m1, 3, 1.0);
+    for smoothing in [Smoothing::Lse, Smoothing::Under] {
+        let (t1, t2) = (
+            stlc::ir::lower(&m1, smoothing).unwrap(),
+            stlc::ir::lower(&m2, smoothing).unwrap(),
+        );
+        let v1 = Evaluator::new(&t1).smooth(&s, 20.0);
+        let v2 = Evaluator::new(&t2).smooth(&s, 20.0);
+        assert_eq!(v1.to_bits(), v2.to_bits(), "{smoothing:?}");
+    }
+}
+
+#[test]
+fn reach_avoid_delta_matches_the_notes() {
+    // fbl-notes §1.1: k = 50, 161 samples: D = 2: [rho - 0.134, rho + 0.102]; D = 4: -0.154;
+    // D = 8: -0.177.
+    let src = std::fs::read_to_string(crate::common::root("specs/reach_avoid.stl")).unwrap();
+    for (d, down) in [(2, 0.134), (4, 0.154), (8, 0.177)] {
+        let m = stlc::compile(&src, &stlc::sema::Options { agents: Some(d) })
+            .mission
+            .unwrap();
+        let tape = stlc::ir::lower(&m, Smoothing::Lse).unwrap();
+        let (dn, up) = tape.error_bound(50.0);
+        assert!(
+            (dn - down).abs() < 5e-4 && (up - 0.102).abs() < 5e-4,
+            "D = {d}: [{dn}, {up}]"
+        );
+    }
+}
+
+#[test]
+fn dump_ir_of_every_spec() {
+    for (stem, path) in crate::common::stl_files("specs") {
+        let src = std::fs::read_to_string(&path).unwrap();
+        let m = stlc::compile(&src, &Default::default()).mission.unwrap();
+        let tape = stlc::ir::lower(&m, Smoothing::Lse).unwrap();
+        snap!(
+            format!("ir_{stem}"),
+            stlc::ir::print::dump(&tape, &src, stlc::ir::DEFAULT_K)
+        );
+    }
+}
