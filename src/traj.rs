@@ -68,15 +68,46 @@ fn err(code: TrajCode, message: impl Into<String>) -> TrajError {
     }
 }
 
+/// A JSON syntax error; NaN, infinities and numbers beyond f64 get their own code.
+fn json_error(json: &str, e: &serde_json::Error) -> TrajError {
+    let (line, column) = (e.line(), e.column());
+    let position = Some((line, column));
+    let at = json
+        .split_inclusive('\n')
+        .take(line.saturating_sub(1))
+        .map(str::len)
+        .sum::<usize>()
+        + column.saturating_sub(1);
+    let rest = json.get(at..).unwrap_or("").trim_start_matches('-');
+    let word: String = rest
+        .chars()
+        .take_while(|c| c.is_ascii_alphabetic())
+        .collect();
+    let msg = e.to_string();
+    if msg.starts_with("number out of range") {
+        return TrajError {
+            code: TrajCode::NonFinite,
+            message: "a number too large for a 64-bit float".into(),
+            position,
+        };
+    }
+    if ["NaN", "nan", "Infinity", "inf", "infinity", "Inf"].contains(&word.as_str()) {
+        return TrajError {
+            code: TrajCode::NonFinite,
+            message: format!("`{word}` is not a finite number (and not valid JSON)"),
+            position,
+        };
+    }
+    TrajError {
+        code: TrajCode::Format,
+        message: format!("not valid JSON: {e}"),
+        position,
+    }
+}
+
 /// Reads `json` as the trajectory of `mission`'s agents, sampled for `tape`.
 pub fn parse(json: &str, mission: &Mission, tape: &Tape) -> Result<Signals, Vec<TrajError>> {
-    let root: Value = serde_json::from_str(json).map_err(|e| {
-        vec![TrajError {
-            code: TrajCode::Format,
-            message: format!("not valid JSON: {e}"),
-            position: Some((e.line(), e.column())),
-        }]
-    })?;
+    let root: Value = serde_json::from_str(json).map_err(|e| vec![json_error(json, &e)])?;
     let mut errors = Vec::new();
     let Some(obj) = root.as_object() else {
         return Err(vec![err(

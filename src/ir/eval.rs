@@ -43,6 +43,12 @@ pub struct Evaluator<'t> {
     smooth_k: Option<f64>,
 }
 
+/// Whether `n` windows of `w` samples are cheaper computed one by one than by the O(n + w)
+/// sliding algorithm (whose pairwise LSE combines cost about three times a direct term).
+fn direct(n: usize, w: usize) -> bool {
+    n * w <= 4 * (n + w)
+}
+
 fn combine_boltz(a: Boltz, b: Boltz) -> Boltz {
     let m = a.m.max(b.m);
     if m == f64::NEG_INFINITY {
@@ -242,6 +248,18 @@ impl<'t> Evaluator<'t> {
                             sliding(xs, w, out, pre, suf, f64::min)
                         }
                     }
+                    (Mode::Smooth(kk), Soft::Lse) if direct(n, w) => {
+                        // Few outputs (a top-level `G[0, T]`): one exp per element beats three
+                        // pairwise combines.
+                        for (i, o) in out.iter_mut().enumerate() {
+                            let win = xs[i..i + w].iter().copied();
+                            *o = if max {
+                                lse_max(win, kk)
+                            } else {
+                                lse_min(win, kk)
+                            };
+                        }
+                    }
                     (Mode::Smooth(kk), Soft::Lse) => {
                         if max {
                             sliding(xs, w, out, pre, suf, |p, q| smax2(p, q, kk))
@@ -384,6 +402,22 @@ impl<'t> Evaluator<'t> {
                 let pad = n + 2 * (w - 1);
                 let sgn = if max { 1.0 } else { -1.0 };
                 match soft {
+                    Soft::Lse if direct(n, w) => {
+                        for i in 0..n {
+                            if g[i] == 0.0 {
+                                continue;
+                            }
+                            for j in i..i + w {
+                                let xj = val[xb + j];
+                                let d = if max {
+                                    dlse_max(xj, v[i], kk)
+                                } else {
+                                    dlse_min(xj, v[i], kk)
+                                };
+                                abefore[xb + j] += g[i] * d;
+                            }
+                        }
+                    }
                     Soft::Lse => {
                         // x̄_j = Σ_{k: j in window k} ḡ_k e^{±k (x_j - v_k)}, as a sliding sum of
                         // shifted terms ḡ_k e^{∓k v_k}; every exponent stays <= 0.

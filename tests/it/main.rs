@@ -5,6 +5,7 @@ mod common;
 mod checked;
 mod cli;
 mod diagnostics;
+mod eval;
 mod ir;
 mod properties;
 mod specs;
