@@ -26,8 +26,11 @@ pub fn run(args: Args) -> Exit {
     match super::load_mission(&args.file, args.agents, args.color, args.deny_warnings) {
         Ok((src, m)) => {
             if !args.quiet {
-                println!("ok: {}", src.name);
-                print!("{}", stlc::sema::print::summary(&m));
+                super::out(&format!(
+                    "ok: {}\n{}",
+                    src.name,
+                    stlc::sema::print::summary(&m)
+                ));
             }
             Exit::Ok
         }

@@ -29,7 +29,7 @@ pub fn run(args: Args) -> Exit {
     };
     match super::lower(&m, smoothing) {
         Ok(tape) => {
-            print!("{}", stlc::ir::print::dump(&tape, &src.text, k));
+            super::out(&stlc::ir::print::dump(&tape, &src.text, k));
             Exit::Ok
         }
         Err(e) => e,

@@ -1,6 +1,7 @@
 //! `stlc eval FILE TRAJ.json`: the robustness of a given trajectory.
 
 use super::{Color, Exit, SmoothArgs};
+use std::fmt::Write;
 use stlc::sema::print::num;
 
 /// Arguments of `stlc eval`.
@@ -85,13 +86,16 @@ pub fn run(args: Args) -> Exit {
     let (down, up) = tape.error_bound(k);
     let delta = down.max(up);
     let satisfied = exact > 0.0;
+    let mut o = String::new();
     if args.json {
-        println!(
+        writeln!(
+            o,
             "{{\"robustness\": {}, \"smooth_robustness\": {}, \"delta\": {}, \"satisfied\": {satisfied}}}",
             json_num(exact),
             json_num(smooth),
             json_num(delta)
-        );
+        )
+        .unwrap();
     } else {
         let verdict = if satisfied {
             "satisfied"
@@ -100,19 +104,21 @@ pub fn run(args: Args) -> Exit {
         } else {
             "violated"
         };
-        println!("robustness         {}  ({verdict})", num(exact));
+        writeln!(o, "robustness         {}  ({verdict})", num(exact)).unwrap();
         let kind = match smoothing {
             stlc::ir::Smoothing::Lse => "lse",
             stlc::ir::Smoothing::Under => "under",
         };
-        println!(
+        writeln!(
+            o,
             "smooth robustness  {}  (k = {}, {kind}; smooth is within [exact - {}, exact + {}], delta = {})",
             num(smooth),
             num(k),
             num(down),
             num(up),
             num(delta)
-        );
+        )
+        .unwrap();
         // The conjunct with the lowest robustness, and when it is attained.
         let worst = tape
             .conjuncts
@@ -126,14 +132,17 @@ pub fn run(args: Args) -> Exit {
             } else {
                 "mission"
             };
-            println!(
+            writeln!(
+                o,
                 "{label:<18} {}  = {} at t = {} s",
                 c.text,
                 num(v),
                 num(k_at as f64 * tape.dt)
-            );
+            )
+            .unwrap();
         }
     }
+    super::out(&o);
     if satisfied {
         Exit::Ok
     } else {

@@ -93,6 +93,21 @@ pub fn main() -> ExitCode {
     exit.into()
 }
 
+/// Writes to stdout. A closed pipe (`stlc dump-ir f.stl | head`) ends the output quietly
+/// instead of panicking.
+pub fn out(text: &str) {
+    use std::io::Write;
+    let mut stdout = std::io::stdout().lock();
+    if let Err(e) = stdout
+        .write_all(text.as_bytes())
+        .and_then(|_| stdout.flush())
+    {
+        if e.kind() != std::io::ErrorKind::BrokenPipe {
+            eprintln!("error: cannot write the output: {e}");
+        }
+    }
+}
+
 /// A source file read from disk or standard input.
 pub struct Source {
     /// The name shown in diagnostics: the path, or `<stdin>`.
