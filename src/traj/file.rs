@@ -1,4 +1,4 @@
-//! Trajectory files: `{"dt": 0.05, "agents": [{"name": "uav[1]", "p": [[x, y, z], ...],
+//! Trajectory files (`stlc eval`): `{"dt": 0.05, "agents": [{"name": "uav[1]", "p": [[x, y, z], ...],
 //! "v": [...], "a": [...]}, ...]}` → [`Signals`] for a mission's tape.
 //!
 //! Pure: takes the JSON text, returns the signals or every problem found. Extra keys are

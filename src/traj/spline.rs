@@ -1,0 +1,152 @@
+//! Min-jerk segments and the linear map from waypoints to samples (fbl-notes §2, FBDL eq. 1).
+//!
+//! Per axis, a trajectory of `N` segments of length `tau` joins waypoints `p^0 .. p^N`. Each
+//! segment starts and ends with zero acceleration and a free end velocity:
+//! `p(t) = p^j + v^j t + D_j S(t/tau)` with `D_j = p^{j+1} - p^j - tau v^j` and
+//! `S(s) = 3/8 s^5 - 15/8 s^4 + 5/2 s^3`; `v^0 = 0` and
+//! `v^{j+1} = 15/(8 tau) (p^{j+1} - p^j) - 7/8 v^j`. Everything is linear in the waypoints.
+
+use faer::Mat;
+
+/// `S(s)`, `S'(s)`, `S''(s)` of the min-jerk shape.
+pub fn shape(s: f64) -> (f64, f64, f64) {
+    let s2 = s * s;
+    let s3 = s2 * s;
+    (
+        3.0 / 8.0 * s3 * s2 - 15.0 / 8.0 * s2 * s2 + 2.5 * s3,
+        15.0 / 8.0 * s2 * (s - 2.0) * (s - 2.0),
+        7.5 * s * (s - 1.0) * (s - 2.0),
+    )
+}
+
+/// The maps from waypoints `[p^0 .. p^N]` (one axis) to sampled position, velocity and
+/// acceleration at `t_k = k dt`, `k = 0 .. N tau/dt`. Built once per `(N, tau, dt)`; the same
+/// for every axis and agent.
+#[derive(Clone, Debug)]
+pub struct SplineMap {
+    /// Segments `N`.
+    pub segments: usize,
+    /// Segment length, s.
+    pub tau: f64,
+    /// Sampling time, s.
+    pub dt: f64,
+    /// Samples per segment, `tau / dt`.
+    pub per_segment: usize,
+    /// `N tau / dt + 1`.
+    pub samples: usize,
+    /// Position: `samples × (N + 1)`.
+    pub lp: Mat<f64>,
+    /// Velocity: `samples × (N + 1)`.
+    pub lv: Mat<f64>,
+    /// Acceleration: `samples × (N + 1)`.
+    pub la: Mat<f64>,
+    /// Waypoint velocities `v^j`: `(N + 1) × (N + 1)`.
+    pub vw: Mat<f64>,
+}
+
+impl SplineMap {
+    /// Builds the maps by running the segment recursion on coefficient vectors.
+    pub fn new(segments: usize, tau: f64, dt: f64) -> Self {
+        let per_segment = (tau / dt).round() as usize;
+        let samples = segments * per_segment + 1;
+        let n1 = segments + 1;
+        let (mut lp, mut lv, mut la) = (
+            Mat::zeros(samples, n1),
+            Mat::zeros(samples, n1),
+            Mat::zeros(samples, n1),
+        );
+        let mut vw = Mat::<f64>::zeros(n1, n1);
+        lp[(0, 0)] = 1.0;
+        let mut v = vec![0.0; n1]; // v^j as coefficients over the waypoints (v^0 = 0)
+        let mut d = vec![0.0; n1];
+        for j in 0..segments {
+            for c in 0..n1 {
+                vw[(j, c)] = v[c];
+                d[c] = -tau * v[c];
+            }
+            d[j + 1] += 1.0;
+            d[j] -= 1.0;
+            for i in 1..=per_segment {
+                let t = i as f64 * dt;
+                let (s0, s1, s2) = shape(t / tau);
+                let k = j * per_segment + i;
+                for c in 0..n1 {
+                    let e = if c == j { 1.0 } else { 0.0 };
+                    lp[(k, c)] = e + t * v[c] + s0 * d[c];
+                    lv[(k, c)] = v[c] + s1 / tau * d[c];
+                    la[(k, c)] = s2 / (tau * tau) * d[c];
+                }
+            }
+            // v^{j+1} = v^j + S'(1)/tau D_j, with S'(1) = 15/8.
+            for c in 0..n1 {
+                v[c] += 15.0 / 8.0 / tau * d[c];
+            }
+        }
+        for c in 0..n1 {
+            vw[(segments, c)] = v[c];
+        }
+        SplineMap {
+            segments,
+            tau,
+            dt,
+            per_segment,
+            samples,
+            lp,
+            lv,
+            la,
+            vw,
+        }
+    }
+
+    /// Position, velocity and acceleration at time `t` (one axis), from the waypoints directly:
+    /// for checks at any instant, not only at the samples.
+    pub fn eval(&self, waypoints: &[f64], t: f64) -> (f64, f64, f64) {
+        assert_eq!(waypoints.len(), self.segments + 1);
+        let tau = self.tau;
+        let mut v = 0.0;
+        let j_of_t = ((t / tau).floor().max(0.0) as usize).min(self.segments - 1);
+        for j in 0..self.segments {
+            let (p0, p1) = (waypoints[j], waypoints[j + 1]);
+            let dj = p1 - p0 - tau * v;
+            if j == j_of_t {
+                let tl = t - j as f64 * tau;
+                let (s0, s1, s2) = shape(tl / tau);
+                return (
+                    p0 + v * tl + dj * s0,
+                    v + dj * s1 / tau,
+                    dj * s2 / (tau * tau),
+                );
+            }
+            v = 15.0 / (8.0 * tau) * (p1 - p0) - 7.0 / 8.0 * v;
+        }
+        unreachable!("t is clamped to a segment")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn map_matches_direct_evaluation() {
+        let m = SplineMap::new(4, 1.0, 0.05);
+        let w = [0.0, 0.3, -0.2, 0.5, 0.45];
+        for k in 0..m.samples {
+            let (p, v, a) = m.eval(&w, k as f64 * m.dt);
+            let row = |l: &Mat<f64>| (0..5).map(|c| l[(k, c)] * w[c]).sum::<f64>();
+            assert!(
+                (row(&m.lp) - p).abs() < 1e-12
+                    && (row(&m.lv) - v).abs() < 1e-12
+                    && (row(&m.la) - a).abs() < 1e-12,
+                "k = {k}"
+            );
+        }
+        // The sample at the end of segment j is waypoint j+1, with zero acceleration.
+        assert!((m.lp[(20, 1)] - 1.0).abs() < 1e-12 && m.la[(20, 1)].abs() < 1e-12);
+        // fbl-notes §2.2: row 3 of the waypoint velocities.
+        let want = [-1.4355, 3.0762, -3.5156, 1.875];
+        for (c, x) in want.iter().enumerate() {
+            assert!((m.vw[(3, c)] - x).abs() < 1e-4, "{c}: {}", m.vw[(3, c)]);
+        }
+    }
+}
