@@ -26,6 +26,7 @@
 
 pub mod diag;
 pub mod ir;
+pub mod plan;
 pub mod sema;
 pub mod span;
 pub mod syntax;

@@ -13,6 +13,7 @@ use std::process::ExitCode;
 mod check;
 mod dump_ir;
 mod eval;
+mod plan;
 
 /// Exit statuses, decided here only.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -41,7 +42,8 @@ impl From<Exit> for ExitCode {
     long_about = "Compile Signal Temporal Logic (STL) missions for fleets of multi-rotor UAVs.\n\n\
         A mission file (.stl) declares regions, agents or fleets, planner settings and one \
         `mission` formula; see docs/language.md.\n\n\
-        Exit status: 0 success, 1 input rejected (diagnostics on stderr), 2 usage or I/O error."
+        Exit status: 0 success, 1 input rejected (diagnostics on stderr), 2 usage or I/O error, \
+        3 evaluated or planned and the mission is not satisfied."
 )]
 struct Cli {
     #[command(subcommand)]
@@ -56,6 +58,8 @@ enum Command {
     DumpIr(dump_ir::Args),
     /// Exact and smooth robustness of a trajectory file (or a plan.json).
     Eval(eval::Args),
+    /// Plan trajectories that satisfy the mission (FBDL, Algorithm 1); write them as JSON.
+    Plan(plan::Args),
 }
 
 /// When to colour diagnostics.
@@ -89,6 +93,7 @@ pub fn main() -> ExitCode {
         Command::Check(args) => check::run(args),
         Command::DumpIr(args) => dump_ir::run(args),
         Command::Eval(args) => eval::run(args),
+        Command::Plan(args) => plan::run(args),
     };
     exit.into()
 }

@@ -61,7 +61,7 @@ fn combine_boltz(a: Boltz, b: Boltz) -> Boltz {
             s1: f64::INFINITY,
         };
     }
-    let (ra, rb) = ((a.m - m).exp(), (b.m - m).exp());
+    let (ra, rb) = (expn(a.m - m), expn(b.m - m));
     Boltz {
         m,
         s0: a.s0 * ra + b.s0 * rb,

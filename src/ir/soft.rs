@@ -3,13 +3,22 @@
 //! Every exponent is shifted by the extreme value so it is ≤ 0: nothing overflows for any `k`
 //! and any finite input; ±∞ inputs (from `true`/`false`) are handled explicitly.
 
+/// `e^x` for the shifted exponents (`x ≤ 0`) of the sums below, with `x < -60` taken as 0:
+/// such a term is below 1e-26 next to the sum's largest term (which is 1), far under its
+/// rounding, and leaving it out avoids subnormal arithmetic, which is two orders of
+/// magnitude slower than normal arithmetic on this hardware.
+#[inline]
+pub fn expn(x: f64) -> f64 {
+    if x < -60.0 { 0.0 } else { x.exp() }
+}
+
 /// `min(a, b) - ln(1 + e^{-k|a-b|}) / k`: the LSE soft-min of two values.
 pub fn smin2(a: f64, b: f64, k: f64) -> f64 {
     let m = a.min(b);
     if m == f64::NEG_INFINITY || a.max(b) == f64::INFINITY {
         return m;
     }
-    m - (-k * (a - b).abs()).exp().ln_1p() / k
+    m - expn(-k * (a - b).abs()).ln_1p() / k
 }
 
 /// `max(a, b) + ln(1 + e^{-k|a-b|}) / k`: the LSE soft-max of two values.
@@ -23,7 +32,7 @@ pub fn lse_min(xs: impl Iterator<Item = f64> + Clone, k: f64) -> f64 {
     if !m.is_finite() {
         return m;
     }
-    let s: f64 = xs.map(|x| (-k * (x - m)).exp()).sum();
+    let s: f64 = xs.map(|x| expn(-k * (x - m))).sum();
     m - s.ln() / k
 }
 
@@ -33,7 +42,7 @@ pub fn lse_max(xs: impl Iterator<Item = f64> + Clone, k: f64) -> f64 {
     if !m.is_finite() {
         return m;
     }
-    let s: f64 = xs.map(|x| (k * (x - m)).exp()).sum();
+    let s: f64 = xs.map(|x| expn(k * (x - m))).sum();
     m + s.ln() / k
 }
 
@@ -43,7 +52,7 @@ pub fn dlse_min(x: f64, v: f64, k: f64) -> f64 {
     if !v.is_finite() || x == f64::INFINITY {
         0.0
     } else {
-        (-k * (x - v)).exp()
+        expn(-k * (x - v))
     }
 }
 
@@ -52,7 +61,7 @@ pub fn dlse_max(x: f64, v: f64, k: f64) -> f64 {
     if !v.is_finite() || x == f64::NEG_INFINITY {
         0.0
     } else {
-        (k * (x - v)).exp()
+        expn(k * (x - v))
     }
 }
 
@@ -93,12 +102,12 @@ impl Boltz {
         }
         let kx = k * x;
         if kx > self.m {
-            let r = (self.m - kx).exp();
+            let r = expn(self.m - kx);
             self.s0 = self.s0 * r + 1.0;
             self.s1 = self.s1 * r + x;
             self.m = kx;
         } else {
-            let e = (kx - self.m).exp();
+            let e = expn(kx - self.m);
             self.s0 += e;
             self.s1 += x * e;
         }
@@ -121,7 +130,7 @@ impl Boltz {
         if !v.is_finite() || !x.is_finite() || self.s0 == 0.0 {
             return 0.0;
         }
-        (k * x - self.m).exp() / self.s0 * (1.0 + k * (x - v))
+        expn(k * x - self.m) / self.s0 * (1.0 + k * (x - v))
     }
 }
 
@@ -158,7 +167,7 @@ impl Shifted {
         }
         Shifted {
             m,
-            s: a.s * (a.m - m).exp() + b.s * (b.m - m).exp(),
+            s: a.s * expn(a.m - m) + b.s * expn(b.m - m),
         }
     }
 }

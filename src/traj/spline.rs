@@ -42,6 +42,9 @@ pub struct SplineMap {
     pub la: Mat<f64>,
     /// Waypoint velocities `v^j`: `(N + 1) × (N + 1)`.
     pub vw: Mat<f64>,
+    /// `lp`, `lv`, `la` row-major, for the planner's inner loop ([`SplineMap::apply`],
+    /// [`SplineMap::apply_transpose`]).
+    rows: [Vec<f64>; 3],
 }
 
 impl SplineMap {
@@ -85,6 +88,16 @@ impl SplineMap {
         for c in 0..n1 {
             vw[(segments, c)] = v[c];
         }
+        let row_major = |l: &Mat<f64>| {
+            let mut r = vec![0.0; samples * n1];
+            for k in 0..samples {
+                for c in 0..n1 {
+                    r[k * n1 + c] = l[(k, c)];
+                }
+            }
+            r
+        };
+        let rows = [row_major(&lp), row_major(&lv), row_major(&la)];
         SplineMap {
             segments,
             tau,
@@ -95,6 +108,7 @@ impl SplineMap {
             lv,
             la,
             vw,
+            rows,
         }
     }
 
@@ -120,6 +134,77 @@ impl SplineMap {
             v = 15.0 / (8.0 * tau) * (p1 - p0) - 7.0 / 8.0 * v;
         }
         unreachable!("t is clamped to a segment")
+    }
+}
+
+impl SplineMap {
+    /// Columns of sample `k`'s row that can be non-zero: a sample on segment `j` depends on
+    /// waypoints `0 ..= j + 1` only.
+    fn width(&self, k: usize) -> usize {
+        if k == 0 {
+            1
+        } else {
+            ((k - 1) / self.per_segment + 2).min(self.segments + 1)
+        }
+    }
+
+    /// `out = L w` for one axis, `which` = 0 (position), 1 (velocity) or 2 (acceleration).
+    ///
+    /// Plain loops over the triangular structure rather than a BLAS-style kernel: this runs
+    /// between tape evaluations, and faer's AVX kernels leave the upper halves of the vector
+    /// registers dirty, which made every later `exp` of the (SSE) tape code about 15× slower
+    /// (docs/performance.md).
+    pub fn apply(&self, which: usize, w: &[f64], out: &mut [f64]) {
+        let n1 = self.segments + 1;
+        let r = &self.rows[which];
+        for (k, o) in out.iter_mut().enumerate().take(self.samples) {
+            let row = &r[k * n1..k * n1 + self.width(k)];
+            *o = row.iter().zip(w).map(|(a, b)| a * b).sum();
+        }
+    }
+
+    /// `out += Lᵀ g` for one axis (see [`SplineMap::apply`]).
+    pub fn apply_transpose(&self, which: usize, g: &[f64], out: &mut [f64]) {
+        let n1 = self.segments + 1;
+        let r = &self.rows[which];
+        for (k, gk) in g.iter().enumerate().take(self.samples) {
+            if *gk != 0.0 {
+                let row = &r[k * n1..k * n1 + self.width(k)];
+                for (o, a) in out.iter_mut().zip(row) {
+                    *o += a * gk;
+                }
+            }
+        }
+    }
+
+    /// Calls `f(t, p, v, a)` at `t = i tau / per`, `i = 0 ..= N per` (one axis), evaluating
+    /// each segment's polynomials directly: for checks between the samples (every
+    /// millisecond, say).
+    pub fn sample_fine(
+        &self,
+        waypoints: &[f64],
+        per: usize,
+        mut f: impl FnMut(f64, f64, f64, f64),
+    ) {
+        assert_eq!(waypoints.len(), self.segments + 1);
+        let tau = self.tau;
+        let mut v = 0.0;
+        f(0.0, waypoints[0], 0.0, 0.0);
+        for j in 0..self.segments {
+            let (p0, p1) = (waypoints[j], waypoints[j + 1]);
+            let dj = p1 - p0 - tau * v;
+            for i in 1..=per {
+                let s = i as f64 / per as f64;
+                let (s0, s1, s2) = shape(s);
+                f(
+                    (j as f64 + s) * tau,
+                    p0 + v * s * tau + dj * s0,
+                    v + dj * s1 / tau,
+                    dj * s2 / (tau * tau),
+                );
+            }
+            v = 15.0 / (8.0 * tau) * (p1 - p0) - 7.0 / 8.0 * v;
+        }
     }
 }
 

@@ -7,5 +7,6 @@ mod cli;
 mod diagnostics;
 mod eval;
 mod ir;
+mod plan;
 mod properties;
 mod specs;

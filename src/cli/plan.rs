@@ -1,0 +1,447 @@
+//! `stlc plan FILE`: trajectories that satisfy the mission, by FBDL (Algorithm 1).
+
+use super::{Color, Exit, SmoothArgs};
+use serde_json::{Value, json};
+use std::fmt::Write;
+use std::io::IsTerminal;
+use std::time::{Duration, Instant};
+use stlc::plan::{self, Plan, Problem, Schedule, Settings, StepRule};
+use stlc::sema::print::num;
+
+/// Arguments of `stlc plan`.
+#[derive(clap::Args)]
+#[command(after_long_help = "\
+Exit status: 0 when the plan satisfies the mission (exact robustness > 0), 3 when it does not \
+(the best plan found is still written with --out), 1 when the mission file is rejected, 2 for \
+usage and I/O errors or an infeasible request (a start outside the workspace, ...).
+
+The same seed gives the same plan whatever the thread count.")]
+pub struct Args {
+    /// The mission file (`-` reads standard input).
+    file: String,
+    /// Override the size of the file's fleet.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..=stlc::sema::MAX_FLEET as u64))]
+    agents: Option<u64>,
+    /// Seed of the random starts (default: the file's `seed`, else 1).
+    #[arg(long, value_name = "S")]
+    seed: Option<u64>,
+    /// Write the plan (waypoints, sampled p/v/a, history) to this JSON file.
+    #[arg(long, short, value_name = "FILE")]
+    out: Option<String>,
+    /// Starts to use instead of the file's: `{"starts": [[x, y, z], ...]}`, one per agent in
+    /// the mission's order.
+    #[arg(long, value_name = "FILE")]
+    starts: Option<String>,
+    /// Iteration limit r_max.
+    #[arg(long, value_name = "R", default_value_t = plan::DEFAULT_MAX_ITER)]
+    max_iter: usize,
+    /// Stop when the best exact robustness has not grown by more than --threshold in this
+    /// many iterations.
+    #[arg(long, value_name = "R", default_value_t = plan::DEFAULT_PATIENCE)]
+    patience: usize,
+    /// See --patience, m.
+    #[arg(long, value_name = "M", default_value_t = plan::DEFAULT_THRESHOLD)]
+    threshold: f64,
+    /// Proximal weight alpha of the subproblem (FBDL eq. 3); smaller takes bolder steps.
+    #[arg(long, value_name = "A", default_value_t = plan::DEFAULT_ALPHA)]
+    alpha: f64,
+    /// Constant step size gamma in (0, 1] instead of the paper's 0.99^r + 0.001.
+    #[arg(long, value_name = "G")]
+    gamma: Option<f64>,
+    #[command(flatten)]
+    smooth: SmoothArgs,
+    /// Number of agent groups S_i, visited cyclically (default: the two halves of a fleet,
+    /// else one group per agent).
+    #[arg(long, value_name = "G")]
+    groups: Option<usize>,
+    /// Consecutive iterations per group (block-cyclic schedule; 1 is cyclic).
+    #[arg(long, value_name = "B", default_value_t = 1)]
+    block: usize,
+    /// Threads for the agents of a group (default: all cores). Does not change the result.
+    #[arg(long, value_name = "T")]
+    threads: Option<usize>,
+    /// No progress line (it is only drawn when stderr is a terminal anyway).
+    #[arg(long)]
+    no_progress: bool,
+    /// Colour diagnostics.
+    #[arg(long, value_enum, default_value_t = Color::Auto)]
+    color: Color,
+}
+
+fn usage(msg: impl std::fmt::Display) -> Exit {
+    eprintln!("error: {msg}");
+    Exit::Usage
+}
+
+/// Reads `{"starts": [[x, y, z], ...]}`.
+fn read_starts(path: &str, agents: usize) -> Result<Vec<nalgebra::Vector3<f64>>, Exit> {
+    let src = super::read_source(path)?;
+    let v: Value = serde_json::from_str(&src.text).map_err(|e| {
+        eprintln!("error: {}:{}:{}: {e}", src.name, e.line(), e.column());
+        Exit::Rejected
+    })?;
+    let bad = |m: String| {
+        eprintln!("error: {}: {m}", src.name);
+        Exit::Rejected
+    };
+    let Some(list) = v.get("starts").and_then(Value::as_array) else {
+        return Err(bad("expected an object with a `starts` list".into()));
+    };
+    if list.len() != agents {
+        return Err(bad(format!(
+            "{} starts given, but the mission has {agents} agents",
+            list.len()
+        )));
+    }
+    list.iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let xs: Option<Vec<f64>> = p
+                .as_array()
+                .filter(|a| a.len() == 3)
+                .map(|a| a.iter().filter_map(Value::as_f64).collect());
+            match xs {
+                Some(x) if x.len() == 3 => Ok(nalgebra::Vector3::new(x[0], x[1], x[2])),
+                _ => Err(bad(format!("starts[{i}] is not a point [x, y, z]"))),
+            }
+        })
+        .collect()
+}
+
+/// Runs `stlc plan`.
+pub fn run(args: Args) -> Exit {
+    if args.max_iter == 0 {
+        return usage("`--max-iter` must be at least 1");
+    }
+    if args.block == 0 {
+        return usage("`--block` must be at least 1");
+    }
+    if args.patience == 0 {
+        return usage("`--patience` must be at least 1");
+    }
+    if !(args.alpha.is_finite() && args.alpha > 0.0) {
+        return usage(format!(
+            "`--alpha` must be a positive number, found {}",
+            args.alpha
+        ));
+    }
+    if !(args.threshold.is_finite() && args.threshold >= 0.0) {
+        return usage(format!(
+            "`--threshold` must be a number >= 0, found {}",
+            args.threshold
+        ));
+    }
+    if let Some(g) = args.gamma
+        && !(g > 0.0 && g <= 1.0)
+    {
+        return usage(format!("`--gamma` must be in (0, 1], found {g}"));
+    }
+    let (src, m) = match super::load_mission(&args.file, args.agents, args.color, false) {
+        Ok(x) => x,
+        Err(e) => return e,
+    };
+    let (smoothing, k) = match args.smooth.resolve(&m) {
+        Ok(x) => x,
+        Err(e) => return e,
+    };
+    let agents = m.agents.len();
+    let schedule = match args.groups {
+        None => Schedule {
+            block: args.block,
+            ..Schedule::default_for(&m)
+        },
+        Some(g) if g >= 1 && g <= agents => Schedule::split(agents, g, args.block),
+        Some(g) => {
+            return usage(format!(
+                "`--groups` must be between 1 and {agents} (the agents), found {g}"
+            ));
+        }
+    };
+    let tape = match super::lower(&m, smoothing) {
+        Ok(t) => t,
+        Err(e) => return e,
+    };
+    let seed = args.seed.or(m.planner.seed).unwrap_or(1);
+    let starts = match &args.starts {
+        Some(path) => match read_starts(path, agents) {
+            Ok(s) => s,
+            Err(e) => return e,
+        },
+        None => match plan::starts::resolve(&m, seed) {
+            Ok(s) => s,
+            Err(e) => return usage(e),
+        },
+    };
+    let problem = match Problem::new(&m, &tape, starts) {
+        Ok(p) => p,
+        Err(e) => return usage(e),
+    };
+    let settings = Settings {
+        k,
+        alpha: args.alpha,
+        step: args.gamma.map_or(StepRule::Paper, StepRule::Constant),
+        max_iter: args.max_iter,
+        patience: args.patience,
+        threshold: args.threshold,
+        threads: args.threads.unwrap_or(0),
+    };
+
+    let show = !args.no_progress && std::io::stderr().is_terminal();
+    let bar = if show {
+        let b = indicatif::ProgressBar::new(args.max_iter as u64);
+        b.set_style(
+            indicatif::ProgressStyle::with_template("{spinner} iter {pos:>5}/{len} {msg}")
+                .expect("a valid template"),
+        );
+        b
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let mut last_draw = Instant::now() - Duration::from_secs(1);
+    let mut on_progress = |pr: &plan::Progress| {
+        if show && last_draw.elapsed() >= Duration::from_millis(50) {
+            last_draw = Instant::now();
+            bar.set_position(pr.iter as u64);
+            bar.set_message(format!(
+                "robustness {:>9}  smooth {:>9}  best {:>9}",
+                num(pr.robustness),
+                num(pr.smooth_robustness),
+                num(pr.best)
+            ));
+        }
+    };
+    let result = plan::plan(&problem, &settings, &schedule, &mut on_progress);
+    bar.finish_and_clear();
+    let result = match result {
+        Ok(r) => r,
+        Err(e) => return usage(e),
+    };
+
+    let peaks: Vec<plan::Peaks> = result
+        .waypoints
+        .iter()
+        .map(|w| {
+            plan::peaks(
+                &problem.map,
+                w,
+                (m.planner.tau / 1e-3).round().max(1.0) as usize,
+            )
+        })
+        .collect();
+    let summary = summary(
+        &src.name, &m, &problem, &settings, &schedule, seed, &result, &peaks,
+    );
+    let mut text = summary;
+    if let Some(path) = &args.out {
+        let doc = plan_json(&src.name, seed, &m, &problem, &settings, &result);
+        let body = serde_json::to_string(&doc).expect("JSON of finite numbers") + "\n";
+        if let Err(e) = write_atomic(path, &body) {
+            eprintln!("error: cannot write `{path}`: {e}");
+            super::out(&text);
+            return Exit::Usage;
+        }
+        writeln!(text, "wrote {path}").unwrap();
+    }
+    super::out(&text);
+    if result.robustness > 0.0 {
+        Exit::Ok
+    } else {
+        Exit::Unsatisfied
+    }
+}
+
+/// Writes through a temporary file in the same directory, so an existing plan is never left
+/// half-written.
+fn write_atomic(path: &str, body: &str) -> std::io::Result<()> {
+    if path == "-" {
+        super::out(body);
+        return Ok(());
+    }
+    let p = std::path::Path::new(path);
+    let tmp = p.with_extension(format!(
+        "{}.tmp{}",
+        p.extension().and_then(|e| e.to_str()).unwrap_or(""),
+        std::process::id()
+    ));
+    std::fs::write(&tmp, body)?;
+    std::fs::rename(&tmp, p).inspect_err(|_| {
+        let _ = std::fs::remove_file(&tmp);
+    })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn summary(
+    name: &str,
+    m: &stlc::sema::Mission,
+    p: &Problem,
+    s: &Settings,
+    sched: &Schedule,
+    seed: u64,
+    r: &Plan,
+    peaks: &[plan::Peaks],
+) -> String {
+    let mut o = String::new();
+    let sat = r.robustness > 0.0;
+    writeln!(
+        o,
+        "plan: {name}: {} agent{}, seed {seed}, k = {}, alpha = {}, {} group{}{}",
+        p.agents(),
+        if p.agents() == 1 { "" } else { "s" },
+        num(s.k),
+        s.alpha,
+        sched.groups.len(),
+        if sched.groups.len() == 1 { "" } else { "s" },
+        if sched.block > 1 {
+            format!(" (block-cyclic, {} iterations each)", sched.block)
+        } else {
+            String::new()
+        }
+    )
+    .unwrap();
+    writeln!(
+        o,
+        "result             {}",
+        if sat { "satisfied" } else { "NOT satisfied" }
+    )
+    .unwrap();
+    writeln!(o, "robustness         {}  (exact)", num(r.robustness)).unwrap();
+    writeln!(
+        o,
+        "smooth robustness  {}  (delta = {})",
+        num(r.smooth_robustness),
+        num(r.delta)
+    )
+    .unwrap();
+    let why = match r.stop {
+        plan::StopReason::MaxIter => "iteration limit".to_string(),
+        plan::StopReason::Stalled => format!(
+            "best robustness gained < {} in {} iterations",
+            s.threshold, s.patience
+        ),
+    };
+    writeln!(
+        o,
+        "iterations         {} (best at {}; stopped: {why})",
+        r.iterations, r.best_iter
+    )
+    .unwrap();
+    match (r.t_sat, r.sat_iter) {
+        (Some(t), Some(i)) => writeln!(o, "T_sat              {t:.4} s (iteration {i})").unwrap(),
+        _ => writeln!(o, "T_sat              - (never satisfied)").unwrap(),
+    }
+    writeln!(
+        o,
+        "T_term             {:.4} s (wall clock, gradients included; {:.1} ms/iteration: {:.0}% subproblems, {:.0}% robustness and gradient)",
+        r.t_term,
+        1e3 * r.t_term / r.iterations.max(1) as f64,
+        100.0 * r.qp_s / r.t_term.max(1e-12),
+        100.0 * r.tape_s / r.t_term.max(1e-12)
+    )
+    .unwrap();
+    if r.qp_failures > 0 {
+        writeln!(
+            o,
+            "warning            {} subproblem(s) failed to solve; those agents kept their waypoints",
+            r.qp_failures
+        )
+        .unwrap();
+    }
+    let w = p.names.iter().map(|n| n.len()).max().unwrap_or(5).max(5);
+    writeln!(
+        o,
+        "{:<w$}  {:<26}  {:>17}  {:>17}  {:>8}  {:>8}",
+        "agent", "start", "peak |v_axis|/max", "peak |a_axis|/max", "peak |v|", "peak |a|"
+    )
+    .unwrap();
+    for (i, a) in m.agents.iter().enumerate() {
+        let st = p.starts[i];
+        let pk = &peaks[i];
+        let vmax = a.vel.hi.max(-a.vel.lo);
+        let amax = a.acc.hi.max(-a.acc.lo);
+        writeln!(
+            o,
+            "{:<w$}  {:<26}  {:>17}  {:>17}  {:>8.3}  {:>8.3}",
+            a.name,
+            format!("[{:.3}, {:.3}, {:.3}]", st[0], st[1], st[2]),
+            format!(
+                "{:.3} / {}",
+                pk.vel.iter().fold(0.0f64, |x, y| x.max(*y)),
+                num(vmax)
+            ),
+            format!(
+                "{:.3} / {}",
+                pk.acc.iter().fold(0.0f64, |x, y| x.max(*y)),
+                num(amax)
+            ),
+            pk.speed,
+            pk.accel
+        )
+        .unwrap();
+    }
+    o
+}
+
+fn points(sig: &stlc::ir::Signals, a: usize, signal: stlc::sema::Signal) -> Value {
+    use stlc::sema::Axis;
+    let c = [Axis::X, Axis::Y, Axis::Z].map(|ax| sig.component(a, signal, ax));
+    Value::Array(
+        (0..sig.samples)
+            .map(|k| json!([c[0][k], c[1][k], c[2][k]]))
+            .collect(),
+    )
+}
+
+fn plan_json(
+    spec: &str,
+    seed: u64,
+    m: &stlc::sema::Mission,
+    p: &Problem,
+    s: &Settings,
+    r: &Plan,
+) -> Value {
+    use stlc::sema::Signal;
+    let agents: Vec<Value> = (0..p.agents())
+        .map(|a| {
+            let st = p.starts[a];
+            json!({
+                "name": p.names[a],
+                "start": [st[0], st[1], st[2]],
+                "waypoints": r.waypoints[a],
+                "p": points(&r.signals, a, Signal::Pos),
+                "v": points(&r.signals, a, Signal::Vel),
+                "a": points(&r.signals, a, Signal::Acc),
+            })
+        })
+        .collect();
+    let history: Vec<Value> = r
+        .history
+        .iter()
+        .map(|h| {
+            json!({
+                "iter": h.iter,
+                "robustness": h.robustness,
+                "smooth_robustness": h.smooth_robustness,
+                "time_s": h.time_s,
+            })
+        })
+        .collect();
+    json!({
+        "spec": spec,
+        "solver": "fbdl",
+        "seed": seed,
+        "satisfied": r.robustness > 0.0,
+        "robustness": r.robustness,
+        "smooth_robustness": r.smooth_robustness,
+        "delta": r.delta,
+        "iterations": r.iterations,
+        "best_iteration": r.best_iter,
+        "t_sat_s": r.t_sat,
+        "t_term_s": r.t_term,
+        "tau": m.planner.tau,
+        "dt": m.planner.dt,
+        "k": s.k,
+        "alpha": s.alpha,
+        "agents": agents,
+        "history": history,
+    })
+}

@@ -1,0 +1,430 @@
+//! The planner: trajectory model, kinematic limits, Algorithm 1, `stlc plan`.
+
+use nalgebra::Vector3;
+use stlc::ir::{Evaluator, Signals, Smoothing, Tape};
+use stlc::plan::{self, Problem, Schedule, Settings};
+use stlc::sema::{Axis, Mission, Signal};
+
+fn mission_of(src: &str, agents: Option<usize>) -> (Mission, Tape) {
+    let out = stlc::compile(src, &stlc::sema::Options { agents });
+    let m = out
+        .mission
+        .unwrap_or_else(|| panic!("{:?}", out.diagnostics));
+    let t = stlc::ir::lower(&m, Smoothing::Lse).unwrap();
+    (m, t)
+}
+
+fn spec(name: &str, agents: Option<usize>) -> (Mission, Tape) {
+    let src = std::fs::read_to_string(crate::common::root(&format!("specs/{name}.stl"))).unwrap();
+    mission_of(&src, agents)
+}
+
+/// Checks the plan in continuous time (every millisecond) against every agent's limits, and
+/// every sample against the workspace.
+fn assert_flyable(m: &Mission, p: &Problem, plan: &plan::Plan) {
+    let per = (m.planner.tau / 1e-3).round() as usize;
+    for (i, a) in m.agents.iter().enumerate() {
+        for l in 0..3 {
+            let w: Vec<f64> = plan.waypoints[i].iter().map(|q| q[l]).collect();
+            assert_eq!(w[0], p.starts[i][l], "the first waypoint is the start");
+            p.map.sample_fine(&w, per, |t, _, v, acc| {
+                assert!(
+                    v >= a.vel.lo - 1e-9 && v <= a.vel.hi + 1e-9,
+                    "{} axis {l}: v = {v} at t = {t}",
+                    a.name
+                );
+                assert!(
+                    acc >= a.acc.lo - 1e-9 && acc <= a.acc.hi + 1e-9,
+                    "{} axis {l}: a = {acc} at t = {t}",
+                    a.name
+                );
+            });
+            if let Some((lo, hi)) = m.planner.workspace {
+                let axis = [Axis::X, Axis::Y, Axis::Z][l];
+                for (k, x) in plan
+                    .signals
+                    .component(i, Signal::Pos, axis)
+                    .iter()
+                    .enumerate()
+                {
+                    assert!(
+                        *x >= lo[l] - 1e-9 && *x <= hi[l] + 1e-9,
+                        "{} axis {l}: p = {x} at sample {k} leaves the workspace",
+                        a.name
+                    );
+                }
+            }
+        }
+    }
+}
+
+fn run(m: &Mission, t: &Tape, seed: u64, s: &Settings) -> (plan::Plan, Vec<Vector3<f64>>) {
+    let starts = plan::starts::resolve(m, seed).unwrap();
+    let p = Problem::new(m, t, starts.clone()).unwrap();
+    let plan = plan::plan(&p, s, &Schedule::default_for(m), &mut |_| {}).unwrap();
+    assert_flyable(m, &p, &plan);
+    (plan, starts)
+}
+
+#[test]
+fn spline_samples_match_the_waypoints_map() {
+    // The signals the planner feeds the tape are L times the waypoints.
+    let (m, t) = spec("reach_avoid", Some(2));
+    let starts = plan::starts::resolve(&m, 3).unwrap();
+    let p = Problem::new(&m, &t, starts).unwrap();
+    let mut y = p.hover();
+    for (i, v) in y.iter_mut().enumerate() {
+        *v += 0.1 * ((i * 7 % 11) as f64 - 5.0) / 5.0;
+    }
+    let n1 = p.n1();
+    for (i, v) in y.iter_mut().enumerate() {
+        if i % n1 == 0 {
+            *v = p.starts[i / (3 * n1)][(i / n1) % 3];
+        }
+    }
+    let sig = p.signals(&y);
+    for a in 0..2 {
+        for l in 0..3 {
+            let w = &y[(a * 3 + l) * n1..(a * 3 + l + 1) * n1];
+            let axis = [Axis::X, Axis::Y, Axis::Z][l];
+            for k in 0..p.map.samples {
+                let (pp, vv, aa) = p.map.eval(w, k as f64 * m.planner.dt);
+                assert!((sig.component(a, Signal::Pos, axis)[k] - pp).abs() < 1e-12);
+                assert!((sig.component(a, Signal::Vel, axis)[k] - vv).abs() < 1e-12);
+                assert!((sig.component(a, Signal::Acc, axis)[k] - aa).abs() < 1e-12);
+            }
+        }
+    }
+}
+
+#[test]
+fn waypoint_gradient_is_l_transpose_times_the_adjoint() {
+    // Lᵀ∇ against central finite differences of the smooth robustness in the waypoints.
+    let (m, t) = spec("reach_avoid", Some(2));
+    let starts = plan::starts::resolve(&m, 5).unwrap();
+    let p = Problem::new(&m, &t, starts).unwrap();
+    let n1 = p.n1();
+    let mut y = p.hover();
+    for (i, v) in y.iter_mut().enumerate() {
+        if i % n1 != 0 {
+            *v += 0.05 * (i % n1) as f64 * if i % 2 == 0 { 1.0 } else { -1.0 };
+        }
+    }
+    let k = 10.0;
+    let mut ev = Evaluator::new(&t);
+    let mut grad = Signals::zeros(2, p.map.samples);
+    ev.gradient(&p.signals(&y), k, &mut grad);
+    let mut g = vec![0.0; 3 * n1];
+    for a in 0..2 {
+        p.pull_gradient(a, &grad, &mut g);
+        for c in (0..3 * n1).filter(|c| c % n1 != 0) {
+            let i = a * 3 * n1 + c;
+            let h = 1e-6;
+            let mut yp = y.clone();
+            yp[i] += h;
+            let fp = ev.smooth(&p.signals(&yp), k);
+            yp[i] -= 2.0 * h;
+            let fm = ev.smooth(&p.signals(&yp), k);
+            let fd = (fp - fm) / (2.0 * h);
+            assert!(
+                (fd - g[c]).abs() <= 1e-6 * (1.0 + fd.abs()),
+                "agent {a} coordinate {c}: adjoint {} vs finite differences {fd}",
+                g[c]
+            );
+        }
+    }
+}
+
+#[test]
+fn random_starts_are_deterministic_separated_and_outside_except() {
+    let (m, _) = spec("reach_avoid", Some(8));
+    let a = plan::starts::resolve(&m, 42).unwrap();
+    assert_eq!(a, plan::starts::resolve(&m, 42).unwrap());
+    assert_ne!(a, plan::starts::resolve(&m, 43).unwrap());
+    let region = |n: &str| {
+        m.regions
+            .iter()
+            .find(|r| r.name.as_deref() == Some(n))
+            .unwrap()
+            .shape
+    };
+    for (i, p) in a.iter().enumerate() {
+        assert!(region("arena").robustness(p) >= 0.0);
+        assert!(region("U").robustness(p) < 0.0 && region("G").robustness(p) < 0.0);
+        for q in &a[..i] {
+            assert!((p - q).amax() >= m.planner.start_separation);
+        }
+    }
+    // A start region entirely inside an excepted one cannot be sampled: an error, not a hang.
+    let (m, _) = mission_of(
+        "region A = box([0,0,0],[1,1,1]); agent a { start in A except A; } mission eventually[0,2] (a in A);",
+        None,
+    );
+    let e = plan::starts::resolve(&m, 1).unwrap_err();
+    assert!(e.to_string().contains("`a`"), "{e}");
+}
+
+#[test]
+fn a_start_outside_the_workspace_is_an_error() {
+    // (A fixed start outside is already rejected by the checker; starts given from outside,
+    // as `--starts` does, are checked here.)
+    let (m, t) = mission_of(
+        "region A = box([0,0,0],[1,1,1]); planner { workspace = box([0,0,0],[2,2,2]); }
+         agent a { start = [1, 0, 0]; } mission eventually[0,2] (a in A);",
+        None,
+    );
+    let e = Problem::new(&m, &t, vec![Vector3::new(3.0, 0.0, 0.0)])
+        .err()
+        .expect("rejected");
+    assert!(e.to_string().contains("outside the workspace"), "{e}");
+}
+
+#[test]
+fn a_start_on_the_workspace_boundary_is_fine() {
+    // Taking off from the floor, z = 0 = the workspace's lower bound.
+    let (m, t) = mission_of(
+        "region A = box([1,1,1],[1.5,1.5,1.5]); planner { workspace = box([0,0,0],[2,2,2]); }
+         agent a { start = [0.2, 0.2, 0]; } mission eventually[0,4] (a in A);",
+        None,
+    );
+    let (plan, _) = run(&m, &t, 1, &Settings::default());
+    assert!(plan.robustness > 0.0, "{}", plan.robustness);
+}
+
+#[test]
+fn same_seed_same_plan_whatever_the_threads() {
+    let (m, t) = spec("reach_avoid", Some(4));
+    let s1 = Settings {
+        threads: 1,
+        max_iter: 40,
+        ..Settings::default()
+    };
+    let s2 = Settings {
+        threads: 3,
+        ..s1.clone()
+    };
+    let (a, _) = run(&m, &t, 7, &s1);
+    let (b, _) = run(&m, &t, 7, &s2);
+    assert_eq!(a.waypoints, b.waypoints);
+    assert_eq!(a.robustness.to_bits(), b.robustness.to_bits());
+    assert_eq!(a.history.len(), b.history.len());
+}
+
+#[test]
+fn the_best_iterate_is_kept_and_reported() {
+    let (m, t) = spec("reach_avoid", Some(2));
+    let s = Settings {
+        max_iter: 60,
+        ..Settings::default()
+    };
+    let (plan, _) = run(&m, &t, 2, &s);
+    let best = plan
+        .history
+        .iter()
+        .map(|h| h.robustness)
+        .fold(f64::NEG_INFINITY, f64::max);
+    assert_eq!(plan.robustness, best);
+    assert_eq!(plan.history[plan.best_iter].robustness, best);
+    let mut ev = Evaluator::new(&t);
+    assert_eq!(ev.exact(&plan.signals), plan.robustness);
+    assert!((plan.delta - t.delta(s.k)).abs() == 0.0);
+}
+
+#[test]
+fn reach_avoid_two_agents_solves_on_several_seeds() {
+    let (m, t) = spec("reach_avoid", Some(2));
+    for seed in 1..=3 {
+        let (plan, _) = run(&m, &t, seed, &Settings::default());
+        assert!(plan.robustness > 0.0, "seed {seed}: {}", plan.robustness);
+        assert!(plan.t_sat.is_some() && plan.sat_iter.is_some());
+    }
+}
+
+#[test]
+fn reach_avoid_until_solves() {
+    let (m, t) = spec("reach_avoid_until", None);
+    let (plan, _) = run(&m, &t, 1, &Settings::default());
+    assert!(plan.robustness > 0.0, "{}", plan.robustness);
+}
+
+#[test]
+fn an_impossible_mission_is_reported_unsatisfied() {
+    // The goal is 10 m away and the horizon 2 s at 0.75 m/s.
+    let (m, t) = mission_of(
+        "region G = box([10,10,1],[11,11,2]); agent a { start = [0, 0, 1]; }
+         mission eventually[0,2] (a in G);",
+        None,
+    );
+    let s = Settings {
+        max_iter: 100,
+        ..Settings::default()
+    };
+    let (plan, _) = run(&m, &t, 1, &s);
+    assert!(plan.robustness < 0.0);
+    assert!(plan.t_sat.is_none());
+}
+
+fn stlc_cli(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_stlc"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .env("NO_COLOR", "1")
+        .output()
+        .unwrap()
+}
+
+fn tmpdir(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("stlc-plan-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn plan_cli_writes_a_plan_that_eval_reproduces() {
+    let d = tmpdir("eval");
+    let out = d.join("plan.json");
+    let o = stlc_cli(&[
+        "plan",
+        "specs/reach_avoid.stl",
+        "--agents",
+        "2",
+        "--seed",
+        "4",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{stdout}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    for want in [
+        "satisfied",
+        "robustness",
+        "T_sat",
+        "T_term",
+        "uav[1]",
+        "uav[2]",
+        "peak",
+    ] {
+        assert!(stdout.contains(want), "{want} missing from\n{stdout}");
+    }
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!(doc["solver"], "fbdl");
+    assert_eq!(doc["seed"], 4);
+    assert_eq!(doc["satisfied"], true);
+    assert_eq!(doc["agents"].as_array().unwrap().len(), 2);
+    assert_eq!(doc["agents"][0]["waypoints"].as_array().unwrap().len(), 9);
+    assert_eq!(doc["agents"][0]["p"].as_array().unwrap().len(), 161);
+    assert_eq!(doc["history"][0]["iter"], 0);
+    assert_eq!(
+        doc["history"].as_array().unwrap().len() as u64,
+        doc["iterations"].as_u64().unwrap() + 1
+    );
+    let e = stlc_cli(&[
+        "eval",
+        "specs/reach_avoid.stl",
+        out.to_str().unwrap(),
+        "--agents",
+        "2",
+        "--json",
+    ]);
+    assert_eq!(e.status.code(), Some(0));
+    let ev: serde_json::Value = serde_json::from_slice(&e.stdout).unwrap();
+    assert_eq!(
+        ev["robustness"].as_f64().unwrap().to_bits(),
+        doc["robustness"].as_f64().unwrap().to_bits()
+    );
+
+    // --starts replays the starts of the plan: the same plan.
+    let starts: Vec<serde_json::Value> = doc["agents"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| a["start"].clone())
+        .collect();
+    let sfile = d.join("starts.json");
+    std::fs::write(&sfile, serde_json::json!({ "starts": starts }).to_string()).unwrap();
+    let out2 = d.join("plan2.json");
+    let o = stlc_cli(&[
+        "plan",
+        "specs/reach_avoid.stl",
+        "--agents",
+        "2",
+        "--starts",
+        sfile.to_str().unwrap(),
+        "--out",
+        out2.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(0));
+    let doc2: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out2).unwrap()).unwrap();
+    assert_eq!(
+        doc2["agents"][1]["waypoints"],
+        doc["agents"][1]["waypoints"]
+    );
+}
+
+#[test]
+fn plan_cli_errors_and_exit_codes() {
+    let d = tmpdir("errors");
+    // Unsatisfiable: exit 3, and the best plan is still written.
+    let f = d.join("far.stl");
+    std::fs::write(&f, "region G = box([10,10,1],[11,11,2]); agent a { start = [0, 0, 1]; } mission eventually[0,2] (a in G);").unwrap();
+    let out = d.join("far.json");
+    let o = stlc_cli(&[
+        "plan",
+        f.to_str().unwrap(),
+        "--max-iter",
+        "20",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(3));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("NOT satisfied"));
+    assert!(out.exists());
+    // A start outside the workspace: exit 2 naming the agent.
+    let f = d.join("outside.stl");
+    std::fs::write(&f, "region G = box([1,1,1],[2,2,2]); planner { workspace = G; } agent a { start = [1.5, 1.5, 1.5]; } mission eventually[0,2] (a in G);").unwrap();
+    let s = d.join("outside.json");
+    std::fs::write(&s, r#"{"starts": [[0, 0, 1]]}"#).unwrap();
+    let o = stlc_cli(&["plan", f.to_str().unwrap(), "--starts", s.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("`a`") && err.contains("outside the workspace"),
+        "{err}"
+    );
+    // Bad options.
+    for bad in [
+        &["plan", "specs/reach_avoid.stl", "--groups", "9"][..],
+        &["plan", "specs/reach_avoid.stl", "--alpha", "0"],
+        &["plan", "specs/reach_avoid.stl", "--block", "0"],
+        &["plan", "specs/reach_avoid.stl", "--max-iter", "0"],
+        &["plan", "specs/reach_avoid.stl", "--gamma", "1.5"],
+        &["plan", "no/such/file.stl"],
+    ] {
+        let o = stlc_cli(bad);
+        assert_eq!(
+            o.status.code(),
+            Some(2),
+            "{bad:?}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert!(!String::from_utf8_lossy(&o.stderr).contains("panicked"));
+    }
+    // Starts that do not match the agents.
+    let s = d.join("starts.json");
+    std::fs::write(&s, r#"{"starts": [[0, 0, 1]]}"#).unwrap();
+    let o = stlc_cli(&[
+        "plan",
+        "specs/reach_avoid.stl",
+        "--starts",
+        s.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("4 agents"));
+}
