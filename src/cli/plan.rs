@@ -131,9 +131,7 @@ pub fn run(args: Args) -> Exit {
             args.threshold
         ));
     }
-    if let Some(g) = args.gamma
-        && !(g > 0.0 && g <= 1.0)
-    {
+    if let Some(g) = args.gamma.filter(|g| !(*g > 0.0 && *g <= 1.0)) {
         return usage(format!("`--gamma` must be in (0, 1], found {g}"));
     }
     let (src, m) = match super::load_mission(&args.file, args.agents, args.color, false) {
