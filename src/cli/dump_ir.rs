@@ -19,17 +19,9 @@ pub struct Args {
 
 /// Runs `stlc dump-ir`.
 pub fn run(args: Args) -> Exit {
-    let (src, m) = match super::load_mission(&args.file, args.agents, args.color, false) {
-        Ok(x) => x,
-        Err(e) => return e,
-    };
-    let (smoothing, k) = match args.smooth.resolve(&m) {
-        Ok(x) => x,
-        Err(e) => return e,
-    };
-    match super::lower(&m, smoothing) {
-        Ok(tape) => {
-            super::out(&stlc::ir::print::dump(&tape, &src.text, k));
+    match super::load_tape(&args.file, args.agents, args.color, &args.smooth) {
+        Ok(l) => {
+            super::out(&stlc::ir::print::dump(&l.tape, &l.src.text, l.k));
             Exit::Ok
         }
         Err(e) => e,

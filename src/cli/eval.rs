@@ -41,16 +41,14 @@ pub fn run(args: Args) -> Exit {
         eprintln!("error: the mission and the trajectory cannot both be read from standard input");
         return Exit::Usage;
     }
-    let (_src, m) = match super::load_mission(&args.file, args.agents, args.color, false) {
+    let super::Loaded {
+        mission: m,
+        tape,
+        smoothing,
+        k,
+        ..
+    } = match super::load_tape(&args.file, args.agents, args.color, &args.smooth) {
         Ok(x) => x,
-        Err(e) => return e,
-    };
-    let (smoothing, k) = match args.smooth.resolve(&m) {
-        Ok(x) => x,
-        Err(e) => return e,
-    };
-    let tape = match super::lower(&m, smoothing) {
-        Ok(t) => t,
         Err(e) => return e,
     };
     let traj = match super::read_source(&args.trajectory) {

@@ -237,6 +237,40 @@ pub fn lower(
     })
 }
 
+/// A mission read, checked and lowered, with its smoothing settings resolved.
+pub struct Loaded {
+    /// The mission file.
+    pub src: Source,
+    /// The checked mission.
+    pub mission: stlc::sema::Mission,
+    /// Its tape.
+    pub tape: stlc::ir::Tape,
+    /// The smooth semantics.
+    pub smoothing: stlc::ir::Smoothing,
+    /// The smoothing constant.
+    pub k: f64,
+}
+
+/// [`load_mission`], [`SmoothArgs::resolve`] and [`lower`]: what every subcommand that
+/// evaluates robustness starts with.
+pub fn load_tape(
+    file: &str,
+    agents: Option<u64>,
+    color: Color,
+    smooth: &SmoothArgs,
+) -> Result<Loaded, Exit> {
+    let (src, mission) = load_mission(file, agents, color, false)?;
+    let (smoothing, k) = smooth.resolve(&mission)?;
+    let tape = lower(&mission, smoothing)?;
+    Ok(Loaded {
+        src,
+        mission,
+        tape,
+        smoothing,
+        k,
+    })
+}
+
 /// Options shared by the subcommands that evaluate robustness.
 #[derive(clap::Args, Clone, Copy)]
 pub struct SmoothArgs {

@@ -134,11 +134,13 @@ pub fn run(args: Args) -> Exit {
     if let Some(g) = args.gamma.filter(|g| !(*g > 0.0 && *g <= 1.0)) {
         return usage(format!("`--gamma` must be in (0, 1], found {g}"));
     }
-    let (src, m) = match super::load_mission(&args.file, args.agents, args.color, false) {
-        Ok(x) => x,
-        Err(e) => return e,
-    };
-    let (smoothing, k) = match args.smooth.resolve(&m) {
+    let super::Loaded {
+        src,
+        mission: m,
+        tape,
+        k,
+        ..
+    } = match super::load_tape(&args.file, args.agents, args.color, &args.smooth) {
         Ok(x) => x,
         Err(e) => return e,
     };
@@ -154,10 +156,6 @@ pub fn run(args: Args) -> Exit {
                 "`--groups` must be between 1 and {agents} (the agents), found {g}"
             ));
         }
-    };
-    let tape = match super::lower(&m, smoothing) {
-        Ok(t) => t,
-        Err(e) => return e,
     };
     let seed = args.seed.or(m.planner.seed).unwrap_or(1);
     let starts = match &args.starts {

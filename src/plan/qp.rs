@@ -40,16 +40,25 @@ pub struct AxisQp {
     /// Dense rows `A` (`m × n`, row-major) and right-hand sides `b` of `A x ≤ b`.
     a: Vec<f64>,
     b: Vec<f64>,
-    /// The hover point (`x = p⁰` everywhere) and `A` times it.
-    hover: Vec<f64>,
+    /// The start: the hover point is `x = p⁰` everywhere.
+    p0: f64,
+    /// `A` times the hover point.
     a_hover: Vec<f64>,
     q: Vec<f64>,
     /// The polytope with the workspace imposed at the waypoints only (segment ends).
     solver: DefaultSolver<f64>,
     /// With the workspace at every sample: solved only when the first answer leaves it.
     full: Option<DefaultSolver<f64>>,
-    /// How often `full` was needed.
-    pub full_solves: usize,
+}
+
+/// Tightening of the kinematic bounds against rounding: `lo + tight(lo)`, `hi - tight(hi)`.
+fn tight(x: f64) -> f64 {
+    x.abs() * 1e-9 + 1e-12
+}
+
+/// `K4(t') = 5/(√3 τ²)`: the peak acceleration of a segment per unit `D_j`.
+fn k4(tau: f64) -> f64 {
+    5.0 / (3f64.sqrt() * tau * tau)
 }
 
 /// What a projection did.
@@ -69,7 +78,6 @@ impl AxisQp {
         let tau = map.tau;
         // Rows over the full waypoint vector [p0 .. pN] with bounds [lo, hi].
         let mut rows: Vec<(Vec<f64>, f64, f64, bool)> = Vec::new();
-        let tight = |x: f64| x.abs() * 1e-9 + 1e-12;
         for j in 0..n {
             let v: Vec<f64> = (0..n1).map(|c| map.vw[(j + 1, c)]).collect();
             rows.push((
@@ -79,12 +87,12 @@ impl AxisQp {
                 true,
             ));
         }
-        let k4 = 5.0 / (3f64.sqrt() * tau * tau);
+        let peak = k4(tau);
         for j in 0..n {
             let mut d: Vec<f64> = (0..n1).map(|c| -tau * map.vw[(j, c)]).collect();
             d[j + 1] += 1.0;
             d[j] -= 1.0;
-            let (lo, hi) = (lim.acc.0 / k4, lim.acc.1 / k4);
+            let (lo, hi) = (lim.acc.0 / peak, lim.acc.1 / peak);
             rows.push((d, lo + tight(lo), hi - tight(hi), true));
         }
         if let Some((lo, hi)) = lim.workspace {
@@ -104,7 +112,6 @@ impl AxisQp {
             a.extend(r[1..].iter().map(|x| -x));
             b.push(-(lo - c));
         }
-        let hover = vec![p0; n];
         let mut a_hover = vec![0.0; m];
         for (i, ah) in a_hover.iter_mut().enumerate() {
             *ah = (0..n).map(|c| a[i * n + c] * p0).sum();
@@ -156,12 +163,11 @@ impl AxisQp {
             n,
             a,
             b,
-            hover,
+            p0,
             a_hover,
             q,
             solver,
             full,
-            full_solves: 0,
         })
     }
 
@@ -180,7 +186,6 @@ impl AxisQp {
         }
         let outside = self.full.is_some() && self.violation(out) > 0.0;
         if let Some(full) = self.full.as_mut().filter(|_| outside) {
-            self.full_solves += 1;
             if !solve(full, &self.q, out) {
                 out.copy_from_slice(current);
                 return Outcome::Failed;
@@ -202,8 +207,8 @@ impl AxisQp {
             }
         }
         if theta < 1.0 {
-            for (x, h) in x.iter_mut().zip(&self.hover) {
-                *x = h + theta * (*x - h);
+            for x in x.iter_mut() {
+                *x = self.p0 + theta * (*x - self.p0);
             }
         }
     }
@@ -299,7 +304,6 @@ fn lifted(
             &mut b,
         );
     }
-    let tight = |x: f64| x.abs() * 1e-9 + 1e-12;
     let mut ineq = 0;
     // Velocity: v^j <= hi, -v^j <= -lo.
     for j in 1..=n {
@@ -312,8 +316,7 @@ fn lifted(
         ineq += 2;
     }
     // Acceleration: D_j = p^{j+1} - p^j - τ v^j in [a_lo/K4, a_hi/K4].
-    let k4 = 5.0 / (3f64.sqrt() * tau * tau);
-    let (dlo, dhi) = (lim.acc.0 / k4, lim.acc.1 / k4);
+    let (dlo, dhi) = (lim.acc.0 / k4(tau), lim.acc.1 / k4(tau));
     for j in 0..n {
         let t = [
             (pv(j + 1), 1.0, false),

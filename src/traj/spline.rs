@@ -115,25 +115,33 @@ impl SplineMap {
     /// Position, velocity and acceleration at time `t` (one axis), from the waypoints directly:
     /// for checks at any instant, not only at the samples.
     pub fn eval(&self, waypoints: &[f64], t: f64) -> (f64, f64, f64) {
+        let tau = self.tau;
+        let j_of_t = ((t / tau).floor().max(0.0) as usize).min(self.segments - 1);
+        let (j, p0, v, dj) = self
+            .walk(waypoints)
+            .find(|seg| seg.0 == j_of_t)
+            .expect("t is clamped to a segment");
+        let tl = t - j as f64 * tau;
+        let (s0, s1, s2) = shape(tl / tau);
+        (
+            p0 + v * tl + dj * s0,
+            v + dj * s1 / tau,
+            dj * s2 / (tau * tau),
+        )
+    }
+
+    /// The segments of one axis: `(j, p^j, v^j, D_j)` for `j = 0 .. N-1`, running the
+    /// end-velocity recursion from `v^0 = 0`.
+    fn walk<'w>(&self, waypoints: &'w [f64]) -> impl Iterator<Item = (usize, f64, f64, f64)> + 'w {
         assert_eq!(waypoints.len(), self.segments + 1);
         let tau = self.tau;
         let mut v = 0.0;
-        let j_of_t = ((t / tau).floor().max(0.0) as usize).min(self.segments - 1);
-        for j in 0..self.segments {
+        (0..self.segments).map(move |j| {
             let (p0, p1) = (waypoints[j], waypoints[j + 1]);
-            let dj = p1 - p0 - tau * v;
-            if j == j_of_t {
-                let tl = t - j as f64 * tau;
-                let (s0, s1, s2) = shape(tl / tau);
-                return (
-                    p0 + v * tl + dj * s0,
-                    v + dj * s1 / tau,
-                    dj * s2 / (tau * tau),
-                );
-            }
+            let seg = (j, p0, v, p1 - p0 - tau * v);
             v = 15.0 / (8.0 * tau) * (p1 - p0) - 7.0 / 8.0 * v;
-        }
-        unreachable!("t is clamped to a segment")
+            seg
+        })
     }
 }
 
@@ -186,13 +194,9 @@ impl SplineMap {
         per: usize,
         mut f: impl FnMut(f64, f64, f64, f64),
     ) {
-        assert_eq!(waypoints.len(), self.segments + 1);
         let tau = self.tau;
-        let mut v = 0.0;
         f(0.0, waypoints[0], 0.0, 0.0);
-        for j in 0..self.segments {
-            let (p0, p1) = (waypoints[j], waypoints[j + 1]);
-            let dj = p1 - p0 - tau * v;
+        for (j, p0, v, dj) in self.walk(waypoints) {
             for i in 1..=per {
                 let s = i as f64 / per as f64;
                 let (s0, s1, s2) = shape(s);
@@ -203,7 +207,6 @@ impl SplineMap {
                     dj * s2 / (tau * tau),
                 );
             }
-            v = 15.0 / (8.0 * tau) * (p1 - p0) - 7.0 / 8.0 * v;
         }
     }
 }
