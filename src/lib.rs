@@ -31,6 +31,7 @@ pub mod sema;
 pub mod span;
 pub mod syntax;
 pub mod traj;
+pub mod viz;
 
 /// The result of [`compile`].
 #[derive(Debug)]

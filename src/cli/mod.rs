@@ -13,6 +13,7 @@ use std::process::ExitCode;
 mod check;
 mod dump_ir;
 mod eval;
+mod picture;
 mod plan;
 
 /// Exit statuses, decided here only.
@@ -60,6 +61,10 @@ enum Command {
     Eval(eval::Args),
     /// Plan trajectories that satisfy the mission (FBDL, Algorithm 1); write them as JSON.
     Plan(plan::Args),
+    /// Draw a plan as one SVG: trajectories over the regions, robustness, velocity and acceleration.
+    Plot(picture::PlotArgs),
+    /// Write a self-contained HTML page that plays a plan back in 3-D.
+    View(picture::ViewArgs),
 }
 
 /// When to colour diagnostics.
@@ -94,6 +99,8 @@ pub fn main() -> ExitCode {
         Command::DumpIr(args) => dump_ir::run(args),
         Command::Eval(args) => eval::run(args),
         Command::Plan(args) => plan::run(args),
+        Command::Plot(args) => picture::plot(args),
+        Command::View(args) => picture::view(args),
     };
     exit.into()
 }

@@ -28,6 +28,9 @@ pub struct Args {
     /// Write the plan (waypoints, sampled p/v/a, history) to this JSON file.
     #[arg(long, short, value_name = "FILE")]
     out: Option<String>,
+    /// Also draw the plan as an SVG (what `stlc plot` draws).
+    #[arg(long, value_name = "FILE")]
+    plot: Option<String>,
     /// Starts to use instead of the file's: `{"starts": [[x, y, z], ...]}`, one per agent in
     /// the mission's order.
     #[arg(long, value_name = "FILE")]
@@ -238,6 +241,25 @@ pub fn run(args: Args) -> Exit {
         }
         writeln!(text, "wrote {path}").unwrap();
     }
+    if let Some(path) = &args.plot {
+        let doc = plan_json(&src.name, seed, &m, &problem, &settings, &result);
+        let drawn = serde_json::from_value::<stlc::viz::PlanDoc>(doc)
+            .map_err(|e| eprintln!("error: cannot read back the plan: {e}"))
+            .ok()
+            .and_then(|d| super::picture::svg(&d, &m).ok());
+        match drawn.map(|svg| write_atomic(path, &svg)) {
+            Some(Ok(())) => writeln!(text, "wrote {path}").unwrap(),
+            Some(Err(e)) => {
+                eprintln!("error: cannot write `{path}`: {e}");
+                super::out(&text);
+                return Exit::Usage;
+            }
+            None => {
+                super::out(&text);
+                return Exit::Usage;
+            }
+        }
+    }
     super::out(&text);
     if result.robustness > 0.0 {
         Exit::Ok
@@ -248,7 +270,7 @@ pub fn run(args: Args) -> Exit {
 
 /// Writes through a temporary file in the same directory, so an existing plan is never left
 /// half-written.
-fn write_atomic(path: &str, body: &str) -> std::io::Result<()> {
+pub fn write_atomic(path: &str, body: &str) -> std::io::Result<()> {
     if path == "-" {
         super::out(body);
         return Ok(());

@@ -10,3 +10,4 @@ mod ir;
 mod plan;
 mod properties;
 mod specs;
+mod viz;

@@ -1,5 +1,6 @@
 //! The planner: trajectory model, kinematic limits, Algorithm 1, `stlc plan`.
 
+use super::common::{stlc_cli, tmpdir};
 use nalgebra::Vector3;
 use stlc::ir::{Evaluator, Signals, Smoothing, Tape};
 use stlc::plan::{self, Problem, Schedule, Settings};
@@ -262,21 +263,6 @@ fn an_impossible_mission_is_reported_unsatisfied() {
     let (plan, _) = run(&m, &t, 1, &s);
     assert!(plan.robustness < 0.0);
     assert!(plan.t_sat.is_none());
-}
-
-fn stlc_cli(args: &[&str]) -> std::process::Output {
-    std::process::Command::new(env!("CARGO_BIN_EXE_stlc"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .env("NO_COLOR", "1")
-        .output()
-        .unwrap()
-}
-
-fn tmpdir(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("stlc-plan-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
 }
 
 #[test]
