@@ -24,6 +24,7 @@
 //! ```
 #![forbid(unsafe_code)]
 
+pub mod bench;
 pub mod diag;
 pub mod ir;
 pub mod plan;

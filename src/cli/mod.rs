@@ -10,6 +10,7 @@ use clap::{Parser, Subcommand};
 use std::io::{IsTerminal, Read};
 use std::process::ExitCode;
 
+mod bench;
 mod check;
 mod dump_ir;
 mod eval;
@@ -61,6 +62,8 @@ enum Command {
     Eval(eval::Args),
     /// Plan trajectories that satisfy the mission (FBDL, Algorithm 1); write them as JSON.
     Plan(plan::Args),
+    /// Run the paper's studies with FBDL and the centralized baseline; print a Table I.
+    Bench(bench::Args),
     /// Draw a plan as one SVG: trajectories over the regions, robustness, velocity and acceleration.
     Plot(picture::PlotArgs),
     /// Write a self-contained HTML page that plays a plan back in 3-D.
@@ -99,6 +102,7 @@ pub fn main() -> ExitCode {
         Command::DumpIr(args) => dump_ir::run(args),
         Command::Eval(args) => eval::run(args),
         Command::Plan(args) => plan::run(args),
+        Command::Bench(args) => bench::run(args),
         Command::Plot(args) => picture::plot(args),
         Command::View(args) => picture::view(args),
     };

@@ -35,9 +35,12 @@ pub struct Args {
     /// the mission's order.
     #[arg(long, value_name = "FILE")]
     starts: Option<String>,
-    /// Iteration limit r_max.
-    #[arg(long, value_name = "R", default_value_t = plan::DEFAULT_MAX_ITER)]
-    max_iter: usize,
+    /// The method: FBDL (Algorithm 1, distributed) or the centralized SQP baseline.
+    #[arg(long, value_enum, default_value_t = Solver::Fbdl)]
+    solver: Solver,
+    /// Iteration limit (default: 2000 for fbdl, 500 for centralized).
+    #[arg(long, value_name = "R")]
+    max_iter: Option<usize>,
     /// Stop when the best exact robustness has not grown by more than --threshold in this
     /// many iterations.
     #[arg(long, value_name = "R", default_value_t = plan::DEFAULT_PATIENCE)]
@@ -48,6 +51,15 @@ pub struct Args {
     /// Proximal weight alpha of the subproblem (FBDL eq. 3); smaller takes bolder steps.
     #[arg(long, value_name = "A", default_value_t = plan::DEFAULT_ALPHA)]
     alpha: f64,
+    /// FBDL multi-start: when a run ends unsatisfied, start again (up to R times) from a random
+    /// feasible initial point drawn from the seed, keeping the best plan; 0 is the paper's
+    /// Algorithm 1 alone.
+    #[arg(long, value_name = "R", default_value_t = plan::DEFAULT_RESTARTS)]
+    restarts: usize,
+    /// FBDL continuation on k: when a run ends unsatisfied, go on from its best iterate with
+    /// k x 4, up to this many times (before any restart); 0 is the paper's algorithm.
+    #[arg(long, value_name = "N", default_value_t = plan::DEFAULT_K_STEPS)]
+    k_steps: usize,
     /// Constant step size gamma in (0, 1] instead of the paper's 0.99^r + 0.001.
     #[arg(long, value_name = "G")]
     gamma: Option<f64>,
@@ -69,6 +81,26 @@ pub struct Args {
     /// Colour diagnostics.
     #[arg(long, value_enum, default_value_t = Color::Auto)]
     color: Color,
+}
+
+/// `--solver` values.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Solver {
+    /// Fly-by-Distributed-Logic: Algorithm 1, one convex subproblem per agent of a group.
+    Fbdl,
+    /// Centralized: SQP over every agent's waypoints at once (L-BFGS Hessian, clarabel QPs,
+    /// Armijo line search), run to a local optimum.
+    Centralized,
+}
+
+impl Solver {
+    /// `fbdl` or `centralized`, as written in plan.json.
+    pub fn name(self) -> &'static str {
+        match self {
+            Solver::Fbdl => "fbdl",
+            Solver::Centralized => "centralized",
+        }
+    }
 }
 
 fn usage(msg: impl std::fmt::Display) -> Exit {
@@ -113,9 +145,13 @@ fn read_starts(path: &str, agents: usize) -> Result<Vec<nalgebra::Vector3<f64>>,
 
 /// Runs `stlc plan`.
 pub fn run(args: Args) -> Exit {
-    if args.max_iter == 0 {
+    if args.max_iter == Some(0) {
         return usage("`--max-iter` must be at least 1");
     }
+    let max_iter = args.max_iter.unwrap_or(match args.solver {
+        Solver::Fbdl => plan::DEFAULT_MAX_ITER,
+        Solver::Centralized => plan::central::DEFAULT_MAX_ITER,
+    });
     if args.block == 0 {
         return usage("`--block` must be at least 1");
     }
@@ -179,15 +215,18 @@ pub fn run(args: Args) -> Exit {
         k,
         alpha: args.alpha,
         step: args.gamma.map_or(StepRule::Paper, StepRule::Constant),
-        max_iter: args.max_iter,
+        max_iter,
         patience: args.patience,
         threshold: args.threshold,
         threads: args.threads.unwrap_or(0),
+        restarts: args.restarts,
+        k_steps: args.k_steps,
+        seed,
     };
 
     let show = !args.no_progress && std::io::stderr().is_terminal();
     let bar = if show {
-        let b = indicatif::ProgressBar::new(args.max_iter as u64);
+        let b = indicatif::ProgressBar::new(max_iter as u64);
         b.set_style(
             indicatif::ProgressStyle::with_template("{spinner} iter {pos:>5}/{len} {msg}")
                 .expect("a valid template"),
@@ -209,7 +248,17 @@ pub fn run(args: Args) -> Exit {
             ));
         }
     };
-    let result = plan::plan(&problem, &settings, &schedule, &mut on_progress);
+    let result = match args.solver {
+        Solver::Fbdl => plan::plan(&problem, &settings, &schedule, &mut on_progress),
+        Solver::Centralized => {
+            let sqp = plan::central::SqpSettings {
+                k,
+                max_iter,
+                ..Default::default()
+            };
+            plan::central::plan(&problem, &sqp, &mut on_progress)
+        }
+    };
     bar.finish_and_clear();
     let result = match result {
         Ok(r) => r,
@@ -228,11 +277,24 @@ pub fn run(args: Args) -> Exit {
         })
         .collect();
     let summary = summary(
-        &src.name, &m, &problem, &settings, &schedule, seed, &result, &peaks,
+        &src.name,
+        &m,
+        &problem,
+        (args.solver, &settings, &schedule),
+        seed,
+        &result,
+        &peaks,
     );
     let mut text = summary;
     if let Some(path) = &args.out {
-        let doc = plan_json(&src.name, seed, &m, &problem, &settings, &result);
+        let doc = plan_json(
+            &src.name,
+            seed,
+            &m,
+            &problem,
+            (args.solver, &settings),
+            &result,
+        );
         let body = serde_json::to_string(&doc).expect("JSON of finite numbers") + "\n";
         if let Err(e) = write_atomic(path, &body) {
             eprintln!("error: cannot write `{path}`: {e}");
@@ -242,7 +304,14 @@ pub fn run(args: Args) -> Exit {
         writeln!(text, "wrote {path}").unwrap();
     }
     if let Some(path) = &args.plot {
-        let doc = plan_json(&src.name, seed, &m, &problem, &settings, &result);
+        let doc = plan_json(
+            &src.name,
+            seed,
+            &m,
+            &problem,
+            (args.solver, &settings),
+            &result,
+        );
         let drawn = serde_json::from_value::<stlc::viz::PlanDoc>(doc)
             .map_err(|e| eprintln!("error: cannot read back the plan: {e}"))
             .ok()
@@ -292,28 +361,33 @@ fn summary(
     name: &str,
     m: &stlc::sema::Mission,
     p: &Problem,
-    s: &Settings,
-    sched: &Schedule,
+    (solver, s, sched): (Solver, &Settings, &Schedule),
     seed: u64,
     r: &Plan,
     peaks: &[plan::Peaks],
 ) -> String {
     let mut o = String::new();
     let sat = r.robustness > 0.0;
+    let method = match solver {
+        Solver::Fbdl => format!(
+            "fbdl, alpha = {}, {} group{}{}",
+            s.alpha,
+            sched.groups.len(),
+            if sched.groups.len() == 1 { "" } else { "s" },
+            if sched.block > 1 {
+                format!(" (block-cyclic, {} iterations each)", sched.block)
+            } else {
+                String::new()
+            }
+        ),
+        Solver::Centralized => format!("centralized SQP (L-BFGS memory {})", plan::central::MEMORY),
+    };
     writeln!(
         o,
-        "plan: {name}: {} agent{}, seed {seed}, k = {}, alpha = {}, {} group{}{}",
+        "plan: {name}: {} agent{}, seed {seed}, k = {}, {method}",
         p.agents(),
         if p.agents() == 1 { "" } else { "s" },
         num(s.k),
-        s.alpha,
-        sched.groups.len(),
-        if sched.groups.len() == 1 { "" } else { "s" },
-        if sched.block > 1 {
-            format!(" (block-cyclic, {} iterations each)", sched.block)
-        } else {
-            String::new()
-        }
     )
     .unwrap();
     writeln!(
@@ -336,6 +410,14 @@ fn summary(
             "best robustness gained < {} in {} iterations",
             s.threshold, s.patience
         ),
+        plan::StopReason::Converged => format!(
+            "local optimum: predicted ascent < {}",
+            plan::central::DEFAULT_TOL
+        ),
+        plan::StopReason::LineSearch => {
+            "local optimum: no ascent along the QP step, even after a restart".to_string()
+        }
+        plan::StopReason::SolverFailed => "the QP solver failed".to_string(),
     };
     writeln!(
         o,
@@ -414,7 +496,7 @@ fn plan_json(
     seed: u64,
     m: &stlc::sema::Mission,
     p: &Problem,
-    s: &Settings,
+    (solver, s): (Solver, &Settings),
     r: &Plan,
 ) -> Value {
     use stlc::sema::Signal;
@@ -445,7 +527,7 @@ fn plan_json(
         .collect();
     json!({
         "spec": spec,
-        "solver": "fbdl",
+        "solver": solver.name(),
         "seed": seed,
         "satisfied": r.robustness > 0.0,
         "robustness": r.robustness,
@@ -458,7 +540,7 @@ fn plan_json(
         "tau": m.planner.tau,
         "dt": m.planner.dt,
         "k": s.k,
-        "alpha": s.alpha,
+        "alpha": (solver == Solver::Fbdl).then_some(s.alpha),
         "agents": agents,
         "history": history,
     })

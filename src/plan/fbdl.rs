@@ -18,8 +18,25 @@
 use super::qp::{AxisQp, Outcome};
 use super::{HistoryEntry, Plan, PlanError, Problem, Schedule, Settings};
 use crate::ir::{Evaluator, Signals};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use std::time::Instant;
+
+/// A uniform point of the workspace (or of the 4 m cube around the start when there is
+/// none), towards which agent `a` flies in a restart's initial point.
+fn restart_target(p: &Problem, a: usize, rng: &mut ChaCha8Rng) -> [f64; 3] {
+    [0, 1, 2].map(|l| {
+        let (lo, hi) = p.limits[a][l]
+            .workspace
+            .unwrap_or((p.starts[a][l] - 2.0, p.starts[a][l] + 2.0));
+        if hi > lo {
+            rng.random_range(lo..hi)
+        } else {
+            lo
+        }
+    })
+}
 
 /// Reported after every iteration.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -43,6 +60,12 @@ pub enum StopReason {
     MaxIter,
     /// The best robustness stopped improving (by the threshold, for the patience).
     Stalled,
+    /// Centralized: the QP step predicts less ascent than the tolerance (a local optimum).
+    Converged,
+    /// Centralized: no step along the QP direction increases the smooth robustness.
+    LineSearch,
+    /// Centralized: the QP solver failed.
+    SolverFailed,
 }
 
 struct AgentState {
@@ -131,13 +154,13 @@ pub fn plan(
         time_s: t0.elapsed().as_secs_f64(),
     }];
     let mut best = hover.clone();
+    let mut abest = hover.clone();
     let (mut best_r, mut best_iter) = (exact, 0);
     let (mut t_sat, mut sat_iter) = if exact > 0.0 {
         (Some(t0.elapsed().as_secs_f64()), Some(0))
     } else {
         (None, None)
     };
-    let (mut reference, mut last_gain) = (best_r, 0);
     let mut in_group = vec![false; agents];
     let mut qp_failures = 0;
     let mut stop = StopReason::MaxIter;
@@ -151,83 +174,149 @@ pub fn plan(
         max_iter: s.max_iter,
     });
 
-    for r in 1..=s.max_iter {
-        let group = sched.group(r);
-        in_group.iter_mut().for_each(|x| *x = false);
-        for &a in group {
-            in_group[a] = true;
-        }
-        let gamma = s.step.gamma(r);
-        let tq = Instant::now();
-        let alpha = s.alpha;
-        let failures: usize = pool.install(|| {
-            states
-                .par_iter_mut()
-                .enumerate()
-                .filter(|(a, _)| in_group[*a])
-                .map(|(a, st)| {
-                    p.pull_gradient(a, &grad, &mut st.g);
-                    let mut failed = 0;
-                    for l in 0..3 {
-                        let col = l * n1 + 1..(l + 1) * n1;
-                        for j in 0..n {
-                            st.z[j] = st.y[col.start + j] + st.g[col.start + j] / alpha;
-                        }
-                        if st.qps[l].project(&st.z, &st.y[col.clone()], &mut st.out)
-                            == Outcome::Failed
-                        {
-                            failed += 1;
-                        }
-                        for (y, yh) in st.y[col].iter_mut().zip(&st.out) {
-                            *y += gamma * (yh - *y);
-                        }
-                    }
-                    failed
-                })
-                .sum()
-        });
-        qp_failures += failures;
-        qp_s += tq.elapsed().as_secs_f64();
-        let tt = Instant::now();
-        for &a in group {
-            p.fill_signals(a, &states[a].y, &mut sig);
-        }
-        smooth = ev.gradient(&sig, s.k, &mut grad);
-        exact = ev.exact(&sig);
-        tape_s += tt.elapsed().as_secs_f64();
-        let now = t0.elapsed().as_secs_f64();
-        iterations = r;
-        history.push(HistoryEntry {
-            iter: r,
-            robustness: exact,
-            smooth_robustness: smooth,
-            time_s: now,
-        });
-        if exact > 0.0 && t_sat.is_none() {
-            t_sat = Some(now);
-            sat_iter = Some(r);
-        }
-        if exact > best_r {
-            best_r = exact;
-            best_iter = r;
-            for (a, st) in states.iter().enumerate() {
-                best[a * 3 * n1..(a + 1) * 3 * n1].copy_from_slice(&st.y);
+    for attempt in 0..=s.restarts {
+        if attempt > 0 {
+            if best_r > 0.0 {
+                break;
             }
+            // Multi-start: a new feasible initial point, each agent flying as fast as its
+            // limits allow towards a random point of the workspace.
+            let tq = Instant::now();
+            let mut rng = ChaCha8Rng::seed_from_u64(s.seed);
+            rng.set_stream(attempt as u64);
+            for (a, st) in states.iter_mut().enumerate() {
+                let target = restart_target(p, a, &mut rng);
+                for (l, &goal) in target.iter().enumerate() {
+                    let col = l * n1 + 1..(l + 1) * n1;
+                    st.z.fill(goal);
+                    let hover_col = &hover[a * 3 * n1 + col.start..a * 3 * n1 + col.end];
+                    if st.qps[l].project(&st.z, hover_col, &mut st.out) == Outcome::Failed {
+                        qp_failures += 1;
+                    }
+                    st.y[col].copy_from_slice(&st.out);
+                }
+            }
+            qp_s += tq.elapsed().as_secs_f64();
+            let tt = Instant::now();
+            for (a, st) in states.iter().enumerate() {
+                p.fill_signals(a, &st.y, &mut sig);
+            }
+            ev.gradient(&sig, s.k, &mut grad);
+            exact = ev.exact(&sig);
+            tape_s += tt.elapsed().as_secs_f64();
         }
-        progress(&Progress {
-            iter: r,
-            robustness: exact,
-            smooth_robustness: smooth,
-            best: best_r,
-            max_iter: s.max_iter,
-        });
-        if best_r > reference + s.threshold {
-            reference = best_r;
-            last_gain = r;
+        let mut abest_r = exact;
+        for (a, st) in states.iter().enumerate() {
+            abest[a * 3 * n1..(a + 1) * 3 * n1].copy_from_slice(&st.y);
         }
-        if r - last_gain >= s.patience {
-            stop = StopReason::Stalled;
-            break;
+        for phase in 0..=s.k_steps {
+            // Continuation on k: an unsatisfied run goes on from its best iterate with a
+            // sharper smoothing (k × 4 per step), the smooth optimum nearer the exact one.
+            let k = s.k * 4f64.powi(phase as i32);
+            if phase > 0 {
+                if best_r > 0.0 {
+                    break;
+                }
+                for (a, st) in states.iter_mut().enumerate() {
+                    st.y.copy_from_slice(&abest[a * 3 * n1..(a + 1) * 3 * n1]);
+                    p.fill_signals(a, &st.y, &mut sig);
+                }
+                let tt = Instant::now();
+                ev.gradient(&sig, k, &mut grad);
+                exact = ev.exact(&sig);
+                tape_s += tt.elapsed().as_secs_f64();
+            }
+            let (mut reference, mut last_gain) = (exact, 0);
+            let mut attempt_best = exact;
+            for r in 1..=s.max_iter {
+                let group = sched.group(r);
+                in_group.iter_mut().for_each(|x| *x = false);
+                for &a in group {
+                    in_group[a] = true;
+                }
+                let gamma = s.step.gamma(r);
+                let tq = Instant::now();
+                let alpha = s.alpha;
+                let failures: usize = pool.install(|| {
+                    states
+                        .par_iter_mut()
+                        .enumerate()
+                        .filter(|(a, _)| in_group[*a])
+                        .map(|(a, st)| {
+                            p.pull_gradient(a, &grad, &mut st.g);
+                            let mut failed = 0;
+                            for l in 0..3 {
+                                let col = l * n1 + 1..(l + 1) * n1;
+                                for j in 0..n {
+                                    st.z[j] = st.y[col.start + j] + st.g[col.start + j] / alpha;
+                                }
+                                if st.qps[l].project(&st.z, &st.y[col.clone()], &mut st.out)
+                                    == Outcome::Failed
+                                {
+                                    failed += 1;
+                                }
+                                for (y, yh) in st.y[col].iter_mut().zip(&st.out) {
+                                    *y += gamma * (yh - *y);
+                                }
+                            }
+                            failed
+                        })
+                        .sum()
+                });
+                qp_failures += failures;
+                qp_s += tq.elapsed().as_secs_f64();
+                let tt = Instant::now();
+                for &a in group {
+                    p.fill_signals(a, &states[a].y, &mut sig);
+                }
+                smooth = ev.gradient(&sig, k, &mut grad);
+                exact = ev.exact(&sig);
+                tape_s += tt.elapsed().as_secs_f64();
+                let now = t0.elapsed().as_secs_f64();
+                iterations += 1;
+                history.push(HistoryEntry {
+                    iter: iterations,
+                    robustness: exact,
+                    smooth_robustness: smooth,
+                    time_s: now,
+                });
+                if exact > 0.0 && t_sat.is_none() {
+                    t_sat = Some(now);
+                    sat_iter = Some(iterations);
+                }
+                if exact > best_r {
+                    best_r = exact;
+                    best_iter = iterations;
+                    for (a, st) in states.iter().enumerate() {
+                        best[a * 3 * n1..(a + 1) * 3 * n1].copy_from_slice(&st.y);
+                    }
+                }
+                progress(&Progress {
+                    iter: iterations,
+                    robustness: exact,
+                    smooth_robustness: smooth,
+                    best: best_r,
+                    max_iter: s.max_iter,
+                });
+                attempt_best = attempt_best.max(exact);
+                if exact > abest_r {
+                    abest_r = exact;
+                    for (a, st) in states.iter().enumerate() {
+                        abest[a * 3 * n1..(a + 1) * 3 * n1].copy_from_slice(&st.y);
+                    }
+                }
+                if attempt_best > reference + s.threshold {
+                    reference = attempt_best;
+                    last_gain = r;
+                }
+                if r - last_gain >= s.patience {
+                    stop = StopReason::Stalled;
+                    break;
+                }
+                if r == s.max_iter {
+                    stop = StopReason::MaxIter;
+                }
+            }
         }
     }
     let t_term = t0.elapsed().as_secs_f64();

@@ -4,12 +4,14 @@
 //! - [`starts`]: start positions (fixed, or drawn from the seed);
 //! - [`qp`]: the per-agent, per-axis projection QPs (clarabel);
 //! - [`fbdl`]: Algorithm 1 itself;
+//! - [`central`]: the centralized baseline (SQP with a limited-memory BFGS Hessian);
 //! - [`Problem`]: everything fixed for one plan — the spline map `L`, the starts, the limits,
 //!   the tape.
 //!
 //! Like the rest of the library it does no I/O: progress is reported through a callback and
 //! the result is a [`Plan`] value.
 
+pub mod central;
 pub mod fbdl;
 pub mod qp;
 pub mod starts;
@@ -135,6 +137,15 @@ pub struct Settings {
     pub threshold: f64,
     /// Threads for the agents of one group (0: all cores). The result does not depend on it.
     pub threads: usize,
+    /// Multi-start: when a run of Algorithm 1 ends without satisfying the mission, run it
+    /// again (up to this many times) from a new random feasible initial point; the best plan
+    /// over all runs is kept. 0 is the paper's algorithm.
+    pub restarts: usize,
+    /// Seed of the restarts' initial points.
+    pub seed: u64,
+    /// Continuation on `k`: when a run ends unsatisfied, continue it from its best iterate
+    /// with `k × 4`, up to this many times, before any restart. 0 is the paper's algorithm.
+    pub k_steps: usize,
 }
 
 impl Default for Settings {
@@ -147,6 +158,9 @@ impl Default for Settings {
             patience: DEFAULT_PATIENCE,
             threshold: DEFAULT_THRESHOLD,
             threads: 0,
+            restarts: DEFAULT_RESTARTS,
+            seed: 1,
+            k_steps: DEFAULT_K_STEPS,
         }
     }
 }
@@ -157,6 +171,10 @@ pub const DEFAULT_ALPHA: f64 = 1e-3;
 pub const DEFAULT_MAX_ITER: usize = 2000;
 /// Default patience, iterations.
 pub const DEFAULT_PATIENCE: usize = 150;
+/// Default number of restarts (multi-start) after an unsatisfied run.
+pub const DEFAULT_RESTARTS: usize = 10;
+/// Default continuation steps on `k` after an unsatisfied run.
+pub const DEFAULT_K_STEPS: usize = 1;
 /// Default improvement threshold, m.
 pub const DEFAULT_THRESHOLD: f64 = 1e-4;
 

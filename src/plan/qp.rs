@@ -196,7 +196,7 @@ impl AxisQp {
     }
 
     /// Moves `x` towards the hover point until `A x ≤ b` holds row by row.
-    fn pull_back(&self, x: &mut [f64]) {
+    pub fn pull_back(&self, x: &mut [f64]) {
         let n = self.n;
         let mut theta: f64 = 1.0;
         for (i, (&b, &h)) in self.b.iter().zip(&self.a_hover).enumerate() {
@@ -250,7 +250,7 @@ fn solve(solver: &mut DefaultSolver<f64>, q: &Vec<f64>, out: &mut [f64]) -> bool
 /// Workspace rows that the velocity limit already implies (`|p(t) - p⁰| ≤ v_max t` cannot
 /// reach the bound by time `t`) are left out; the dense check in [`AxisQp::pull_back`] keeps
 /// all of them.
-fn lifted(
+pub(super) fn lifted(
     map: &SplineMap,
     p0: f64,
     lim: &Limits,

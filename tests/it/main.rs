@@ -2,6 +2,7 @@
 
 #[macro_use]
 mod common;
+mod bench;
 mod checked;
 mod cli;
 mod diagnostics;

@@ -22,7 +22,7 @@ fn spec(name: &str, agents: Option<usize>) -> (Mission, Tape) {
 
 /// Checks the plan in continuous time (every millisecond) against every agent's limits, and
 /// every sample against the workspace.
-fn assert_flyable(m: &Mission, p: &Problem, plan: &plan::Plan) {
+pub fn assert_flyable(m: &Mission, p: &Problem, plan: &plan::Plan) {
     let per = (m.planner.tau / 1e-3).round() as usize;
     for (i, a) in m.agents.iter().enumerate() {
         for l in 0..3 {

@@ -1,0 +1,194 @@
+//! `stlc bench [SUITE...]`: the paper's studies, FBDL next to the centralized baseline on the
+//! same random starts, summarised like the paper's Table I.
+
+use super::Exit;
+use serde_json::json;
+use std::io::IsTerminal;
+use stlc::bench::{self, Solver};
+
+/// Arguments of `stlc bench`.
+#[derive(clap::Args)]
+#[command(after_long_help = "\
+Suites: paper (the default: reach_avoid, reach_avoid_until, surveillance), reach_avoid \
+(D = 2, 4, 8; 20 runs each), reach_avoid_until (20 runs), surveillance (5 runs), scale \
+(reach_avoid with D = 16, 32, 64; 3 runs each). `reach_avoid:D` or `scale:D` runs one fleet \
+size.
+
+Run i (from 0) of a study uses seed S + i for its random starts: uniform in the workspace \
+outside U and G (or in the paper's start boxes for surveillance), at least 0.3 m apart; for \
+reach_avoid_until the UAV nearer to G is uav[2]. Both solvers solve the same starts. Every \
+run is repeated alone by `stlc bench STUDY:D --seed SEED --runs 1`, the command results.json \
+records for it.
+
+Times are wall-clock times of the whole solve, gradients and robustness evaluations \
+included (the paper counted only the time spent in the optimizer). T_term is where each \
+solver's own stopping rule stops it (FBDL: the best robustness gained < 1e-4 in 150 \
+iterations, or 2000 iterations; centralized: a local optimum, or 500 iterations). The \
+missions run with the workspace of their spec files, [-2,2]x[-2,2]x[0,2].
+
+Exit status: 0 when every run's plan satisfies its mission, 3 when some do not (the table \
+and results.json are still written), 2 for usage and I/O errors.")]
+pub struct Args {
+    /// Suites to run (default: paper).
+    #[arg(value_name = "SUITE")]
+    suites: Vec<String>,
+    /// Runs per study (default: the paper's, 20 or 5; 3 for scale).
+    #[arg(long, value_name = "N")]
+    runs: Option<usize>,
+    /// Base seed: run i uses seed S + i.
+    #[arg(long, value_name = "S", default_value_t = 1)]
+    seed: u64,
+    /// Which solvers to run.
+    #[arg(long, value_enum, default_value_t = Which::Both)]
+    solver: Which,
+    /// Write every run (seed, starts, figures) and the summary as JSON.
+    #[arg(long, short, value_name = "FILE")]
+    out: Option<String>,
+    /// Threads for FBDL's agents (default: all cores). The results do not depend on it; the
+    /// times do.
+    #[arg(long, value_name = "T")]
+    threads: Option<usize>,
+    /// No progress bar (it is only drawn when stderr is a terminal anyway).
+    #[arg(long)]
+    no_progress: bool,
+}
+
+/// `--solver` values.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum Which {
+    Fbdl,
+    Centralized,
+    Both,
+}
+
+fn cpu_model() -> String {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split_once(':'))
+                .map(|(_, v)| v.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".into())
+}
+
+/// Runs `stlc bench`.
+pub fn run(args: Args) -> Exit {
+    let names = if args.suites.is_empty() {
+        vec!["paper".to_string()]
+    } else {
+        args.suites.clone()
+    };
+    let mut studies = Vec::new();
+    for n in &names {
+        match bench::suite(n) {
+            Some(s) => studies.extend(s),
+            None => {
+                eprintln!(
+                    "error: unknown suite `{n}`; the suites are {}",
+                    bench::SUITES
+                        .iter()
+                        .map(|(s, _)| format!("`{s}`"))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                );
+                return Exit::Usage;
+            }
+        }
+    }
+    if args.runs == Some(0) {
+        eprintln!("error: `--runs` must be at least 1");
+        return Exit::Usage;
+    }
+    let solvers: Vec<Solver> = match args.solver {
+        Which::Fbdl => vec![Solver::Fbdl],
+        Which::Centralized => vec![Solver::Centralized],
+        Which::Both => vec![Solver::Fbdl, Solver::Centralized],
+    };
+    let total: usize = studies
+        .iter()
+        .map(|s| args.runs.unwrap_or(s.runs) * solvers.len())
+        .sum();
+    let show = !args.no_progress && std::io::stderr().is_terminal();
+    let bar = if show {
+        let b = indicatif::ProgressBar::new(total as u64);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{bar:30} {pos}/{len} runs, {elapsed} elapsed, ~{eta} left  {msg}",
+            )
+            .expect("a valid template"),
+        );
+        b
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let threads = args.threads.unwrap_or(0);
+    let mut runs = Vec::new();
+    for study in &studies {
+        for i in 0..args.runs.unwrap_or(study.runs) {
+            let seed = args.seed + i as u64;
+            for &solver in &solvers {
+                bar.set_message(format!(
+                    "{} D={} {} seed {seed}",
+                    study.name,
+                    study.agents.map_or("-".to_string(), |d| d.to_string()),
+                    solver.name()
+                ));
+                match bench::run(study, seed, solver, threads) {
+                    Ok(r) => runs.push(r),
+                    Err(e) => {
+                        bar.finish_and_clear();
+                        eprintln!("error: {} seed {seed}: {e}", study.name);
+                        return Exit::Usage;
+                    }
+                }
+                bar.inc(1);
+            }
+        }
+    }
+    bar.finish_and_clear();
+    let rows = bench::summarize(&runs);
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let header = format!(
+        "stlc bench {}: seeds from {}, {} ({} cores), FBDL threads: {}\n\
+         Mean ± standard deviation over the runs. Times are wall clock of the whole solve, \
+         gradients and robustness evaluations included (the paper counted QP time only). \
+         T_sat: over the runs that reached satisfaction. T_term: each solver's own stopping \
+         rule (FBDL: best robustness gained < 1e-4 m in 150 iterations, or 2000 iterations; \
+         centralized: local optimum, or 500 iterations). Workspace: the spec files' \
+         [-2,2]×[-2,2]×[0,2]. `paper`: the paper's figure (and ours / paper).\n\n",
+        names.join(" "),
+        args.seed,
+        cpu_model(),
+        cores,
+        if threads == 0 {
+            format!("all ({cores})")
+        } else {
+            threads.to_string()
+        }
+    );
+    let table = bench::table(&rows);
+    super::out(&format!("{header}{table}"));
+    if let Some(path) = &args.out {
+        let doc = json!({
+            "command": std::env::args().collect::<Vec<_>>().join(" "),
+            "machine": {"cpu": cpu_model(), "cores": cores},
+            "fbdl_threads": threads,
+            "seed": args.seed,
+            "table": table,
+            "runs": runs,
+        });
+        let body = serde_json::to_string_pretty(&doc).expect("JSON") + "\n";
+        if let Err(e) = super::plan::write_atomic(path, &body) {
+            eprintln!("error: cannot write `{path}`: {e}");
+            return Exit::Usage;
+        }
+        eprintln!("wrote {path}");
+    }
+    if runs.iter().all(|r| r.satisfied) {
+        Exit::Ok
+    } else {
+        Exit::Unsatisfied
+    }
+}

@@ -1,0 +1,249 @@
+//! The centralized baseline, FBDL's multi-start, the benchmark's instances and summary, and
+//! `stlc bench`.
+
+use super::common::{stlc_cli, tmpdir};
+use stlc::bench::{self, Solver};
+use stlc::plan::{self, Problem, Settings};
+
+#[test]
+fn centralized_solves_reach_avoid_to_a_local_optimum_within_the_limits() {
+    let study = &bench::suite("reach_avoid:2").unwrap()[0];
+    let inst = bench::instance(study, 1).unwrap();
+    let p = Problem::new(&inst.mission, &inst.tape, inst.starts.clone()).unwrap();
+    let plan = plan::central::plan(&p, &Default::default(), &mut |_| {}).unwrap();
+    assert!(plan.robustness > 0.0, "{}", plan.robustness);
+    assert!(
+        matches!(
+            plan.stop,
+            plan::StopReason::Converged | plan::StopReason::LineSearch
+        ),
+        "{:?} after {} iterations",
+        plan.stop,
+        plan.iterations
+    );
+    assert_eq!(plan.qp_failures, 0);
+    assert!(plan.t_sat.is_some());
+    super::plan::assert_flyable(&inst.mission, &p, &plan);
+    // Monotone: every accepted step increased the smooth robustness (Armijo).
+    for w in plan.history.windows(2) {
+        assert!(
+            w[1].smooth_robustness > w[0].smooth_robustness,
+            "{:?} -> {:?}",
+            w[0],
+            w[1]
+        );
+    }
+}
+
+#[test]
+fn restarts_rescue_an_instance_the_plain_algorithm_misses() {
+    // reach_avoid_until, seed 2: Algorithm 1 alone stalls just below 0 (-0.0003).
+    let study = &bench::suite("reach_avoid_until").unwrap()[0];
+    let inst = bench::instance(study, 2).unwrap();
+    let p = Problem::new(&inst.mission, &inst.tape, inst.starts.clone()).unwrap();
+    let sched = plan::Schedule::default_for(&inst.mission);
+    let plain = Settings {
+        restarts: 0,
+        k_steps: 0,
+        seed: 2,
+        ..Settings::default()
+    };
+    let a = plan::plan(&p, &plain, &sched, &mut |_| {}).unwrap();
+    assert!(a.robustness <= 0.0, "{}", a.robustness);
+    let multi = Settings {
+        seed: 2,
+        ..Settings::default()
+    };
+    let b = plan::plan(&p, &multi, &sched, &mut |_| {}).unwrap();
+    assert!(b.robustness > 0.0, "{}", b.robustness);
+    assert!(b.iterations > a.iterations);
+    super::plan::assert_flyable(&inst.mission, &p, &b);
+}
+
+#[test]
+fn until_instances_put_the_uav_nearer_to_g_second() {
+    let study = &bench::suite("reach_avoid_until").unwrap()[0];
+    let mut swapped = 0;
+    for seed in 1..=20 {
+        let inst = bench::instance(study, seed).unwrap();
+        let g = inst
+            .mission
+            .regions
+            .iter()
+            .find(|r| r.name.as_deref() == Some("G"))
+            .unwrap();
+        // Outside G, so the signed robustness is minus a distance (inf-norm-like for boxes);
+        // compare Euclidean distances to the box.
+        let dist = |p: &nalgebra::Vector3<f64>| {
+            let (lo, hi) = g.shape.bounding_box();
+            nalgebra::Vector3::from_fn(|l, _| (lo[l] - p[l]).max(0.0).max(p[l] - hi[l])).norm()
+        };
+        assert!(
+            dist(&inst.starts[1]) <= dist(&inst.starts[0]),
+            "seed {seed}"
+        );
+        let plain = stlc::plan::starts::resolve(&inst.mission, seed).unwrap();
+        if plain[0] != inst.starts[0] {
+            assert_eq!((plain[0], plain[1]), (inst.starts[1], inst.starts[0]));
+            swapped += 1;
+        }
+    }
+    assert!(swapped > 0 && swapped < 20, "{swapped}");
+}
+
+#[test]
+fn suites_and_the_summary_table() {
+    let names = |s: &str| {
+        bench::suite(s)
+            .unwrap()
+            .iter()
+            .map(|x| (x.name, x.agents, x.runs))
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(
+        names("reach_avoid"),
+        [
+            ("reach_avoid", Some(2), 20),
+            ("reach_avoid", Some(4), 20),
+            ("reach_avoid", Some(8), 20)
+        ]
+    );
+    assert_eq!(names("paper").len(), 5);
+    assert_eq!(
+        names("scale"),
+        [
+            ("reach_avoid", Some(16), 3),
+            ("reach_avoid", Some(32), 3),
+            ("reach_avoid", Some(64), 3)
+        ]
+    );
+    assert_eq!(names("scale:64"), [("reach_avoid", Some(64), 3)]);
+    assert!(bench::suite("surveillance:4").is_none());
+    assert!(bench::suite("nope").is_none());
+
+    assert_eq!(bench::mean_std(&[]), None);
+    let (m, s) = bench::mean_std(&[1.0, 2.0, 3.0, 4.0]).unwrap();
+    assert!((m - 2.5).abs() < 1e-15 && (s - (5.0f64 / 3.0).sqrt()).abs() < 1e-12);
+
+    let run = |solver, seed, rob: f64, t_sat: Option<f64>| bench::Run {
+        study: "reach_avoid".into(),
+        spec: "specs/reach_avoid.stl".into(),
+        agents: 2,
+        solver,
+        seed,
+        starts: vec![[0.0; 3]; 2],
+        satisfied: rob > 0.0,
+        robustness: rob,
+        smooth_robustness: rob,
+        t_sat_s: t_sat,
+        t_term_s: 1.0 + seed as f64,
+        iterations: 100,
+        stop: "Stalled".into(),
+        replay: String::new(),
+    };
+    let runs = [
+        run(Solver::Fbdl, 1, 0.2, Some(0.1)),
+        run(Solver::Centralized, 1, 0.3, Some(0.2)),
+        run(Solver::Fbdl, 2, -0.1, None),
+        run(Solver::Centralized, 2, 0.1, Some(0.4)),
+    ];
+    let rows = bench::summarize(&runs);
+    assert_eq!(rows.len(), 2);
+    assert_eq!(
+        (rows[0].solver, rows[0].runs, rows[0].satisfied),
+        (Solver::Fbdl, 2, 1)
+    );
+    assert_eq!(rows[0].t_sat, Some((0.1, 0.0)));
+    assert!((rows[0].robustness.0 - 0.05).abs() < 1e-15);
+    assert_eq!(rows[0].t_term.0, 2.5);
+    let t = bench::table(&rows);
+    let lines: Vec<&str> = t.lines().collect();
+    assert_eq!(lines.len(), 4, "{t}");
+    assert!(lines[0].starts_with("| study | D | solver | T_sat (s) | paper |"));
+    assert!(
+        lines[2].contains("| reach_avoid | 2 | fbdl | 0.100 ± 0.000 (of 1) | 0.084 (1.19×) |"),
+        "{}",
+        lines[2]
+    );
+    assert!(lines[2].ends_with("| 1/2 |"));
+    assert!(lines[3].contains("| 0.209 (0.96×) |"), "{}", lines[3]);
+}
+
+#[test]
+fn bench_cli_runs_both_solvers_on_the_same_starts_and_replays() {
+    let d = tmpdir("bench");
+    let out = d.join("results.json");
+    let o = stlc_cli(&[
+        "bench",
+        "reach_avoid:2",
+        "--runs",
+        "1",
+        "--seed",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{stdout}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(stdout.contains("wall clock of the whole solve"), "{stdout}");
+    assert!(stdout.contains("| reach_avoid | 2 | fbdl |"), "{stdout}");
+    assert!(
+        stdout.contains("| reach_avoid | 2 | centralized |"),
+        "{stdout}"
+    );
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let runs = doc["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 2);
+    assert_eq!(runs[0]["starts"], runs[1]["starts"]);
+    assert_eq!(runs[0]["seed"], 3);
+    assert_eq!(runs[0]["solver"], "fbdl");
+    assert_eq!(runs[1]["solver"], "centralized");
+
+    // The run's starts replayed through `stlc plan --starts` give the same plan.
+    for r in runs {
+        let sfile = d.join("starts.json");
+        std::fs::write(
+            &sfile,
+            serde_json::json!({"starts": r["starts"]}).to_string(),
+        )
+        .unwrap();
+        let plan = d.join("plan.json");
+        let o = stlc_cli(&[
+            "plan",
+            "specs/reach_avoid.stl",
+            "--agents",
+            "2",
+            "--seed",
+            "3",
+            "--starts",
+            sfile.to_str().unwrap(),
+            "--solver",
+            r["solver"].as_str().unwrap(),
+            "--out",
+            plan.to_str().unwrap(),
+        ]);
+        assert_eq!(o.status.code(), Some(0));
+        let p: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&plan).unwrap()).unwrap();
+        assert_eq!(p["solver"], r["solver"]);
+        assert_eq!(
+            p["robustness"].as_f64().unwrap().to_bits(),
+            r["robustness"].as_f64().unwrap().to_bits(),
+            "{}",
+            r["solver"]
+        );
+        assert_eq!(p["iterations"], r["iterations"]);
+    }
+
+    let o = stlc_cli(&["bench", "reach_avoid:two"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("unknown suite `reach_avoid:two`"));
+    let o = stlc_cli(&["bench", "--runs", "0"]);
+    assert_eq!(o.status.code(), Some(2));
+}
