@@ -406,10 +406,9 @@ pub fn plan(
         }
         let mut xh = solve_qp(&relaxed, n, &metric, &c);
         let outside = |xh: &[f64]| {
-            exact_rows
-                .iter()
-                .enumerate()
-                .any(|(b, rows)| rows.violation(&xh[b * n..(b + 1) * n]) > 1e-9)
+            exact_rows.iter().enumerate().any(|(b, rows)| {
+                rows.workspace_violation(&xh[b * n..(b + 1) * n]) > super::qp::WORKSPACE_SLACK
+            })
         };
         if has_workspace && xh.as_deref().is_none_or(outside) {
             xh = solve_qp(&full, n, &metric, &c);

@@ -51,6 +51,11 @@ pub struct AxisQp {
     full: Option<DefaultSolver<f64>>,
 }
 
+/// How far (m) the relaxed answer may leave the workspace at a sample before the full QP is
+/// solved: smaller excursions are removed by the exact pull-back (a shrink towards hover of
+/// the same relative size), as the solver's own rounding is.
+pub const WORKSPACE_SLACK: f64 = 1e-6;
+
 /// Tightening of the kinematic bounds against rounding: `lo + tight(lo)`, `hi - tight(hi)`.
 fn tight(x: f64) -> f64 {
     x.abs() * 1e-9 + 1e-12
@@ -184,7 +189,7 @@ impl AxisQp {
             out.copy_from_slice(current);
             return Outcome::Failed;
         }
-        let outside = self.full.is_some() && self.violation(out) > 0.0;
+        let outside = self.full.is_some() && self.workspace_violation(out) > WORKSPACE_SLACK;
         if let Some(full) = self.full.as_mut().filter(|_| outside) {
             if !solve(full, &self.q, out) {
                 out.copy_from_slice(current);
@@ -211,6 +216,15 @@ impl AxisQp {
                 *x = self.p0 + theta * (*x - self.p0);
             }
         }
+    }
+
+    /// The largest violation of the workspace rows of `A x ≤ b`, m (≤ 0 when inside).
+    pub fn workspace_violation(&self, x: &[f64]) -> f64 {
+        let n = self.n;
+        // Rows: 2 per velocity and 2 per acceleration limit (4n), then the workspace.
+        (4 * n..self.b.len())
+            .map(|i| (0..n).map(|c| self.a[i * n + c] * x[c]).sum::<f64>() - self.b[i])
+            .fold(f64::NEG_INFINITY, f64::max)
     }
 
     /// The largest violation of `A x ≤ b` (≤ 0 when feasible).
