@@ -36,28 +36,49 @@ fn centralized_solves_reach_avoid_to_a_local_optimum_within_the_limits() {
 }
 
 #[test]
-fn restarts_rescue_an_instance_the_plain_algorithm_misses() {
-    // reach_avoid_until, seed 2: Algorithm 1 alone stalls just below 0 (-0.0003).
+fn restarts_rescue_instances_the_plain_algorithm_misses() {
+    // reach_avoid_until, seeds 10 and 18: Algorithm 1 alone stalls just below 0 (-0.0013 and
+    // -0.0003 when this was written); continuation and restarts go on until satisfied.
     let study = &bench::suite("reach_avoid_until").unwrap()[0];
-    let inst = bench::instance(study, 2).unwrap();
-    let p = Problem::new(&inst.mission, &inst.tape, inst.starts.clone()).unwrap();
-    let sched = plan::Schedule::default_for(&inst.mission);
-    let plain = Settings {
-        restarts: 0,
-        k_steps: 0,
-        seed: 2,
-        ..Settings::default()
-    };
-    let a = plan::plan(&p, &plain, &sched, &mut |_| {}).unwrap();
-    assert!(a.robustness <= 0.0, "{}", a.robustness);
-    let multi = Settings {
-        seed: 2,
-        ..Settings::default()
-    };
-    let b = plan::plan(&p, &multi, &sched, &mut |_| {}).unwrap();
-    assert!(b.robustness > 0.0, "{}", b.robustness);
-    assert!(b.iterations > a.iterations);
-    super::plan::assert_flyable(&inst.mission, &p, &b);
+    let mut missed = 0;
+    for seed in [10, 18] {
+        let inst = bench::instance(study, seed).unwrap();
+        let p = Problem::new(&inst.mission, &inst.tape, inst.starts.clone()).unwrap();
+        let sched = plan::Schedule::default_for(&inst.mission);
+        let plain = Settings {
+            restarts: 0,
+            k_steps: 0,
+            seed,
+            ..Settings::default()
+        };
+        let a = plan::plan(&p, &plain, &sched, &mut |_| {}).unwrap();
+        let multi = Settings {
+            seed,
+            ..Settings::default()
+        };
+        let b = plan::plan(&p, &multi, &sched, &mut |_| {}).unwrap();
+        if a.robustness <= 0.0 {
+            missed += 1;
+            assert!(b.robustness > 0.0, "seed {seed}: {}", b.robustness);
+            assert!(b.iterations > a.iterations);
+            // The first run is Algorithm 1 itself: the same iterates.
+            let key = |h: &plan::HistoryEntry| (h.iter, h.robustness.to_bits());
+            assert!(
+                a.history
+                    .iter()
+                    .map(key)
+                    .eq(b.history[..a.history.len()].iter().map(key))
+            );
+            super::plan::assert_flyable(&inst.mission, &p, &b);
+        } else {
+            // Nothing runs after a satisfied plan: the same plan.
+            assert_eq!(a.robustness.to_bits(), b.robustness.to_bits());
+        }
+    }
+    assert!(
+        missed > 0,
+        "Algorithm 1 alone satisfied both: pick other instances"
+    );
 }
 
 #[test]
