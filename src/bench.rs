@@ -113,6 +113,9 @@ pub enum Solver {
     Fbdl,
     /// The centralized SQP baseline with its defaults.
     Centralized,
+    /// FBDL followed by the centralized polish (`stlc plan --polish`).
+    #[serde(rename = "fbdl+polish")]
+    FbdlPolish,
 }
 
 impl Solver {
@@ -121,6 +124,7 @@ impl Solver {
         match self {
             Solver::Fbdl => "fbdl",
             Solver::Centralized => "centralized",
+            Solver::FbdlPolish => "fbdl+polish",
         }
     }
 }
@@ -219,26 +223,22 @@ pub fn solve(inst: &Instance, solver: Solver, seed: u64, threads: usize) -> Resu
         Problem::new(&inst.mission, &inst.tape, inst.starts.clone()).map_err(|e| e.to_string())?;
     let k = crate::ir::DEFAULT_K;
     let mut quiet = |_: &plan::Progress| {};
+    let fbdl = Settings {
+        k,
+        threads,
+        seed,
+        ..Settings::default()
+    };
+    let sqp = plan::central::SqpSettings {
+        k,
+        ..Default::default()
+    };
+    let sched = Schedule::default_for(&inst.mission);
     match solver {
-        Solver::Fbdl => plan::plan(
-            &problem,
-            &Settings {
-                k,
-                threads,
-                seed,
-                ..Settings::default()
-            },
-            &Schedule::default_for(&inst.mission),
-            &mut quiet,
-        ),
-        Solver::Centralized => plan::central::plan(
-            &problem,
-            &plan::central::SqpSettings {
-                k,
-                ..Default::default()
-            },
-            &mut quiet,
-        ),
+        Solver::Fbdl => plan::plan(&problem, &fbdl, &sched, &mut quiet),
+        Solver::Centralized => plan::central::plan(&problem, &sqp, &mut quiet),
+        Solver::FbdlPolish => plan::plan(&problem, &fbdl, &sched, &mut quiet)
+            .and_then(|r| plan::central::polish(&problem, r, &sqp)),
     }
     .map_err(|e| e.to_string())
 }
@@ -265,10 +265,15 @@ pub fn run(study: &Study, seed: u64, solver: Solver, threads: usize) -> Result<R
         t_term_s: r.t_term,
         iterations: r.iterations,
         stop: format!("{:?}", r.stop),
-        replay: format!(
-            "stlc bench {suite} --seed {seed} --runs 1 --solver {}",
-            solver.name()
-        ),
+        replay: match solver {
+            Solver::FbdlPolish => {
+                format!("stlc bench {suite} --seed {seed} --runs 1 --solver fbdl --polish")
+            }
+            _ => format!(
+                "stlc bench {suite} --seed {seed} --runs 1 --solver {}",
+                solver.name()
+            ),
+        },
     })
 }
 
@@ -292,15 +297,15 @@ pub fn paper(study: &str, agents: usize, solver: Solver) -> Option<(f64, f64, f6
     use Solver::*;
     Some(match (study, agents, solver) {
         ("reach_avoid", 2, Centralized) => (0.135, 2.763, 0.209),
-        ("reach_avoid", 2, Fbdl) => (0.084, 0.931, 0.188),
+        ("reach_avoid", 2, Fbdl | FbdlPolish) => (0.084, 0.931, 0.188),
         ("reach_avoid", 4, Centralized) => (0.609, 6.994, 0.121),
-        ("reach_avoid", 4, Fbdl) => (0.276, 1.9141, 0.059),
+        ("reach_avoid", 4, Fbdl | FbdlPolish) => (0.276, 1.9141, 0.059),
         ("reach_avoid", 8, Centralized) => (3.033, 23.468, 0.064),
-        ("reach_avoid", 8, Fbdl) => (1.081, 6.672, 0.023),
+        ("reach_avoid", 8, Fbdl | FbdlPolish) => (1.081, 6.672, 0.023),
         ("reach_avoid_until", 2, Centralized) => (1.83, 19.8, 0.149),
-        ("reach_avoid_until", 2, Fbdl) => (0.35, 0.96, 0.045),
+        ("reach_avoid_until", 2, Fbdl | FbdlPolish) => (0.35, 0.96, 0.045),
         ("surveillance", 3, Centralized) => (33.0, 64.01, 0.096),
-        ("surveillance", 3, Fbdl) => (14.67, 44.05, 0.094),
+        ("surveillance", 3, Fbdl | FbdlPolish) => (14.67, 44.05, 0.094),
         _ => return None,
     })
 }

@@ -41,6 +41,10 @@ pub struct Args {
     /// Which solvers to run.
     #[arg(long, value_enum, default_value_t = Which::Both)]
     solver: Which,
+    /// FBDL runs are polished by the centralized solver (`stlc plan --polish`): reported as
+    /// `fbdl+polish`.
+    #[arg(long)]
+    polish: bool,
     /// Write every run (seed, starts, figures) and the summary as JSON.
     #[arg(long, short, value_name = "FILE")]
     out: Option<String>,
@@ -101,10 +105,15 @@ pub fn run(args: Args) -> Exit {
         eprintln!("error: `--runs` must be at least 1");
         return Exit::Usage;
     }
+    let fbdl = if args.polish {
+        Solver::FbdlPolish
+    } else {
+        Solver::Fbdl
+    };
     let solvers: Vec<Solver> = match args.solver {
-        Which::Fbdl => vec![Solver::Fbdl],
+        Which::Fbdl => vec![fbdl],
         Which::Centralized => vec![Solver::Centralized],
-        Which::Both => vec![Solver::Fbdl, Solver::Centralized],
+        Which::Both => vec![fbdl, Solver::Centralized],
     };
     let total: usize = studies
         .iter()

@@ -60,6 +60,10 @@ pub struct Args {
     /// k x 4, up to this many times (before any restart); 0 is the paper's algorithm.
     #[arg(long, value_name = "N", default_value_t = plan::DEFAULT_K_STEPS)]
     k_steps: usize,
+    /// FBDL: polish the plan with the centralized solver (SQP started from FBDL's plan, run
+    /// to a local optimum; no longer distributed). Off by default.
+    #[arg(long)]
+    polish: bool,
     /// Constant step size gamma in (0, 1] instead of the paper's 0.99^r + 0.001.
     #[arg(long, value_name = "G")]
     gamma: Option<f64>,
@@ -248,16 +252,20 @@ pub fn run(args: Args) -> Exit {
             ));
         }
     };
+    let sqp = plan::central::SqpSettings {
+        k,
+        max_iter: if args.solver == Solver::Centralized {
+            max_iter
+        } else {
+            plan::central::DEFAULT_MAX_ITER
+        },
+        ..Default::default()
+    };
     let result = match args.solver {
+        Solver::Fbdl if args.polish => plan::plan(&problem, &settings, &schedule, &mut on_progress)
+            .and_then(|r| plan::central::polish(&problem, r, &sqp)),
         Solver::Fbdl => plan::plan(&problem, &settings, &schedule, &mut on_progress),
-        Solver::Centralized => {
-            let sqp = plan::central::SqpSettings {
-                k,
-                max_iter,
-                ..Default::default()
-            };
-            plan::central::plan(&problem, &sqp, &mut on_progress)
-        }
+        Solver::Centralized => plan::central::plan(&problem, &sqp, &mut on_progress),
     };
     bar.finish_and_clear();
     let result = match result {
@@ -280,7 +288,7 @@ pub fn run(args: Args) -> Exit {
         &src.name,
         &m,
         &problem,
-        (args.solver, &settings, &schedule),
+        (args.solver, &settings, &schedule, args.polish),
         seed,
         &result,
         &peaks,
@@ -292,7 +300,7 @@ pub fn run(args: Args) -> Exit {
             seed,
             &m,
             &problem,
-            (args.solver, &settings),
+            (args.solver, &settings, args.polish),
             &result,
         );
         let body = serde_json::to_string(&doc).expect("JSON of finite numbers") + "\n";
@@ -309,7 +317,7 @@ pub fn run(args: Args) -> Exit {
             seed,
             &m,
             &problem,
-            (args.solver, &settings),
+            (args.solver, &settings, args.polish),
             &result,
         );
         let drawn = serde_json::from_value::<stlc::viz::PlanDoc>(doc)
@@ -361,7 +369,7 @@ fn summary(
     name: &str,
     m: &stlc::sema::Mission,
     p: &Problem,
-    (solver, s, sched): (Solver, &Settings, &Schedule),
+    (solver, s, sched, polish): (Solver, &Settings, &Schedule, bool),
     seed: u64,
     r: &Plan,
     peaks: &[plan::Peaks],
@@ -370,7 +378,8 @@ fn summary(
     let sat = r.robustness > 0.0;
     let method = match solver {
         Solver::Fbdl => format!(
-            "fbdl, alpha = {}, {} group{}{}",
+            "fbdl{}, alpha = {}, {} group{}{}",
+            if polish { " + centralized polish" } else { "" },
             s.alpha,
             sched.groups.len(),
             if sched.groups.len() == 1 { "" } else { "s" },
@@ -496,7 +505,7 @@ fn plan_json(
     seed: u64,
     m: &stlc::sema::Mission,
     p: &Problem,
-    (solver, s): (Solver, &Settings),
+    (solver, s, polish): (Solver, &Settings, bool),
     r: &Plan,
 ) -> Value {
     use stlc::sema::Signal;
@@ -528,6 +537,7 @@ fn plan_json(
     json!({
         "spec": spec,
         "solver": solver.name(),
+        "polish": polish && solver == Solver::Fbdl,
         "seed": seed,
         "satisfied": r.robustness > 0.0,
         "robustness": r.robustness,

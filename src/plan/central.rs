@@ -295,10 +295,22 @@ fn solve_qp(blocks: &[Block], n: usize, metric: &Metric, c: &[f64]) -> Option<Ve
     ok.then(|| (0..npos).map(|i| sol.x[pos(i)]).collect())
 }
 
-/// Runs the centralized solver on `p`.
+/// Runs the centralized solver on `p` from the hover point.
 pub fn plan(
     p: &Problem,
     s: &SqpSettings,
+    progress: &mut dyn FnMut(&Progress),
+) -> Result<Plan, PlanError> {
+    plan_from(p, s, &p.hover(), progress)
+}
+
+/// Runs the centralized solver on `p` from the waypoints `y0` (laid out as
+/// [`Problem::hover`]; feasible, e.g. another plan's). FBDL's `--polish` starts it from FBDL's
+/// plan.
+pub fn plan_from(
+    p: &Problem,
+    s: &SqpSettings,
+    y0: &[f64],
     progress: &mut dyn FnMut(&Progress),
 ) -> Result<Plan, PlanError> {
     if !(s.k > 0.0 && s.k.is_finite()) {
@@ -336,7 +348,12 @@ pub fn plan(
         .any(|l| l.iter().any(|a| a.workspace.is_some()));
 
     // y: every waypoint, [agent][axis][j]; x: the free ones (j >= 1), [block][j - 1].
-    let mut y = p.hover();
+    if y0.len() != p.hover().len() {
+        return Err(PlanError::Setting(
+            "the initial point has the wrong size".into(),
+        ));
+    }
+    let mut y = y0.to_vec();
     let free = |i: usize| (i / n) * n1 + 1 + i % n;
     let t0 = Instant::now();
     let (mut qp_s, mut tape_s) = (0.0, 0.0);
@@ -532,6 +549,68 @@ pub fn plan(
         qp_failures,
         qp_s,
         tape_s,
+        history,
+    })
+}
+
+/// A final polish: the centralized solver started from `first`'s plan (FBDL's), run to a local
+/// optimum. The result counts both: iterations and history follow on from `first`'s, times
+/// are from the start of `first`, and the plan is the better of the two by exact robustness.
+pub fn polish(p: &Problem, first: Plan, s: &SqpSettings) -> Result<Plan, PlanError> {
+    let n1 = p.n1();
+    let mut y = vec![0.0; p.agents() * 3 * n1];
+    for (a, w) in first.waypoints.iter().enumerate() {
+        for (j, q) in w.iter().enumerate() {
+            for l in 0..3 {
+                y[(a * 3 + l) * n1 + j] = q[l];
+            }
+        }
+    }
+    let second = plan_from(p, s, &y, &mut |_| {})?;
+    let (it0, t0) = (first.iterations, first.t_term);
+    let mut history = first.history;
+    history.extend(second.history.iter().skip(1).map(|h| HistoryEntry {
+        iter: h.iter + it0,
+        time_s: h.time_s + t0,
+        ..*h
+    }));
+    let better = second.robustness > first.robustness;
+    let (t_sat, sat_iter) = match (first.t_sat, second.t_sat) {
+        (Some(t), _) => (Some(t), first.sat_iter),
+        (None, Some(t)) => (Some(t + t0), second.sat_iter.map(|i| i + it0)),
+        (None, None) => (None, None),
+    };
+    Ok(Plan {
+        waypoints: if better {
+            second.waypoints
+        } else {
+            first.waypoints
+        },
+        signals: if better {
+            second.signals
+        } else {
+            first.signals
+        },
+        robustness: first.robustness.max(second.robustness),
+        smooth_robustness: if better {
+            second.smooth_robustness
+        } else {
+            first.smooth_robustness
+        },
+        delta: first.delta,
+        iterations: it0 + second.iterations,
+        best_iter: if better {
+            second.best_iter + it0
+        } else {
+            first.best_iter
+        },
+        t_sat,
+        sat_iter,
+        t_term: t0 + second.t_term,
+        stop: second.stop,
+        qp_failures: first.qp_failures + second.qp_failures,
+        qp_s: first.qp_s + second.qp_s,
+        tape_s: first.tape_s + second.tape_s,
         history,
     })
 }

@@ -268,3 +268,27 @@ fn bench_cli_runs_both_solvers_on_the_same_starts_and_replays() {
     let o = stlc_cli(&["bench", "--runs", "0"]);
     assert_eq!(o.status.code(), Some(2));
 }
+
+#[test]
+fn polish_continues_fbdl_and_never_loses_robustness() {
+    let study = &bench::suite("reach_avoid:2").unwrap()[0];
+    let inst = bench::instance(study, 3).unwrap();
+    let p = Problem::new(&inst.mission, &inst.tape, inst.starts.clone()).unwrap();
+    let sched = plan::Schedule::default_for(&inst.mission);
+    let s = Settings {
+        seed: 3,
+        ..Settings::default()
+    };
+    let first = plan::plan(&p, &s, &sched, &mut |_| {}).unwrap();
+    let polished =
+        plan::central::polish(&p, first.clone(), &plan::central::SqpSettings::default()).unwrap();
+    assert!(polished.robustness >= first.robustness);
+    assert!(polished.iterations > first.iterations);
+    assert_eq!(polished.t_sat, first.t_sat);
+    assert!(polished.t_term > first.t_term);
+    let iters: Vec<usize> = polished.history.iter().map(|h| h.iter).collect();
+    assert_eq!(iters, (0..=polished.iterations).collect::<Vec<_>>());
+    super::plan::assert_flyable(&inst.mission, &p, &polished);
+    let mut ev = stlc::ir::Evaluator::new(&inst.tape);
+    assert_eq!(ev.exact(&polished.signals), polished.robustness);
+}
