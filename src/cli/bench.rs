@@ -23,7 +23,7 @@ records for it.
 Times are wall-clock times of the whole solve, gradients and robustness evaluations \
 included (the paper counted only the time spent in the optimizer). T_term is where each \
 solver's own stopping rule stops it (FBDL: the best robustness gained < 1e-4 in 150 \
-iterations, or 2000 iterations; centralized: a local optimum, or 500 iterations). The \
+iterations, then continuation and restarts while unsatisfied, at most 10000 iterations in all; centralized: a local optimum, or 500 iterations). The \
 missions run with the workspace of their spec files, [-2,2]x[-2,2]x[0,2].
 
 Exit status: 0 when every run's plan satisfies its mission, 3 when some do not (the table \
@@ -164,7 +164,8 @@ pub fn run(args: Args) -> Exit {
          Mean ± standard deviation over the runs. Times are wall clock of the whole solve, \
          gradients and robustness evaluations included (the paper counted QP time only). \
          T_sat: over the runs that reached satisfaction. T_term: each solver's own stopping \
-         rule (FBDL: best robustness gained < 1e-4 m in 150 iterations, or 2000 iterations; \
+         rule (FBDL: best robustness gained < 1e-4 m in 150 iterations, then k continuation and \
+         up to 10 restarts while unsatisfied, at most 10000 iterations in all; \
          centralized: local optimum, or 500 iterations). Workspace: the spec files' \
          [-2,2]×[-2,2]×[0,2]. `paper`: the paper's figure (and ours / paper).\n\n",
         names.join(" "),

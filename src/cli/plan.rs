@@ -38,7 +38,7 @@ pub struct Args {
     /// The method: FBDL (Algorithm 1, distributed) or the centralized SQP baseline.
     #[arg(long, value_enum, default_value_t = Solver::Fbdl)]
     solver: Solver,
-    /// Iteration limit (default: 2000 for fbdl, 500 for centralized).
+    /// Iteration limit (default: 10000 for fbdl, over all its restarts; 500 for centralized).
     #[arg(long, value_name = "R")]
     max_iter: Option<usize>,
     /// Stop when the best exact robustness has not grown by more than --threshold in this

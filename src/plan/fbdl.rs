@@ -174,7 +174,7 @@ pub fn plan(
         max_iter: s.max_iter,
     });
 
-    for attempt in 0..=s.restarts {
+    'attempts: for attempt in 0..=s.restarts {
         if attempt > 0 {
             if best_r > 0.0 {
                 break;
@@ -228,7 +228,7 @@ pub fn plan(
             }
             let (mut reference, mut last_gain) = (exact, 0);
             let mut attempt_best = exact;
-            for r in 1..=s.max_iter {
+            for r in 1.. {
                 let group = sched.group(r);
                 in_group.iter_mut().for_each(|x| *x = false);
                 for &a in group {
@@ -313,8 +313,9 @@ pub fn plan(
                     stop = StopReason::Stalled;
                     break;
                 }
-                if r == s.max_iter {
+                if iterations >= s.max_iter {
                     stop = StopReason::MaxIter;
+                    break 'attempts;
                 }
             }
         }

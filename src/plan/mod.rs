@@ -128,7 +128,7 @@ pub struct Settings {
     pub alpha: f64,
     /// Step sizes.
     pub step: StepRule,
-    /// Iteration limit `r_max`.
+    /// Iteration limit `r_max`, over all runs (continuation and restarts included).
     pub max_iter: usize,
     /// Stop when the best exact robustness has not improved by more than `threshold` in
     /// `patience` iterations.
@@ -167,8 +167,8 @@ impl Default for Settings {
 
 /// Default `α` (FBDL: "of the order of 1e-3").
 pub const DEFAULT_ALPHA: f64 = 1e-3;
-/// Default iteration limit.
-pub const DEFAULT_MAX_ITER: usize = 2000;
+/// Default iteration limit, over all runs of a multi-start.
+pub const DEFAULT_MAX_ITER: usize = 10_000;
 /// Default patience, iterations.
 pub const DEFAULT_PATIENCE: usize = 150;
 /// Default number of restarts (multi-start) after an unsatisfied run.
