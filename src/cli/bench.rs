@@ -17,13 +17,14 @@ size.
 Run i (from 0) of a study uses seed S + i for its random starts: uniform in the workspace \
 outside U and G (or in the paper's start boxes for surveillance), at least 0.3 m apart; for \
 reach_avoid_until the UAV nearer to G is uav[2]. Both solvers solve the same starts. Every \
-run is repeated alone by `stlc bench STUDY:D --seed SEED --runs 1`, the command results.json \
-records for it.
+run is repeated alone by the command results.json records for it, such as `stlc bench \
+reach_avoid:8 --seed 7 --runs 1 --solver fbdl`.
 
 Times are wall-clock times of the whole solve, gradients and robustness evaluations \
 included (the paper counted only the time spent in the optimizer). T_term is where each \
 solver's own stopping rule stops it (FBDL: the best robustness gained < 1e-4 in 150 \
-iterations, then continuation and restarts while unsatisfied, at most 10000 iterations in all; centralized: a local optimum, or 500 iterations). The \
+iterations or 2000 iterations, then continuation and restarts while unsatisfied, at most \
+10000 iterations in all; centralized: a local optimum, or 500 iterations). The \
 missions run with the workspace of their spec files, [-2,2]x[-2,2]x[0,2].
 
 Exit status: 0 when every run's plan satisfies its mission, 3 when some do not (the table \
@@ -164,8 +165,8 @@ pub fn run(args: Args) -> Exit {
          Mean ± standard deviation over the runs. Times are wall clock of the whole solve, \
          gradients and robustness evaluations included (the paper counted QP time only). \
          T_sat: over the runs that reached satisfaction. T_term: each solver's own stopping \
-         rule (FBDL: best robustness gained < 1e-4 m in 150 iterations, then k continuation and \
-         up to 10 restarts while unsatisfied, at most 10000 iterations in all; \
+         rule (FBDL: best robustness gained < 1e-4 m in 150 iterations or 2000 iterations, then \
+         k continuation and up to 10 restarts while unsatisfied, at most 10000 iterations in all; \
          centralized: local optimum, or 500 iterations). Workspace: the spec files' \
          [-2,2]×[-2,2]×[0,2]. `paper`: the paper's figure (and ours / paper).\n\n",
         names.join(" "),

@@ -38,7 +38,7 @@ pub struct Args {
     /// The method: FBDL (Algorithm 1, distributed) or the centralized SQP baseline.
     #[arg(long, value_enum, default_value_t = Solver::Fbdl)]
     solver: Solver,
-    /// Iteration limit (default: 10000 for fbdl, over all its restarts; 500 for centralized).
+    /// Iteration limit of one run (default: 2000 for fbdl, 500 for centralized).
     #[arg(long, value_name = "R")]
     max_iter: Option<usize>,
     /// Stop when the best exact robustness has not grown by more than --threshold in this
@@ -64,6 +64,9 @@ pub struct Args {
     /// to a local optimum; no longer distributed). Off by default.
     #[arg(long)]
     polish: bool,
+    /// FBDL: iterations of all runs together (continuation and restarts included).
+    #[arg(long, value_name = "R", default_value_t = plan::DEFAULT_BUDGET)]
+    budget: usize,
     /// Constant step size gamma in (0, 1] instead of the paper's 0.99^r + 0.001.
     #[arg(long, value_name = "G")]
     gamma: Option<f64>,
@@ -152,6 +155,9 @@ pub fn run(args: Args) -> Exit {
     if args.max_iter == Some(0) {
         return usage("`--max-iter` must be at least 1");
     }
+    if args.budget == 0 {
+        return usage("`--budget` must be at least 1");
+    }
     let max_iter = args.max_iter.unwrap_or(match args.solver {
         Solver::Fbdl => plan::DEFAULT_MAX_ITER,
         Solver::Centralized => plan::central::DEFAULT_MAX_ITER,
@@ -224,13 +230,18 @@ pub fn run(args: Args) -> Exit {
         threshold: args.threshold,
         threads: args.threads.unwrap_or(0),
         restarts: args.restarts,
+        budget: args.budget,
         k_steps: args.k_steps,
         seed,
     };
 
     let show = !args.no_progress && std::io::stderr().is_terminal();
     let bar = if show {
-        let b = indicatif::ProgressBar::new(max_iter as u64);
+        let len = match args.solver {
+            Solver::Fbdl => args.budget,
+            Solver::Centralized => max_iter,
+        };
+        let b = indicatif::ProgressBar::new(len as u64);
         b.set_style(
             indicatif::ProgressStyle::with_template("{spinner} iter {pos:>5}/{len} {msg}")
                 .expect("a valid template"),

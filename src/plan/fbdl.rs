@@ -313,9 +313,13 @@ pub fn plan(
                     stop = StopReason::Stalled;
                     break;
                 }
-                if iterations >= s.max_iter {
+                if iterations >= s.budget {
                     stop = StopReason::MaxIter;
                     break 'attempts;
+                }
+                if r >= s.max_iter {
+                    stop = StopReason::MaxIter;
+                    break;
                 }
             }
         }

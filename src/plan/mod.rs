@@ -128,8 +128,10 @@ pub struct Settings {
     pub alpha: f64,
     /// Step sizes.
     pub step: StepRule,
-    /// Iteration limit `r_max`, over all runs (continuation and restarts included).
+    /// Iteration limit `r_max` of one run of Algorithm 1.
     pub max_iter: usize,
+    /// Iterations of all runs together (continuation and restarts included).
+    pub budget: usize,
     /// Stop when the best exact robustness has not improved by more than `threshold` in
     /// `patience` iterations.
     pub patience: usize,
@@ -155,6 +157,7 @@ impl Default for Settings {
             alpha: DEFAULT_ALPHA,
             step: StepRule::Paper,
             max_iter: DEFAULT_MAX_ITER,
+            budget: DEFAULT_BUDGET,
             patience: DEFAULT_PATIENCE,
             threshold: DEFAULT_THRESHOLD,
             threads: 0,
@@ -167,8 +170,10 @@ impl Default for Settings {
 
 /// Default `α` (FBDL: "of the order of 1e-3").
 pub const DEFAULT_ALPHA: f64 = 1e-3;
-/// Default iteration limit, over all runs of a multi-start.
-pub const DEFAULT_MAX_ITER: usize = 10_000;
+/// Default iteration limit of one run of Algorithm 1.
+pub const DEFAULT_MAX_ITER: usize = 2000;
+/// Default iteration budget over all runs (continuation and restarts included).
+pub const DEFAULT_BUDGET: usize = 10_000;
 /// Default patience, iterations.
 pub const DEFAULT_PATIENCE: usize = 150;
 /// Default number of restarts (multi-start) after an unsatisfied run.

@@ -458,6 +458,51 @@ fn view_renders_in_headless_chromium() {
         .count();
     assert!(n > 100, "the avoid region's colour is on {n} pixels only");
 
+    // Spheres (a ball region) and a file with no history render too.
+    let spec = d.join("ball.stl");
+    std::fs::write(
+        &spec,
+        "region B = ball([1, 1, 1], 0.5);\nagent a { start = [0, 0, 1]; }\nmission eventually[0, 1] (a in B);\n",
+    )
+    .unwrap();
+    let traj = d.join("traj.json");
+    std::fs::write(
+        &traj,
+        r#"{"dt": 0.5, "agents": [{"name": "a", "p": [[0, 0, 1], [0.5, 0.5, 1], [1, 1, 1]]}]}"#,
+    )
+    .unwrap();
+    let ball = d.join("ball.html");
+    let o = stlc_cli(&[
+        "view",
+        traj.to_str().unwrap(),
+        "--spec",
+        spec.to_str().unwrap(),
+        "--out",
+        ball.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let (ok, dom) = rendered_cleanly(&browser, &d, &ball);
+    assert!(ok, "ball page: {}", &dom[dom.len().saturating_sub(2000)..]);
+    let o = stlc_cli(&[
+        "plot",
+        traj.to_str().unwrap(),
+        "--spec",
+        spec.to_str().unwrap(),
+        "--out",
+        d.join("ball.svg").to_str().unwrap(),
+    ]);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+
     // The check can fail: the same page with a script error is caught.
     let broken = d.join("broken.html");
     let html = std::fs::read_to_string(&page).unwrap();
