@@ -12,6 +12,12 @@
 //! 4. Stop at `max_iter`, or when the best exact robustness has not grown by more than
 //!    `threshold` in `patience` iterations.
 //!
+//! Two additions, both off with `k_steps = 0`, `restarts = 0` (the paper's algorithm), and
+//! both only while the mission is unsatisfied: continuation on `k` (the run goes on from its
+//! best iterate with `k × 4`, up to `k_steps` times), then multi-start (Algorithm 1 again
+//! from a random feasible point: every agent's projection of a uniform workspace point, up
+//! to `restarts` times). `budget` bounds the iterations of all of them together.
+//!
 //! The agents of a group solve in parallel; each writes only its own waypoints, so the result
 //! is bit-for-bit the same whatever the thread count.
 

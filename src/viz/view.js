@@ -34,7 +34,7 @@
   const size = Math.max(hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2], 1e-3);
   const floorZ = S.workspace ? S.workspace.lo[2] : lo[2];
 
-  const home = { az: -2.2, el: 0.55, dist: 1.9 * size };
+  const home = { az: -2.2, el: 0.55, dist: 1.7 * size };
   const cam = Object.assign({}, home);
   let W = 0, H = 0, focal = 1;
   let basis = null;
@@ -77,7 +77,7 @@
     cv.style.width = W + "px";
     cv.style.height = H + "px";
     ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
-    focal = 0.9 * Math.min(W, H);
+    focal = 1.05 * Math.min(W, H);
   }
 
   function line(a, b, style, width, dash) {
