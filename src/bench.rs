@@ -113,9 +113,12 @@ pub enum Solver {
     Fbdl,
     /// The centralized SQP baseline with its defaults.
     Centralized,
-    /// FBDL followed by the centralized polish (`stlc plan --polish`).
+    /// FBDL followed by the centralized polish (`stlc plan --polish always`).
     #[serde(rename = "fbdl+polish")]
     FbdlPolish,
+    /// FBDL, polished only when unsatisfied (`stlc plan`'s default).
+    #[serde(rename = "fbdl+rescue")]
+    FbdlRescue,
 }
 
 impl Solver {
@@ -125,6 +128,7 @@ impl Solver {
             Solver::Fbdl => "fbdl",
             Solver::Centralized => "centralized",
             Solver::FbdlPolish => "fbdl+polish",
+            Solver::FbdlRescue => "fbdl+rescue",
         }
     }
 }
@@ -237,8 +241,20 @@ pub fn solve(inst: &Instance, solver: Solver, seed: u64, threads: usize) -> Resu
     match solver {
         Solver::Fbdl => plan::plan(&problem, &fbdl, &sched, &mut quiet),
         Solver::Centralized => plan::central::plan(&problem, &sqp, &mut quiet),
-        Solver::FbdlPolish => plan::plan(&problem, &fbdl, &sched, &mut quiet)
-            .and_then(|r| plan::central::polish(&problem, r, &sqp)),
+        Solver::FbdlPolish | Solver::FbdlRescue => {
+            let when = if solver == Solver::FbdlPolish {
+                plan::central::Polish::Always
+            } else {
+                plan::central::Polish::Unsatisfied
+            };
+            plan::plan(&problem, &fbdl, &sched, &mut quiet).and_then(|r| {
+                if when.wanted(r.robustness) {
+                    plan::central::polish(&problem, r, &sqp)
+                } else {
+                    Ok(r)
+                }
+            })
+        }
     }
     .map_err(|e| e.to_string())
 }
@@ -297,15 +313,15 @@ pub fn paper(study: &str, agents: usize, solver: Solver) -> Option<(f64, f64, f6
     use Solver::*;
     Some(match (study, agents, solver) {
         ("reach_avoid", 2, Centralized) => (0.135, 2.763, 0.209),
-        ("reach_avoid", 2, Fbdl | FbdlPolish) => (0.084, 0.931, 0.188),
+        ("reach_avoid", 2, Fbdl | FbdlPolish | FbdlRescue) => (0.084, 0.931, 0.188),
         ("reach_avoid", 4, Centralized) => (0.609, 6.994, 0.121),
-        ("reach_avoid", 4, Fbdl | FbdlPolish) => (0.276, 1.9141, 0.059),
+        ("reach_avoid", 4, Fbdl | FbdlPolish | FbdlRescue) => (0.276, 1.9141, 0.059),
         ("reach_avoid", 8, Centralized) => (3.033, 23.468, 0.064),
-        ("reach_avoid", 8, Fbdl | FbdlPolish) => (1.081, 6.672, 0.023),
+        ("reach_avoid", 8, Fbdl | FbdlPolish | FbdlRescue) => (1.081, 6.672, 0.023),
         ("reach_avoid_until", 2, Centralized) => (1.83, 19.8, 0.149),
-        ("reach_avoid_until", 2, Fbdl | FbdlPolish) => (0.35, 0.96, 0.045),
+        ("reach_avoid_until", 2, Fbdl | FbdlPolish | FbdlRescue) => (0.35, 0.96, 0.045),
         ("surveillance", 3, Centralized) => (33.0, 64.01, 0.096),
-        ("surveillance", 3, Fbdl | FbdlPolish) => (14.67, 44.05, 0.094),
+        ("surveillance", 3, Fbdl | FbdlPolish | FbdlRescue) => (14.67, 44.05, 0.094),
         _ => return None,
     })
 }

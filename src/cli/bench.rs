@@ -42,10 +42,12 @@ pub struct Args {
     /// Which solvers to run.
     #[arg(long, value_enum, default_value_t = Which::Both)]
     solver: Which,
-    /// FBDL runs are polished by the centralized solver (`stlc plan --polish`): reported as
-    /// `fbdl+polish`.
-    #[arg(long)]
-    polish: bool,
+    /// When FBDL's plans are polished by the centralized solver (as `stlc plan --polish`):
+    /// `never` (the default here: FBDL alone), `unsatisfied` (`stlc plan`'s default; reported
+    /// as `fbdl+rescue`) or `always` (`fbdl+polish`). `--polish` alone is `always`.
+    #[arg(long, value_enum, value_name = "WHEN", default_value_t = super::plan::PolishArg::Never,
+          num_args = 0..=1, default_missing_value = "always")]
+    polish: super::plan::PolishArg,
     /// Write every run (seed, starts, figures) and the summary as JSON.
     #[arg(long, short, value_name = "FILE")]
     out: Option<String>,
@@ -106,10 +108,10 @@ pub fn run(args: Args) -> Exit {
         eprintln!("error: `--runs` must be at least 1");
         return Exit::Usage;
     }
-    let fbdl = if args.polish {
-        Solver::FbdlPolish
-    } else {
-        Solver::Fbdl
+    let fbdl = match args.polish {
+        super::plan::PolishArg::Never => Solver::Fbdl,
+        super::plan::PolishArg::Unsatisfied => Solver::FbdlRescue,
+        super::plan::PolishArg::Always => Solver::FbdlPolish,
     };
     let solvers: Vec<Solver> = match args.solver {
         Which::Fbdl => vec![fbdl],

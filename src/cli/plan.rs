@@ -60,10 +60,12 @@ pub struct Args {
     /// k x 4, up to this many times (before any restart); 0 is the paper's algorithm.
     #[arg(long, value_name = "N", default_value_t = plan::DEFAULT_K_STEPS)]
     k_steps: usize,
-    /// FBDL: polish the plan with the centralized solver (SQP started from FBDL's plan, run
-    /// to a local optimum; no longer distributed). Off by default.
-    #[arg(long)]
-    polish: bool,
+    /// FBDL: when to polish the plan with the centralized solver (SQP started from FBDL's
+    /// plan, run to a local optimum; a joint, not distributed, solve). `--polish` alone is
+    /// `always`.
+    #[arg(long, value_enum, value_name = "WHEN", default_value_t = PolishArg::Unsatisfied,
+          num_args = 0..=1, default_missing_value = "always")]
+    polish: PolishArg,
     /// FBDL: iterations of all runs together (continuation and restarts included).
     #[arg(long, value_name = "R", default_value_t = plan::DEFAULT_BUDGET)]
     budget: usize,
@@ -88,6 +90,27 @@ pub struct Args {
     /// Colour diagnostics.
     #[arg(long, value_enum, default_value_t = Color::Auto)]
     color: Color,
+}
+
+/// `--polish` values.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum PolishArg {
+    /// Never: FBDL's plan as it is.
+    Never,
+    /// Only when FBDL's plan does not satisfy the mission (a last attempt before giving up).
+    Unsatisfied,
+    /// Always (for robustness).
+    Always,
+}
+
+impl From<PolishArg> for plan::central::Polish {
+    fn from(p: PolishArg) -> Self {
+        match p {
+            PolishArg::Never => plan::central::Polish::Never,
+            PolishArg::Unsatisfied => plan::central::Polish::Unsatisfied,
+            PolishArg::Always => plan::central::Polish::Always,
+        }
+    }
 }
 
 /// `--solver` values.
@@ -272,10 +295,19 @@ pub fn run(args: Args) -> Exit {
         },
         ..Default::default()
     };
+    let mut polished = false;
     let result = match args.solver {
-        Solver::Fbdl if args.polish => plan::plan(&problem, &settings, &schedule, &mut on_progress)
-            .and_then(|r| plan::central::polish(&problem, r, &sqp)),
-        Solver::Fbdl => plan::plan(&problem, &settings, &schedule, &mut on_progress),
+        Solver::Fbdl => {
+            let when = plan::central::Polish::from(args.polish);
+            plan::plan(&problem, &settings, &schedule, &mut on_progress).and_then(|r| {
+                if when.wanted(r.robustness) {
+                    polished = true;
+                    plan::central::polish(&problem, r, &sqp)
+                } else {
+                    Ok(r)
+                }
+            })
+        }
         Solver::Centralized => plan::central::plan(&problem, &sqp, &mut on_progress),
     };
     bar.finish_and_clear();
@@ -299,7 +331,7 @@ pub fn run(args: Args) -> Exit {
         &src.name,
         &m,
         &problem,
-        (args.solver, &settings, &schedule, args.polish),
+        (args.solver, &settings, &schedule, polished),
         seed,
         &result,
         &peaks,
@@ -311,7 +343,7 @@ pub fn run(args: Args) -> Exit {
             seed,
             &m,
             &problem,
-            (args.solver, &settings, args.polish),
+            (args.solver, &settings, polished),
             &result,
         );
         let body = serde_json::to_string(&doc).expect("JSON of finite numbers") + "\n";
@@ -328,7 +360,7 @@ pub fn run(args: Args) -> Exit {
             seed,
             &m,
             &problem,
-            (args.solver, &settings, args.polish),
+            (args.solver, &settings, polished),
             &result,
         );
         let drawn = serde_json::from_value::<stlc::viz::PlanDoc>(doc)
@@ -548,7 +580,7 @@ fn plan_json(
     json!({
         "spec": spec,
         "solver": solver.name(),
-        "polish": polish && solver == Solver::Fbdl,
+        "polish": polish,
         "seed": seed,
         "satisfied": r.robustness > 0.0,
         "robustness": r.robustness,

@@ -553,6 +553,29 @@ pub fn plan_from(
     })
 }
 
+/// When FBDL's plan is polished by the centralized solver.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Polish {
+    /// Never: FBDL's plan as it is.
+    Never,
+    /// Only when FBDL (with its continuation and restarts) ends without satisfying the
+    /// mission: a last attempt before giving up.
+    Unsatisfied,
+    /// Always.
+    Always,
+}
+
+impl Polish {
+    /// Whether a plan of exact robustness `r` is polished.
+    pub fn wanted(self, r: f64) -> bool {
+        match self {
+            Polish::Never => false,
+            Polish::Unsatisfied => r <= 0.0,
+            Polish::Always => true,
+        }
+    }
+}
+
 /// A final polish: the centralized solver started from `first`'s plan (FBDL's), run to a local
 /// optimum. The result counts both: iterations and history follow on from `first`'s, times
 /// are from the start of `first`, and the plan is the better of the two by exact robustness.

@@ -246,6 +246,8 @@ fn bench_cli_runs_both_solvers_on_the_same_starts_and_replays() {
             sfile.to_str().unwrap(),
             "--solver",
             r["solver"].as_str().unwrap(),
+            "--polish",
+            "never",
             "--out",
             plan.to_str().unwrap(),
         ]);
@@ -291,4 +293,51 @@ fn polish_continues_fbdl_and_never_loses_robustness() {
     super::plan::assert_flyable(&inst.mission, &p, &polished);
     let mut ev = stlc::ir::Evaluator::new(&inst.tape);
     assert_eq!(ev.exact(&polished.signals), polished.robustness);
+}
+
+#[test]
+fn an_unsatisfied_fbdl_plan_gets_a_last_polish_by_default() {
+    let d = tmpdir("rescue");
+    let spec = d.join("far.stl");
+    // The goal is 10 m away and the horizon 2 s at 0.75 m/s: nothing satisfies it.
+    std::fs::write(
+        &spec,
+        "region G = box([10,10,1],[11,11,2]); agent a { start = [0, 0, 1]; }\nmission eventually[0,2] (a in G);\n",
+    )
+    .unwrap();
+    let out = d.join("plan.json");
+    let run = |extra: &[&str]| {
+        let mut args = vec![
+            "plan",
+            spec.to_str().unwrap(),
+            "--max-iter",
+            "50",
+            "--restarts",
+            "1",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let o = stlc_cli(&args);
+        let doc: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+        (
+            o.status.code(),
+            String::from_utf8_lossy(&o.stdout).into_owned(),
+            doc,
+        )
+    };
+    let (code, stdout, doc) = run(&[]);
+    assert_eq!(code, Some(3), "{stdout}");
+    assert!(stdout.contains("fbdl + centralized polish"), "{stdout}");
+    assert_eq!(doc["polish"], true);
+    assert_eq!(doc["satisfied"], false);
+    let (code, stdout, doc) = run(&["--polish", "never"]);
+    assert_eq!(code, Some(3));
+    assert!(!stdout.contains("polish"), "{stdout}");
+    assert_eq!(doc["polish"], false);
+    // `--polish` alone is `always`.
+    let (code, _, doc) = run(&["--polish"]);
+    assert_eq!(code, Some(3));
+    assert_eq!(doc["polish"], true);
 }
