@@ -413,7 +413,8 @@ pub fn plan_from(
     let (mut by, mut c) = (vec![0.0; npos], vec![0.0; npos]);
     let mut g_new = vec![0.0; npos];
     let mut y_new = y.clone();
-    'outer: for it in 1..=s.max_iter {
+    // `max_iter` bounds the QPs solved; `iterations` counts the accepted steps.
+    'outer: for _ in 1..=s.max_iter {
         let tq = Instant::now();
         let metric = Metric::from_pairs(&pairs, sigma);
         let x: Vec<f64> = (0..npos).map(|i| y[free(i)]).collect();
@@ -498,7 +499,8 @@ pub fn plan_from(
         std::mem::swap(&mut g, &mut g_new);
         f = fn_;
         exact = en;
-        iterations = it;
+        iterations += 1;
+        let it = iterations;
         let now = t0.elapsed().as_secs_f64();
         history.push(HistoryEntry {
             iter: it,

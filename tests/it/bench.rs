@@ -23,6 +23,8 @@ fn centralized_solves_reach_avoid_to_a_local_optimum_within_the_limits() {
     );
     assert_eq!(plan.qp_failures, 0);
     assert!(plan.t_sat.is_some());
+    let iters: Vec<usize> = plan.history.iter().map(|h| h.iter).collect();
+    assert_eq!(iters, (0..=plan.iterations).collect::<Vec<_>>());
     super::plan::assert_flyable(&inst.mission, &p, &plan);
     // Monotone: every accepted step increased the smooth robustness (Armijo).
     for w in plan.history.windows(2) {
