@@ -168,8 +168,10 @@ impl Default for Settings {
     }
 }
 
-/// Default `α` (FBDL: "of the order of 1e-3").
-pub const DEFAULT_ALPHA: f64 = 1e-3;
+/// Default `α`. The paper's "of the order of 1e-3" takes the smallest steps; 1e-2 was
+/// faster to satisfaction and termination on every study of `stlc bench paper`, and
+/// satisfied every reach_avoid_until instance (docs/performance.md).
+pub const DEFAULT_ALPHA: f64 = 1e-2;
 /// Default iteration limit of one run of Algorithm 1.
 pub const DEFAULT_MAX_ITER: usize = 2000;
 /// Default iteration budget over all runs (continuation and restarts included).

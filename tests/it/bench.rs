@@ -39,8 +39,9 @@ fn centralized_solves_reach_avoid_to_a_local_optimum_within_the_limits() {
 
 #[test]
 fn restarts_rescue_instances_the_plain_algorithm_misses() {
-    // reach_avoid_until, seeds 10 and 18: Algorithm 1 alone stalls just below 0 (-0.0013 and
-    // -0.0003 when this was written); continuation and restarts go on until satisfied.
+    // reach_avoid_until, seeds 10 and 18: Algorithm 1 alone with the paper's alpha = 1e-3
+    // stalls just below 0 (-0.0013 and -0.0003 when this was written); continuation and
+    // restarts go on until satisfied.
     let study = &bench::suite("reach_avoid_until").unwrap()[0];
     let mut missed = 0;
     for seed in [10, 18] {
@@ -48,6 +49,7 @@ fn restarts_rescue_instances_the_plain_algorithm_misses() {
         let p = Problem::new(&inst.mission, &inst.tape, inst.starts.clone()).unwrap();
         let sched = plan::Schedule::default_for(&inst.mission);
         let plain = Settings {
+            alpha: 1e-3,
             restarts: 0,
             k_steps: 0,
             seed,
@@ -55,6 +57,7 @@ fn restarts_rescue_instances_the_plain_algorithm_misses() {
         };
         let a = plan::plan(&p, &plain, &sched, &mut |_| {}).unwrap();
         let multi = Settings {
+            alpha: 1e-3,
             seed,
             ..Settings::default()
         };
