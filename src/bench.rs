@@ -247,13 +247,9 @@ pub fn solve(inst: &Instance, solver: Solver, seed: u64, threads: usize) -> Resu
             } else {
                 plan::central::Polish::Unsatisfied
             };
-            plan::plan(&problem, &fbdl, &sched, &mut quiet).and_then(|r| {
-                if when.wanted(r.robustness) {
-                    plan::central::polish(&problem, r, &sqp)
-                } else {
-                    Ok(r)
-                }
-            })
+            plan::plan(&problem, &fbdl, &sched, &mut quiet)
+                .and_then(|r| plan::central::polish_when(&problem, r, when, &sqp))
+                .map(|(r, _)| r)
         }
     }
     .map_err(|e| e.to_string())

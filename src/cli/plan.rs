@@ -295,23 +295,15 @@ pub fn run(args: Args) -> Exit {
         },
         ..Default::default()
     };
-    let mut polished = false;
     let result = match args.solver {
-        Solver::Fbdl => {
-            let when = plan::central::Polish::from(args.polish);
-            plan::plan(&problem, &settings, &schedule, &mut on_progress).and_then(|r| {
-                if when.wanted(r.robustness) {
-                    polished = true;
-                    plan::central::polish(&problem, r, &sqp)
-                } else {
-                    Ok(r)
-                }
-            })
+        Solver::Fbdl => plan::plan(&problem, &settings, &schedule, &mut on_progress)
+            .and_then(|r| plan::central::polish_when(&problem, r, args.polish.into(), &sqp)),
+        Solver::Centralized => {
+            plan::central::plan(&problem, &sqp, &mut on_progress).map(|r| (r, false))
         }
-        Solver::Centralized => plan::central::plan(&problem, &sqp, &mut on_progress),
     };
     bar.finish_and_clear();
-    let result = match result {
+    let (result, polished) = match result {
         Ok(r) => r,
         Err(e) => return usage(e),
     };
@@ -337,16 +329,18 @@ pub fn run(args: Args) -> Exit {
         &peaks,
     );
     let mut text = summary;
-    if let Some(path) = &args.out {
-        let doc = plan_json(
+    let doc = (args.out.is_some() || args.plot.is_some()).then(|| {
+        plan_json(
             &src.name,
             seed,
             &m,
             &problem,
             (args.solver, &settings, polished),
             &result,
-        );
-        let body = serde_json::to_string(&doc).expect("JSON of finite numbers") + "\n";
+        )
+    });
+    if let (Some(path), Some(doc)) = (&args.out, &doc) {
+        let body = serde_json::to_string(doc).expect("JSON of finite numbers") + "\n";
         if let Err(e) = write_atomic(path, &body) {
             eprintln!("error: cannot write `{path}`: {e}");
             super::out(&text);
@@ -354,15 +348,7 @@ pub fn run(args: Args) -> Exit {
         }
         writeln!(text, "wrote {path}").unwrap();
     }
-    if let Some(path) = &args.plot {
-        let doc = plan_json(
-            &src.name,
-            seed,
-            &m,
-            &problem,
-            (args.solver, &settings, polished),
-            &result,
-        );
+    if let (Some(path), Some(doc)) = (&args.plot, doc) {
         let drawn = serde_json::from_value::<stlc::viz::PlanDoc>(doc)
             .map_err(|e| eprintln!("error: cannot read back the plan: {e}"))
             .ok()

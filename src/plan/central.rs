@@ -24,13 +24,12 @@
 //! limit. As for FBDL, the plan is the iterate with the best *exact* robustness, and `T_sat`
 //! is the time to the first iterate with positive exact robustness.
 
-use super::qp::{AxisQp, lifted};
+use super::qp::{AxisQp, lifted, solved};
 use super::{HistoryEntry, Plan, PlanError, Problem, Progress, StopReason};
 use crate::ir::{Evaluator, Signals};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
-    DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, SupportedConeT,
-    ZeroConeT,
+    DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SupportedConeT, ZeroConeT,
 };
 use nalgebra::{DMatrix, DVector, SymmetricEigen};
 use std::collections::VecDeque;
@@ -288,11 +287,7 @@ fn solve_qp(blocks: &[Block], n: usize, metric: &Metric, c: &[f64]) -> Option<Ve
     let mut solver = DefaultSolver::new(&pmat, &q, &amat, &rhs, &cones, settings).ok()?;
     solver.solve();
     let sol = &solver.solution;
-    let ok = matches!(
-        sol.status,
-        SolverStatus::Solved | SolverStatus::AlmostSolved
-    ) && sol.x.iter().all(|x| x.is_finite());
-    ok.then(|| (0..npos).map(|i| sol.x[pos(i)]).collect())
+    solved(sol).then(|| (0..npos).map(|i| sol.x[pos(i)]).collect())
 }
 
 /// Runs the centralized solver on `p` from the hover point.
@@ -529,13 +524,7 @@ pub fn plan_from(
     let signals = p.signals(&best);
     let robustness = ev.exact(&signals);
     let smooth_robustness = ev.smooth(&signals, s.k);
-    let waypoints = (0..agents)
-        .map(|a| {
-            (0..n1)
-                .map(|j| [0, 1, 2].map(|l| best[(a * 3 + l) * n1 + j]))
-                .collect()
-        })
-        .collect();
+    let waypoints = p.waypoints_of(&best);
     Ok(Plan {
         waypoints,
         signals,
@@ -578,20 +567,25 @@ impl Polish {
     }
 }
 
+/// [`polish`] when `when` wants it for `first`; the plan, and whether it was polished.
+pub fn polish_when(
+    p: &Problem,
+    first: Plan,
+    when: Polish,
+    s: &SqpSettings,
+) -> Result<(Plan, bool), PlanError> {
+    if when.wanted(first.robustness) {
+        Ok((polish(p, first, s)?, true))
+    } else {
+        Ok((first, false))
+    }
+}
+
 /// A final polish: the centralized solver started from `first`'s plan (FBDL's), run to a local
 /// optimum. The result counts both: iterations and history follow on from `first`'s, times
 /// are from the start of `first`, and the plan is the better of the two by exact robustness.
 pub fn polish(p: &Problem, first: Plan, s: &SqpSettings) -> Result<Plan, PlanError> {
-    let n1 = p.n1();
-    let mut y = vec![0.0; p.agents() * 3 * n1];
-    for (a, w) in first.waypoints.iter().enumerate() {
-        for (j, q) in w.iter().enumerate() {
-            for l in 0..3 {
-                y[(a * 3 + l) * n1 + j] = q[l];
-            }
-        }
-    }
-    let second = plan_from(p, s, &y, &mut |_| {})?;
+    let second = plan_from(p, s, &p.flat(&first.waypoints), &mut |_| {})?;
     let (it0, t0) = (first.iterations, first.t_term);
     let mut history = first.history;
     history.extend(second.history.iter().skip(1).map(|h| HistoryEntry {

@@ -74,6 +74,15 @@ pub enum StopReason {
     SolverFailed,
 }
 
+/// Copies every agent's waypoints into the flat layout of [`Problem::hover`].
+fn gather(states: &[AgentState], out: &mut [f64]) {
+    let mut at = 0;
+    for st in states {
+        out[at..at + st.y.len()].copy_from_slice(&st.y);
+        at += st.y.len();
+    }
+}
+
 struct AgentState {
     qps: Vec<AxisQp>,
     /// Waypoints, `(N+1) × 3` column-major.
@@ -212,9 +221,7 @@ pub fn plan(
             tape_s += tt.elapsed().as_secs_f64();
         }
         let mut abest_r = exact;
-        for (a, st) in states.iter().enumerate() {
-            abest[a * 3 * n1..(a + 1) * 3 * n1].copy_from_slice(&st.y);
-        }
+        gather(&states, &mut abest);
         for phase in 0..=s.k_steps {
             // Continuation on k: an unsatisfied run goes on from its best iterate with a
             // sharper smoothing (k × 4 per step), the smooth optimum nearer the exact one.
@@ -233,7 +240,6 @@ pub fn plan(
                 tape_s += tt.elapsed().as_secs_f64();
             }
             let (mut reference, mut last_gain) = (exact, 0);
-            let mut attempt_best = exact;
             for r in 1.. {
                 let group = sched.group(r);
                 in_group.iter_mut().for_each(|x| *x = false);
@@ -293,9 +299,7 @@ pub fn plan(
                 if exact > best_r {
                     best_r = exact;
                     best_iter = iterations;
-                    for (a, st) in states.iter().enumerate() {
-                        best[a * 3 * n1..(a + 1) * 3 * n1].copy_from_slice(&st.y);
-                    }
+                    gather(&states, &mut best);
                 }
                 progress(&Progress {
                     iter: iterations,
@@ -304,15 +308,13 @@ pub fn plan(
                     best: best_r,
                     max_iter: s.max_iter,
                 });
-                attempt_best = attempt_best.max(exact);
                 if exact > abest_r {
                     abest_r = exact;
-                    for (a, st) in states.iter().enumerate() {
-                        abest[a * 3 * n1..(a + 1) * 3 * n1].copy_from_slice(&st.y);
-                    }
+                    gather(&states, &mut abest);
                 }
-                if attempt_best > reference + s.threshold {
-                    reference = attempt_best;
+                // The run's best: a phase starts from it, so this is the phase's best too.
+                if abest_r > reference + s.threshold {
+                    reference = abest_r;
                     last_gain = r;
                 }
                 if r - last_gain >= s.patience {
@@ -335,13 +337,7 @@ pub fn plan(
     let signals = p.signals(&best);
     let robustness = ev.exact(&signals);
     let smooth_robustness = ev.smooth(&signals, s.k);
-    let waypoints = (0..agents)
-        .map(|a| {
-            (0..n1)
-                .map(|j| [0, 1, 2].map(|l| best[(a * 3 + l) * n1 + j]))
-                .collect()
-        })
-        .collect();
+    let waypoints = p.waypoints_of(&best);
     Ok(Plan {
         waypoints,
         signals,

@@ -295,6 +295,32 @@ impl<'t> Problem<'t> {
         }
     }
 
+    /// Flat waypoints `y` (as [`Problem::hover`] lays them out) as `[agent][j] = [x, y, z]`.
+    pub fn waypoints_of(&self, y: &[f64]) -> Vec<Vec<[f64; 3]>> {
+        let n1 = self.n1();
+        (0..self.agents())
+            .map(|a| {
+                (0..n1)
+                    .map(|j| [0, 1, 2].map(|l| y[(a * 3 + l) * n1 + j]))
+                    .collect()
+            })
+            .collect()
+    }
+
+    /// The inverse of [`Problem::waypoints_of`].
+    pub fn flat(&self, waypoints: &[Vec<[f64; 3]>]) -> Vec<f64> {
+        let n1 = self.n1();
+        let mut y = vec![0.0; self.agents() * 3 * n1];
+        for (a, w) in waypoints.iter().enumerate() {
+            for (j, q) in w.iter().enumerate() {
+                for l in 0..3 {
+                    y[(a * 3 + l) * n1 + j] = q[l];
+                }
+            }
+        }
+        y
+    }
+
     /// The signals of every agent from waypoints `y` (as [`Problem::hover`] lays them out).
     pub fn signals(&self, y: &[f64]) -> Signals {
         let mut sig = Signals::zeros(self.agents(), self.map.samples);

@@ -238,6 +238,14 @@ impl AxisQp {
     }
 }
 
+/// Whether clarabel's answer can be used: solved (or almost) and finite.
+pub(super) fn solved(sol: &clarabel::solver::DefaultSolution<f64>) -> bool {
+    matches!(
+        sol.status,
+        SolverStatus::Solved | SolverStatus::AlmostSolved
+    ) && sol.x.iter().all(|x| x.is_finite())
+}
+
 /// Sets `q`, solves, and copies the waypoints of the answer to `out`; false on failure.
 // `&Vec`: clarabel's `update_q` takes a sized container.
 #[allow(clippy::ptr_arg)]
@@ -247,10 +255,7 @@ fn solve(solver: &mut DefaultSolver<f64>, q: &Vec<f64>, out: &mut [f64]) -> bool
     }
     solver.solve();
     let sol = &solver.solution;
-    let ok = matches!(
-        sol.status,
-        SolverStatus::Solved | SolverStatus::AlmostSolved
-    ) && sol.x.iter().all(|x| x.is_finite());
+    let ok = solved(sol);
     if ok {
         out.copy_from_slice(&sol.x[..out.len()]);
     }
