@@ -87,13 +87,24 @@ fn load(plan: &str, spec: Option<&str>, color: Color) -> Result<(PlanDoc, Missio
         return Err(Exit::Usage);
     }
     // A plan made with `--agents N` has N fleet members: check the mission at that size.
-    let (_, m) = super::load_mission(&spec, None, color, false)?;
-    let m = if m.fleets.len() == 1 && m.agents.len() != doc.agents.len() {
-        super::load_mission(&spec, Some(doc.agents.len() as u64), color, false)?.1
-    } else {
-        m
-    };
-    Ok((doc, m))
+    // The file is read once and its diagnostics are printed once, for the size used.
+    let src = super::read_source(&spec)?;
+    let mut out = super::compile(&src.text, &Default::default());
+    let resize = out
+        .mission
+        .as_ref()
+        .is_some_and(|m| m.fleets.len() == 1 && m.agents.len() != doc.agents.len());
+    if resize {
+        let opts = stlc::sema::Options {
+            agents: Some(doc.agents.len()),
+        };
+        out = super::compile(&src.text, &opts);
+    }
+    super::report(&out.diagnostics, &src, color);
+    if super::is_usage(&out.diagnostics) {
+        return Err(Exit::Usage);
+    }
+    out.mission.map(|m| (doc, m)).ok_or(Exit::Rejected)
 }
 
 fn write(path: &str, body: &str, what: &str) -> Exit {
