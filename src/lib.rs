@@ -26,6 +26,7 @@
 
 pub mod bench;
 pub mod diag;
+pub mod export;
 pub mod ir;
 pub mod plan;
 pub mod sema;

@@ -108,6 +108,10 @@ pub fn run(args: Args) -> Exit {
         eprintln!("error: `--runs` must be at least 1");
         return Exit::Usage;
     }
+    if let Some(Err(e)) = args.out.as_deref().map(super::check_output_file) {
+        eprintln!("error: {e}");
+        return Exit::Usage;
+    }
     let fbdl = match args.polish {
         super::plan::PolishArg::Never => Solver::Fbdl,
         super::plan::PolishArg::Unsatisfied => Solver::FbdlRescue,
@@ -193,7 +197,7 @@ pub fn run(args: Args) -> Exit {
             "runs": runs,
         });
         let body = serde_json::to_string_pretty(&doc).expect("JSON") + "\n";
-        if let Err(e) = super::plan::write_atomic(path, &body) {
+        if let Err(e) = super::write_output(path, &body) {
             eprintln!("error: cannot write `{path}`: {e}");
             return Exit::Usage;
         }

@@ -14,6 +14,7 @@ mod bench;
 mod check;
 mod dump_ir;
 mod eval;
+mod export;
 mod picture;
 mod plan;
 
@@ -68,6 +69,8 @@ enum Command {
     Plot(picture::PlotArgs),
     /// Write a self-contained HTML page that plays a plan back in 3-D.
     View(picture::ViewArgs),
+    /// Export a plan for a flight stack: Crazyswarm polynomials, setpoint streams, JSON pieces.
+    Export(export::Args),
 }
 
 /// When to colour diagnostics.
@@ -105,6 +108,7 @@ pub fn main() -> ExitCode {
         Command::Bench(args) => bench::run(args),
         Command::Plot(args) => picture::plot(args),
         Command::View(args) => picture::view(args),
+        Command::Export(args) => export::run(args),
     };
     exit.into()
 }
@@ -326,4 +330,88 @@ pub fn is_usage(diags: &[stlc::diag::Diagnostic]) -> bool {
         matches!(d.code, Code::AgentsWithoutFleet | Code::AgentsAmbiguous)
             || (d.code == Code::FleetSize && d.primary.is_none())
     })
+}
+
+/// The file that writing to `path` changes: the target of a symlink (followed to the end,
+/// relative links resolved against their folder), else `path` itself.
+fn resolve_output(path: &std::path::Path) -> std::path::PathBuf {
+    let mut p = path.to_path_buf();
+    for _ in 0..40 {
+        match std::fs::read_link(&p) {
+            Ok(t) if t.is_absolute() => p = t,
+            Ok(t) => p = p.parent().map_or(t.clone(), |d| d.join(&t)),
+            Err(_) => break,
+        }
+    }
+    p
+}
+
+/// Checks before any work that `path` can be written as an output file: `-`, an existing
+/// file that is not a folder, or a new file in a folder that exists.
+pub fn check_output_file(path: &str) -> Result<(), String> {
+    if path == "-" {
+        return Ok(());
+    }
+    let p = resolve_output(std::path::Path::new(path));
+    if p.is_dir() {
+        return Err(format!("`{path}` is a folder; give a file name"));
+    }
+    if p.exists() {
+        return Ok(());
+    }
+    match p.parent() {
+        Some(d) if !d.as_os_str().is_empty() && !d.is_dir() => Err(format!(
+            "cannot write `{path}`: the folder `{}` does not exist",
+            d.display()
+        )),
+        _ => Ok(()),
+    }
+}
+
+/// Writes an output file. `-` is standard output. A symlink is written through to its target.
+/// A regular file (or a new one) is written to a temporary file in the same folder and renamed
+/// over it, so it is never left half-written (an existing file keeps its permissions). A FIFO
+/// or a device is written to directly.
+pub fn write_output(path: &str, body: &str) -> std::io::Result<()> {
+    use std::io::Write;
+    if path == "-" {
+        out(body);
+        return Ok(());
+    }
+    let p = resolve_output(std::path::Path::new(path));
+    let meta = std::fs::metadata(&p).ok();
+    if let Some(m) = &meta {
+        if m.is_dir() {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::IsADirectory,
+                "it is a folder",
+            ));
+        }
+        if !m.is_file() {
+            // A FIFO, a character or block device: stream into it.
+            let mut f = std::fs::OpenOptions::new().write(true).open(&p)?;
+            f.write_all(body.as_bytes())?;
+            return f.flush();
+        }
+    }
+    let name = p
+        .file_name()
+        .map_or_else(|| std::ffi::OsString::from("out"), |n| n.to_os_string());
+    let mut tmp_name = std::ffi::OsString::from(".");
+    tmp_name.push(&name);
+    tmp_name.push(format!(".{}.tmp", std::process::id()));
+    let tmp = p.with_file_name(tmp_name);
+    let result = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(body.as_bytes())?;
+        f.sync_all()?;
+        if let Some(m) = &meta {
+            std::fs::set_permissions(&tmp, m.permissions())?;
+        }
+        std::fs::rename(&tmp, &p)
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
 }

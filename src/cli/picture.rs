@@ -108,7 +108,7 @@ fn load(plan: &str, spec: Option<&str>, color: Color) -> Result<(PlanDoc, Missio
 }
 
 fn write(path: &str, body: &str, what: &str) -> Exit {
-    match super::plan::write_atomic(path, body) {
+    match super::write_output(path, body) {
         Ok(()) => {
             if path != "-" {
                 eprintln!("wrote {what} {path}");
@@ -132,6 +132,10 @@ pub fn svg(doc: &PlanDoc, m: &Mission) -> Result<String, Exit> {
 
 /// Runs `stlc plot`.
 pub fn plot(args: PlotArgs) -> Exit {
+    if let Err(e) = super::check_output_file(&args.out) {
+        eprintln!("error: {e}");
+        return Exit::Usage;
+    }
     let (doc, m) = match load(&args.plan, args.spec.as_deref(), args.color) {
         Ok(x) => x,
         Err(e) => return e,
@@ -144,6 +148,10 @@ pub fn plot(args: PlotArgs) -> Exit {
 
 /// Runs `stlc view`.
 pub fn view(args: ViewArgs) -> Exit {
+    if let Err(e) = super::check_output_file(&args.out) {
+        eprintln!("error: {e}");
+        return Exit::Usage;
+    }
     let (doc, m) = match load(&args.plan, args.spec.as_deref(), args.color) {
         Ok(x) => x,
         Err(e) => return e,

@@ -31,6 +31,20 @@ pub struct Args {
     /// Also draw the plan as an SVG (what `stlc plot` draws).
     #[arg(long, value_name = "FILE")]
     plot: Option<String>,
+    /// Also export the plan (what `stlc export` writes): `crazyswarm:DIR`, `setpoints:DIR`
+    /// or `json:FILE`; may be repeated. An unsatisfied plan is not exported unless
+    /// --force-export.
+    #[arg(long, value_name = "FORMAT:PATH", value_parser = super::export::Target::parse)]
+    export: Vec<(super::export::Format, String)>,
+    /// Setpoints per second of `--export setpoints:DIR`.
+    #[arg(long, value_name = "HZ", default_value_t = super::export::DEFAULT_RATE)]
+    export_rate: f64,
+    /// Coordinate frame of `--export setpoints:DIR`.
+    #[arg(long, value_enum, value_name = "FRAME", default_value_t = super::export::FrameArg::Enu)]
+    export_frame: super::export::FrameArg,
+    /// Export even an unsatisfied plan.
+    #[arg(long)]
+    force_export: bool,
     /// Starts to use instead of the file's: `{"starts": [[x, y, z], ...]}`, one per agent in
     /// the mission's order.
     #[arg(long, value_name = "FILE")]
@@ -206,6 +220,34 @@ pub fn run(args: Args) -> Exit {
     if let Some(g) = args.gamma.filter(|g| !(*g > 0.0 && *g <= 1.0)) {
         return usage(format!("`--gamma` must be in (0, 1], found {g}"));
     }
+    let exports: Vec<super::export::Target> = args
+        .export
+        .iter()
+        .map(|(format, path)| super::export::Target {
+            format: *format,
+            path: path.clone(),
+            rate: args.export_rate,
+            frame: args.export_frame.into(),
+        })
+        .collect();
+    if exports
+        .iter()
+        .any(|t| t.format == super::export::Format::Setpoints)
+    {
+        if let Err(e) = stlc::export::setpoint_rows(0.0, args.export_rate) {
+            return usage(e.message);
+        }
+    }
+    for t in &exports {
+        if let Err(e) = t.check() {
+            return usage(e);
+        }
+    }
+    for path in [&args.out, &args.plot].into_iter().flatten() {
+        if let Err(e) = super::check_output_file(path) {
+            return usage(e);
+        }
+    }
     let super::Loaded {
         src,
         mission: m,
@@ -329,7 +371,7 @@ pub fn run(args: Args) -> Exit {
         &peaks,
     );
     let mut text = summary;
-    let doc = (args.out.is_some() || args.plot.is_some()).then(|| {
+    let doc = (args.out.is_some() || args.plot.is_some() || !exports.is_empty()).then(|| {
         plan_json(
             &src.name,
             seed,
@@ -341,19 +383,23 @@ pub fn run(args: Args) -> Exit {
     });
     if let (Some(path), Some(doc)) = (&args.out, &doc) {
         let body = serde_json::to_string(doc).expect("JSON of finite numbers") + "\n";
-        if let Err(e) = write_atomic(path, &body) {
+        if let Err(e) = super::write_output(path, &body) {
             eprintln!("error: cannot write `{path}`: {e}");
             super::out(&text);
             return Exit::Usage;
         }
         writeln!(text, "wrote {path}").unwrap();
     }
-    if let (Some(path), Some(doc)) = (&args.plot, doc) {
-        let drawn = serde_json::from_value::<stlc::viz::PlanDoc>(doc)
+    let read_back = doc.map(|doc| {
+        serde_json::from_value::<stlc::viz::PlanDoc>(doc)
             .map_err(|e| eprintln!("error: cannot read back the plan: {e}"))
             .ok()
-            .and_then(|d| super::picture::svg(&d, &m).ok());
-        match drawn.map(|svg| write_atomic(path, &svg)) {
+    });
+    if let (Some(path), Some(read_back)) = (&args.plot, &read_back) {
+        let drawn = read_back
+            .as_ref()
+            .and_then(|d| super::picture::svg(d, &m).ok());
+        match drawn.map(|svg| super::write_output(path, &svg)) {
             Some(Ok(())) => writeln!(text, "wrote {path}").unwrap(),
             Some(Err(e)) => {
                 eprintln!("error: cannot write `{path}`: {e}");
@@ -366,31 +412,26 @@ pub fn run(args: Args) -> Exit {
             }
         }
     }
+    let mut export_failed = None;
+    if let Some(Some(d)) = &read_back {
+        for t in &exports {
+            match super::export::write(d, &src.name, t, args.force_export) {
+                Ok(line) => writeln!(text, "{line}").unwrap(),
+                Err(e) => {
+                    export_failed.get_or_insert(e);
+                }
+            }
+        }
+    }
     super::out(&text);
+    if let Some(e) = export_failed.filter(|_| result.robustness > 0.0) {
+        return e;
+    }
     if result.robustness > 0.0 {
         Exit::Ok
     } else {
         Exit::Unsatisfied
     }
-}
-
-/// Writes through a temporary file in the same directory, so an existing plan is never left
-/// half-written.
-pub fn write_atomic(path: &str, body: &str) -> std::io::Result<()> {
-    if path == "-" {
-        super::out(body);
-        return Ok(());
-    }
-    let p = std::path::Path::new(path);
-    let tmp = p.with_extension(format!(
-        "{}.tmp{}",
-        p.extension().and_then(|e| e.to_str()).unwrap_or(""),
-        std::process::id()
-    ));
-    std::fs::write(&tmp, body)?;
-    std::fs::rename(&tmp, p).inspect_err(|_| {
-        let _ = std::fs::remove_file(&tmp);
-    })
 }
 
 #[allow(clippy::too_many_arguments)]

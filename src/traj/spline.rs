@@ -130,19 +130,24 @@ impl SplineMap {
         )
     }
 
-    /// The segments of one axis: `(j, p^j, v^j, D_j)` for `j = 0 .. N-1`, running the
-    /// end-velocity recursion from `v^0 = 0`.
+    /// The segments of one axis (see [`segments`]).
     fn walk<'w>(&self, waypoints: &'w [f64]) -> impl Iterator<Item = (usize, f64, f64, f64)> + 'w {
         assert_eq!(waypoints.len(), self.segments + 1);
-        let tau = self.tau;
-        let mut v = 0.0;
-        (0..self.segments).map(move |j| {
-            let (p0, p1) = (waypoints[j], waypoints[j + 1]);
-            let seg = (j, p0, v, p1 - p0 - tau * v);
-            v = 15.0 / (8.0 * tau) * (p1 - p0) - 7.0 / 8.0 * v;
-            seg
-        })
+        segments(waypoints, self.tau)
     }
+}
+
+/// The segments of one axis through `waypoints` (`p^0 .. p^N`): `(j, p^j, v^j, D_j)` for
+/// `j = 0 .. N-1`, running the end-velocity recursion from `v^0 = 0`. Segment `j` is
+/// `p(t) = p^j + v^j t + D_j S(t/tau)` for local time `t` in `[0, tau]`.
+pub fn segments(waypoints: &[f64], tau: f64) -> impl Iterator<Item = (usize, f64, f64, f64)> + '_ {
+    let mut v = 0.0;
+    (0..waypoints.len().saturating_sub(1)).map(move |j| {
+        let (p0, p1) = (waypoints[j], waypoints[j + 1]);
+        let seg = (j, p0, v, p1 - p0 - tau * v);
+        v = 15.0 / (8.0 * tau) * (p1 - p0) - 7.0 / 8.0 * v;
+        seg
+    })
 }
 
 impl SplineMap {

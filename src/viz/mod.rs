@@ -83,6 +83,12 @@ pub struct PlanDoc {
     /// Smooth robustness of the plan.
     #[serde(default)]
     pub smooth_robustness: Option<f64>,
+    /// Whether the plan satisfies its mission.
+    #[serde(default)]
+    pub satisfied: Option<bool>,
+    /// `false` when planning was cut short (a lost peer, an interrupt).
+    #[serde(default)]
+    pub complete: Option<bool>,
     /// Sampling time, s.
     pub dt: f64,
     /// Segment length, s.
