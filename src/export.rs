@@ -242,7 +242,7 @@ impl Fleet {
                 for (key, sample, got) in checks {
                     let Some(s) = sample else { continue };
                     let off = (0..3).map(|c| (s[c] - got[c]).abs()).fold(0.0, f64::max);
-                    if !(off <= SAMPLE_TOLERANCE) {
+                    if off.is_nan() || off > SAMPLE_TOLERANCE {
                         return Err(ExportError {
                             help: Some(
                                 "the file was edited or its waypoints belong to another plan; \
@@ -319,7 +319,7 @@ pub fn setpoint_rows(duration: f64, rate: f64) -> Result<usize, ExportError> {
         ));
     }
     let n = (duration * rate + 1e-9).floor();
-    if !(n < MAX_SETPOINT_ROWS as f64) {
+    if n.is_nan() || n >= MAX_SETPOINT_ROWS as f64 {
         return Err(ExportError {
             help: Some("choose a lower --rate".into()),
             ..err(

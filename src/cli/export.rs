@@ -171,8 +171,12 @@ pub fn write(doc: &PlanDoc, name: &str, target: &Target, force: bool) -> Result<
     if target.format == Format::Setpoints {
         // Check the rate for every agent before writing any file.
         for v in &fleet.vehicles {
-            export::setpoint_rows(stlc::traj::poly::duration(&v.pieces), target.rate)
-                .map_err(|e| rejected(name, &e))?;
+            export::setpoint_rows(stlc::traj::poly::duration(&v.pieces), target.rate).map_err(
+                |e| {
+                    rejected(name, &e);
+                    Exit::Usage
+                },
+            )?;
         }
     }
     std::fs::create_dir_all(&target.path).map_err(|e| io(&target.path, e))?;
@@ -189,6 +193,14 @@ pub fn write(doc: &PlanDoc, name: &str, target: &Target, force: bool) -> Result<
                         v.pieces.len(),
                         export::CRAZYFLIE_MAX_PIECES,
                         export::CRAZYFLIE_MAX_PIECES
+                    );
+                }
+                if v.pieces.len() == 1 {
+                    eprintln!(
+                        "warning: `{}` has 1 piece: Crazyswarm's `loadcsv` (numpy.loadtxt) reads a \
+                         one-row file as a 1-D array and fails\n  help: plan with a shorter segment \
+                         (`planner {{ tau = ...; }}`) so the flight has at least 2 pieces",
+                        v.name
                     );
                 }
                 export::crazyswarm_csv(&v.pieces)
@@ -246,6 +258,10 @@ pub fn run(args: Args) -> Exit {
     };
     if let Err(e) = target.check() {
         eprintln!("error: {e}");
+        return Exit::Usage;
+    }
+    if let Err(e) = export::setpoint_rows(0.0, target.rate) {
+        eprintln!("error: --rate: {}", e.message);
         return Exit::Usage;
     }
     let src = match super::read_source(&args.plan) {

@@ -62,7 +62,7 @@ enum Command {
     /// Exact and smooth robustness of a trajectory file (or a plan.json).
     Eval(eval::Args),
     /// Plan trajectories that satisfy the mission (FBDL, Algorithm 1); write them as JSON.
-    Plan(plan::Args),
+    Plan(Box<plan::Args>),
     /// Run the paper's studies with FBDL and the centralized baseline; print a Table I.
     Bench(bench::Args),
     /// Draw a plan as one SVG: trajectories over the regions, robustness, velocity and acceleration.
@@ -104,7 +104,7 @@ pub fn main() -> ExitCode {
         Command::Check(args) => check::run(args),
         Command::DumpIr(args) => dump_ir::run(args),
         Command::Eval(args) => eval::run(args),
-        Command::Plan(args) => plan::run(args),
+        Command::Plan(args) => plan::run(*args),
         Command::Bench(args) => bench::run(args),
         Command::Plot(args) => picture::plot(args),
         Command::View(args) => picture::view(args),

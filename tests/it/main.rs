@@ -7,6 +7,7 @@ mod checked;
 mod cli;
 mod diagnostics;
 mod eval;
+mod export;
 mod ir;
 mod plan;
 mod properties;
