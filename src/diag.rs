@@ -134,6 +134,9 @@ codes! {
     FormulaTooLarge = "formula-too-large", Error;
     /// A value out of its allowed range: a negative smoothing constant, a fractional seed, ...
     BadValue = "bad-value", Error;
+    /// A horizon, sample count or trajectory model larger than stlc supports:
+    /// `always[0, 1e300] ...`, or `dt = 1e-9s` over a 1 s mission.
+    MissionTooLarge = "mission-too-large", Error;
 }
 
 impl fmt::Display for Code {
@@ -281,6 +284,23 @@ struct Report<'a> {
     diag: &'a Diagnostic,
     help: Option<String>,
     source: &'a miette::NamedSource<String>,
+    /// Whether the source lines are shown (not when a label sits on a line too long to show).
+    snippet: bool,
+}
+
+/// Lines longer than this many characters are not shown under a diagnostic; its places are
+/// given as `file:line:column` instead.
+pub const MAX_SNIPPET_LINE: usize = 1000;
+
+/// The line (from 1), column (from 1, in characters) and length in characters of the line
+/// that byte `offset` of `src` is on.
+fn line_col(src: &str, offset: usize) -> (usize, usize, usize) {
+    let offset = offset.min(src.len());
+    let start = src[..offset].rfind('\n').map_or(0, |i| i + 1);
+    let end = src[offset..].find('\n').map_or(src.len(), |i| offset + i);
+    let line = src[..start].matches('\n').count() + 1;
+    let col = src[start..offset].chars().count() + 1;
+    (line, col, src[start..end].chars().count())
 }
 
 impl fmt::Debug for Report<'_> {
@@ -316,7 +336,7 @@ impl miette::Diagnostic for Report<'_> {
     }
 
     fn source_code(&self) -> Option<&dyn miette::SourceCode> {
-        if self.diag.primary.is_some() || !self.diag.secondary.is_empty() {
+        if self.snippet && (self.diag.primary.is_some() || !self.diag.secondary.is_empty()) {
             Some(self.source)
         } else {
             None
@@ -324,6 +344,9 @@ impl miette::Diagnostic for Report<'_> {
     }
 
     fn labels(&self) -> Option<Box<dyn Iterator<Item = miette::LabeledSpan> + '_>> {
+        if !self.snippet {
+            return None;
+        }
         let to_span = |s: Span| miette::SourceSpan::new(s.start.into(), s.len());
         let text = |m: &str| {
             if m.is_empty() {
@@ -370,14 +393,36 @@ pub fn render(diags: &[Diagnostic], name: &str, src: &str, style: RenderStyle) -
             .with_width(style.width)
             .with_links(false)
             .with_wrap_lines(true);
-        if !d.notes.is_empty() {
-            let notes: Vec<String> = d.notes.iter().map(|n| format!("note: {n}")).collect();
-            handler = handler.with_footer(notes.join("\n"));
+        let labels: Vec<&Label> = d.primary.iter().chain(&d.secondary).collect();
+        let places: Vec<(usize, usize, usize)> =
+            labels.iter().map(|l| line_col(src, l.span.start)).collect();
+        let snippet = places.iter().all(|p| p.2 <= MAX_SNIPPET_LINE);
+        let mut footer: Vec<String> = Vec::new();
+        if !snippet {
+            // miette cannot lay out very long lines (and nobody could read them): say where.
+            for (l, (line, col, width)) in labels.iter().zip(&places) {
+                let what = if l.message.is_empty() {
+                    String::new()
+                } else {
+                    format!(": {}", l.message)
+                };
+                footer.push(format!("at {name}:{line}:{col}{what}"));
+                if *width > MAX_SNIPPET_LINE {
+                    footer.push(format!(
+                        "(line {line} is {width} characters long, too long to show)"
+                    ));
+                }
+            }
+        }
+        footer.extend(d.notes.iter().map(|n| format!("note: {n}")));
+        if !footer.is_empty() {
+            handler = handler.with_footer(footer.join("\n"));
         }
         let report = Report {
             diag: d,
             help: d.help.clone(),
             source: &source,
+            snippet,
         };
         // Writing into a String cannot fail.
         let _ = handler.render_report(&mut out, &report);

@@ -45,10 +45,23 @@ pub struct Compiled {
 }
 
 /// Parses and checks a mission file.
+///
+/// A mission that is accepted can also be lowered: the tape's size is checked here, so that
+/// every command accepts what `stlc check` accepts.
 pub fn compile(src: &str, opts: &sema::Options) -> Compiled {
     let parsed = syntax::parse(src);
-    let (mission, mut diagnostics) = sema::check(&parsed, opts);
+    let (mut mission, mut diagnostics) = sema::check(&parsed, opts);
     diagnostics.extend(parsed.diagnostics);
+    if let Some(m) = &mission {
+        if let Err(e) = ir::lower(m, ir::Smoothing::Lse) {
+            diagnostics.push(
+                diag::Diagnostic::new(diag::Code::FormulaTooLarge, m.formula.span, e.to_string())
+                    .label("lowering this mission")
+                    .help("shorten the intervals, sample more coarsely (a larger `dt`), or use fewer agents"),
+            );
+            mission = None;
+        }
+    }
     diag::normalize(&mut diagnostics);
     Compiled {
         mission,

@@ -353,13 +353,7 @@ pub fn run(args: Args) -> Exit {
     let peaks: Vec<plan::Peaks> = result
         .waypoints
         .iter()
-        .map(|w| {
-            plan::peaks(
-                &problem.map,
-                w,
-                (m.planner.tau / 1e-3).round().max(1.0) as usize,
-            )
-        })
+        .map(|w| plan::peaks(&problem.map, w, plan::peak_steps(&problem.map)))
         .collect();
     let summary = summary(
         &src.name,
@@ -525,7 +519,14 @@ fn summary(
         )
         .unwrap();
     }
-    let w = p.names.iter().map(|n| n.len()).max().unwrap_or(5).max(5);
+    let w = p
+        .names
+        .iter()
+        .map(|n| n.len())
+        .filter(|n| *n <= stlc::sema::print::MAX_ALIGN)
+        .max()
+        .unwrap_or(5)
+        .max(5);
     writeln!(
         o,
         "{:<w$}  {:<26}  {:>17}  {:>17}  {:>8}  {:>8}",

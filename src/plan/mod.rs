@@ -399,6 +399,17 @@ pub struct Peaks {
     pub accel: f64,
 }
 
+/// The most instants [`peaks`] is asked to look at per trajectory by [`peak_steps`].
+pub const MAX_PEAK_STEPS: usize = 1_000_000;
+
+/// Steps per segment at which to look for peaks: one per millisecond, or fewer when that
+/// would exceed [`MAX_PEAK_STEPS`] instants over the whole trajectory (very long segments).
+pub fn peak_steps(map: &SplineMap) -> usize {
+    let per_ms = (map.tau / 1e-3).round().max(1.0);
+    let cap = (MAX_PEAK_STEPS / map.segments.max(1)).max(1) as f64;
+    per_ms.min(cap) as usize
+}
+
 /// [`Peaks`] of waypoints `wp` (`[j] = [x, y, z]`).
 pub fn peaks(map: &SplineMap, wp: &[[f64; 3]], per: usize) -> Peaks {
     let mut pk = Peaks::default();

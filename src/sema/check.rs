@@ -1,6 +1,7 @@
 //! The checker: from [`ast::File`] to [`Mission`], collecting every problem on the way.
 
 use super::mission::*;
+use super::print;
 use crate::diag::{Code, Diagnostic};
 use crate::span::Span;
 use crate::syntax::ast::{self, ExprKind, FieldKind, FormulaKind as AF, Ident};
@@ -18,6 +19,13 @@ pub struct Options {
 pub const MAX_FLEET: usize = 4096;
 /// The largest expanded formula accepted (nodes).
 pub const MAX_FORMULA_NODES: usize = 2_000_000;
+/// The most spline segments (`horizon / tau`) a mission may have.
+pub const MAX_SEGMENTS: usize = 100_000;
+/// The most samples per signal (`horizon / dt + 1`) a mission may have.
+pub const MAX_SAMPLES: usize = 1_000_000;
+/// The largest waypoint-to-sample map (`samples × (segments + 1)` entries, each of the
+/// planner's dense maps; 2^25 entries is 256 MiB per map).
+pub const MAX_MAP_ENTRIES: usize = 1 << 25;
 
 /// Built-in term functions and their arity (`None`: one or more).
 const BUILTINS: &[(&str, Option<usize>)] = &[
@@ -335,8 +343,50 @@ impl<'a> Checker<'a> {
                 let formula = self.formula(body, &mut Vec::new());
                 let horizon = formula.horizon();
                 let p = &self.planner;
-                let segments = ((horizon / p.tau) - 1e-9).ceil().max(1.0) as usize;
-                let per_segment = (p.tau / p.dt).round().max(1.0) as usize;
+                // In f64 first: a horizon of 1e300 s must not wrap a usize.
+                let segments = ((horizon / p.tau) - 1e-9).ceil().max(1.0);
+                let per_segment = (p.tau / p.dt).round().max(1.0);
+                let samples = segments * per_segment + 1.0;
+                let too_large = if !(segments <= MAX_SEGMENTS as f64) {
+                    Some(format!(
+                        "{} segments of {} s, more than the limit of {MAX_SEGMENTS}",
+                        print::num(segments),
+                        print::num(p.tau)
+                    ))
+                } else if !(samples <= MAX_SAMPLES as f64) {
+                    Some(format!(
+                        "{} samples per signal (one every {} s), more than the limit of {MAX_SAMPLES}",
+                        print::num(samples),
+                        print::num(p.dt)
+                    ))
+                } else if !(samples * (segments + 1.0) <= MAX_MAP_ENTRIES as f64) {
+                    Some(format!(
+                        "a trajectory model of {} samples × {} waypoints, more than the limit of {MAX_MAP_ENTRIES} entries",
+                        print::num(samples),
+                        print::num(segments + 1.0)
+                    ))
+                } else {
+                    None
+                };
+                if let Some(why) = too_large {
+                    self.push(
+                        Diagnostic::new(
+                            Code::MissionTooLarge,
+                            body.span,
+                            format!(
+                                "the mission's horizon of {} s needs {why}",
+                                print::num(horizon)
+                            ),
+                        )
+                        .label("this mission's horizon")
+                        .help(
+                            "shorten the intervals, or sample more coarsely (a larger `dt`) \
+                             with longer segments (a larger `tau`) in `planner { ... }`",
+                        ),
+                    );
+                    return None;
+                }
+                let (segments, per_segment) = (segments as usize, per_segment as usize);
                 Some(Mission {
                     agents: std::mem::take(&mut self.agents),
                     fleets: std::mem::take(&mut self.fleets),

@@ -3,10 +3,18 @@
 use super::mission::*;
 use std::fmt::Write;
 
+/// Names longer than this do not widen the name column of a summary (they overflow it).
+pub const MAX_ALIGN: usize = 40;
+
 /// A number at fixed precision (6 decimals, trailing zeros dropped): stable in snapshots.
+/// Magnitudes from 1e15 up and below 1e-6 are written with an exponent (`1e300`, `2.5e-9`).
 pub fn num(v: f64) -> String {
     if v.is_infinite() {
         return if v > 0.0 { "inf".into() } else { "-inf".into() };
+    }
+    if v.abs() >= 1e15 || (v != 0.0 && v.abs() < 1e-6) {
+        // Huge and tiny numbers in exponent form (`1e300`, `1e-9`), not as 300 digits or `0`.
+        return format!("{v:e}");
     }
     let s = format!("{v:.6}");
     let s = s.trim_end_matches('0').trim_end_matches('.');
@@ -61,6 +69,7 @@ pub fn summary(m: &Mission) -> String {
                 .iter()
                 .filter_map(|r| r.name.as_ref().map(String::len)),
         )
+        .filter(|n| *n <= MAX_ALIGN)
         .max()
         .unwrap_or(0);
     let bounds = |b: &Bounds| format!("[{}, {}]", num(b.lo), num(b.hi));
