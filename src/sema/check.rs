@@ -347,19 +347,21 @@ impl<'a> Checker<'a> {
                 let segments = ((horizon / p.tau) - 1e-9).ceil().max(1.0);
                 let per_segment = (p.tau / p.dt).round().max(1.0);
                 let samples = segments * per_segment + 1.0;
-                let too_large = if !(segments <= MAX_SEGMENTS as f64) {
+                // `within` is false for NaN too.
+                let within = |x: f64, limit: usize| x <= limit as f64;
+                let too_large = if !within(segments, MAX_SEGMENTS) {
                     Some(format!(
                         "{} segments of {} s, more than the limit of {MAX_SEGMENTS}",
                         print::num(segments),
                         print::num(p.tau)
                     ))
-                } else if !(samples <= MAX_SAMPLES as f64) {
+                } else if !within(samples, MAX_SAMPLES) {
                     Some(format!(
                         "{} samples per signal (one every {} s), more than the limit of {MAX_SAMPLES}",
                         print::num(samples),
                         print::num(p.dt)
                     ))
-                } else if !(samples * (segments + 1.0) <= MAX_MAP_ENTRIES as f64) {
+                } else if !within(samples * (segments + 1.0), MAX_MAP_ENTRIES) {
                     Some(format!(
                         "a trajectory model of {} samples × {} waypoints, more than the limit of {MAX_MAP_ENTRIES} entries",
                         print::num(samples),
