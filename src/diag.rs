@@ -137,6 +137,9 @@ codes! {
     /// A horizon, sample count or trajectory model larger than stlc supports:
     /// `always[0, 1e300] ...`, or `dt = 1e-9s` over a 1 s mission.
     MissionTooLarge = "mission-too-large", Error;
+    /// A constant expression whose value is infinite or not a number: `param p = 1e308 * 10;`,
+    /// `a.x / 1e-320`.
+    NonFinite = "non-finite", Error;
 }
 
 impl fmt::Display for Code {

@@ -26,6 +26,12 @@ pub enum LowerError {
         /// Values needed.
         values: usize,
     },
+    /// A coefficient or constant of the mission's arithmetic is infinite or NaN once the
+    /// terms are combined: `a.x + 1e308 + 1e308`.
+    NonFinite {
+        /// The term it comes from.
+        span: Span,
+    },
 }
 
 impl std::fmt::Display for LowerError {
@@ -34,6 +40,9 @@ impl std::fmt::Display for LowerError {
             LowerError::TooLarge { values } => write!(
                 f,
                 "the mission needs {values} stored values per evaluation, more than the limit of {MAX_VALUES}"
+            ),
+            LowerError::NonFinite { .. } => f.write_str(
+                "this term's coefficients overflow f64 once combined (beyond about ±1.8e308)",
             ),
         }
     }
@@ -128,6 +137,13 @@ pub fn lower(m: &Mission, smoothing: Smoothing) -> Result<Tape, LowerError> {
         l.nary(false, vals, Soft::Lse, 0, 1, m.formula.span, true)
     };
     l.tape.root = l.slot(root, 0, 1, m.formula.span);
+    for ins in &l.tape.instrs {
+        if let Op::Affine { c, terms } = &ins.op {
+            if !c.is_finite() || terms.iter().any(|(_, w)| !w.is_finite()) {
+                return Err(LowerError::NonFinite { span: ins.span });
+            }
+        }
+    }
     let values = l.tape.value_count();
     if values > MAX_VALUES {
         return Err(LowerError::TooLarge { values });

@@ -2163,10 +2163,41 @@ impl<'a> Checker<'a> {
             } => {
                 let l = self.term(lhs, env);
                 let r = self.term(rhs, env);
-                self.binary(*op, *op_span, l, r, lhs.span, rhs.span, span)
+                let v = self.binary(*op, *op_span, l, r, lhs.span, rhs.span, span);
+                self.finite(v, span)
             }
-            ExprKind::Call { name, args } => self.call(name, args, span, env),
+            ExprKind::Call { name, args } => {
+                let v = self.call(name, args, span, env);
+                self.finite(v, span)
+            }
         }
+    }
+
+    /// Rejects a folded value that is infinite or NaN (`1e308 * 10`, `a.x / 1e-320`): the
+    /// constant, or a signal's coefficient, at the top of the term just built. Its operands
+    /// were checked when they were built.
+    fn finite(&mut self, v: Val, span: Span) -> Val {
+        let bad = |t: &Term| match t.kind {
+            TermKind::Const(c) | TermKind::Scale(c, _) => (!c.is_finite()).then_some(c),
+            _ => None,
+        };
+        let found = match &v {
+            Val::Scalar(t) => bad(t),
+            Val::Vector(ts) => ts.iter().find_map(bad),
+            Val::Error => None,
+        };
+        let Some(c) = found else { return v };
+        let what = if c.is_nan() {
+            "is not a number (NaN)".to_string()
+        } else {
+            format!("overflows to {}", if c > 0.0 { "+inf" } else { "-inf" })
+        };
+        self.push(
+            Diagnostic::new(Code::NonFinite, span, format!("this expression {what}"))
+                .label("computed with f64, beyond about ±1.8e308")
+                .help("use smaller numbers: every constant and coefficient must be finite"),
+        );
+        Val::Error
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -2584,9 +2615,11 @@ fn add(sub: bool, a: Term, b: Term, span: Span) -> Term {
 }
 
 fn scale(c: f64, v: Val, span: Span) -> Val {
-    let s = |t: Term| match konst(&t) {
-        Some(x) => term(TermKind::Const(c * x), span),
-        None => term(TermKind::Scale(c, Box::new(t)), span),
+    let s = |t: Term| match t.kind {
+        TermKind::Const(x) => term(TermKind::Const(c * x), span),
+        // `(a.x * 2) * 3` is `6 * a.x`: one coefficient, checked as a whole.
+        TermKind::Scale(d, inner) => term(TermKind::Scale(c * d, inner), span),
+        _ => term(TermKind::Scale(c, Box::new(t)), span),
     };
     match v {
         Val::Scalar(t) => Val::Scalar(s(t)),
