@@ -41,18 +41,22 @@ pub fn run(args: Args) -> Exit {
         eprintln!("error: the mission and the trajectory cannot both be read from standard input");
         return Exit::Usage;
     }
+    let traj = match super::read_source(&args.trajectory) {
+        Ok(s) => s,
+        Err(e) => return e,
+    };
+    // A plan made with `--agents N` has N agents: the mission is checked at that size.
+    let fit = serde_json::from_str::<serde_json::Value>(&traj.text)
+        .ok()
+        .and_then(|v| v.get("agents").and_then(|a| a.as_array()).map(Vec::len));
     let super::Loaded {
         mission: m,
         tape,
         smoothing,
         k,
         ..
-    } = match super::load_tape(&args.file, args.agents, args.color, &args.smooth) {
+    } = match super::load_tape_fit(&args.file, args.agents, fit, args.color, &args.smooth) {
         Ok(x) => x,
-        Err(e) => return e,
-    };
-    let traj = match super::read_source(&args.trajectory) {
-        Ok(s) => s,
         Err(e) => return e,
     };
     let signals = match stlc::traj::parse(&traj.text, &m, &tape) {

@@ -162,10 +162,11 @@ pub fn write(doc: &PlanDoc, name: &str, target: &Target, force: bool) -> Result<
     if target.format == Format::Json {
         super::write_output(&target.path, &export::pieces_json(&fleet))
             .map_err(|e| io(&target.path, e))?;
+        let n = fleet.vehicles.len();
         return Ok(format!(
-            "wrote {} ({} agents' pieces as JSON)",
+            "wrote {} (the pieces of {n} agent{} as JSON)",
             target.path,
-            fleet.vehicles.len()
+            if n == 1 { "" } else { "s" }
         ));
     }
     if target.format == Format::Setpoints {

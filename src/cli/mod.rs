@@ -226,11 +226,49 @@ pub fn load_mission(
     color: Color,
     deny_warnings: bool,
 ) -> Result<(Source, stlc::sema::Mission), Exit> {
+    load_mission_fit(file, agents, None, color, deny_warnings)
+}
+
+/// [`load_mission`] for a trajectory or plan with `fit` agents: without `--agents`, a mission
+/// with one fleet is checked at the size that makes it `fit` agents (what `stlc plan
+/// --agents N` did); an `--agents` that disagrees with `fit` is a usage error. The file is
+/// read once and its diagnostics printed once, for the size used.
+pub fn load_mission_fit(
+    file: &str,
+    agents: Option<u64>,
+    fit: Option<usize>,
+    color: Color,
+    deny_warnings: bool,
+) -> Result<(Source, stlc::sema::Mission), Exit> {
     let src = read_source(file)?;
     let opts = stlc::sema::Options {
         agents: agents.map(|n| n as usize),
     };
-    let out = compile(&src.text, &opts);
+    let mut out = compile(&src.text, &opts);
+    if let (Some(n), Some(m)) = (fit, &out.mission) {
+        if m.agents.len() != n {
+            if let Some(a) = agents {
+                eprintln!(
+                    "error: `--agents {a}` gives the mission {} agents, but the trajectory has {n}",
+                    m.agents.len()
+                );
+                return Err(Exit::Usage);
+            }
+            let fleet = m.fleets.len() == 1;
+            let fixed = m.agents.iter().filter(|a| a.fleet.is_none()).count();
+            if fleet && n > fixed {
+                let sized = compile(
+                    &src.text,
+                    &stlc::sema::Options {
+                        agents: Some(n - fixed),
+                    },
+                );
+                if sized.mission.is_some() {
+                    out = sized;
+                }
+            }
+        }
+    }
     report(&out.diagnostics, &src, color);
     if is_usage(&out.diagnostics) {
         return Err(Exit::Usage);
@@ -274,7 +312,18 @@ pub fn load_tape(
     color: Color,
     smooth: &SmoothArgs,
 ) -> Result<Loaded, Exit> {
-    let (src, mission) = load_mission(file, agents, color, false)?;
+    load_tape_fit(file, agents, None, color, smooth)
+}
+
+/// [`load_tape`] for a trajectory of `fit` agents (see [`load_mission_fit`]).
+pub fn load_tape_fit(
+    file: &str,
+    agents: Option<u64>,
+    fit: Option<usize>,
+    color: Color,
+    smooth: &SmoothArgs,
+) -> Result<Loaded, Exit> {
+    let (src, mission) = load_mission_fit(file, agents, fit, color, false)?;
     let (smoothing, k) = smooth.resolve(&mission)?;
     let tape = lower(&mission, smoothing)?;
     Ok(Loaded {

@@ -87,24 +87,8 @@ fn load(plan: &str, spec: Option<&str>, color: Color) -> Result<(PlanDoc, Missio
         return Err(Exit::Usage);
     }
     // A plan made with `--agents N` has N fleet members: check the mission at that size.
-    // The file is read once and its diagnostics are printed once, for the size used.
-    let src = super::read_source(&spec)?;
-    let mut out = super::compile(&src.text, &Default::default());
-    let resize = out
-        .mission
-        .as_ref()
-        .is_some_and(|m| m.fleets.len() == 1 && m.agents.len() != doc.agents.len());
-    if resize {
-        let opts = stlc::sema::Options {
-            agents: Some(doc.agents.len()),
-        };
-        out = super::compile(&src.text, &opts);
-    }
-    super::report(&out.diagnostics, &src, color);
-    if super::is_usage(&out.diagnostics) {
-        return Err(Exit::Usage);
-    }
-    out.mission.map(|m| (doc, m)).ok_or(Exit::Rejected)
+    let (_, m) = super::load_mission_fit(&spec, None, Some(doc.agents.len()), color, false)?;
+    Ok((doc, m))
 }
 
 fn write(path: &str, body: &str, what: &str) -> Exit {

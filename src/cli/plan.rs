@@ -571,6 +571,8 @@ fn points(sig: &stlc::ir::Signals, a: usize, signal: stlc::sema::Signal) -> Valu
     )
 }
 
+use stlc::viz::extended::to_json as ext;
+
 fn plan_json(
     spec: &str,
     seed: u64,
@@ -599,8 +601,8 @@ fn plan_json(
         .map(|h| {
             json!({
                 "iter": h.iter,
-                "robustness": h.robustness,
-                "smooth_robustness": h.smooth_robustness,
+                "robustness": ext(h.robustness),
+                "smooth_robustness": ext(h.smooth_robustness),
                 "time_s": h.time_s,
             })
         })
@@ -611,8 +613,8 @@ fn plan_json(
         "polish": polish,
         "seed": seed,
         "satisfied": r.robustness > 0.0,
-        "robustness": r.robustness,
-        "smooth_robustness": r.smooth_robustness,
+        "robustness": ext(r.robustness),
+        "smooth_robustness": ext(r.smooth_robustness),
         "delta": r.delta,
         "iterations": r.iterations,
         "best_iteration": r.best_iter,

@@ -35,6 +35,57 @@ fn err(message: impl Into<String>) -> VizError {
     }
 }
 
+/// Robustness values as plan.json writes them: a number, or `"inf"` / `"-inf"` for a mission
+/// that holds (or fails) whatever the trajectory (JSON has no infinities).
+pub mod extended {
+    use serde::{Deserialize, Deserializer, de::Error};
+
+    /// A number, or the strings `"inf"`, `"+inf"`, `"-inf"`.
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum Ext {
+        Num(f64),
+        Text(String),
+    }
+
+    fn to_f64<E: Error>(e: Ext) -> Result<f64, E> {
+        match e {
+            Ext::Num(x) => Ok(x),
+            Ext::Text(t) => match t.as_str() {
+                "inf" | "+inf" => Ok(f64::INFINITY),
+                "-inf" => Ok(f64::NEG_INFINITY),
+                _ => Err(E::custom(format!(
+                    "expected a number, \"inf\" or \"-inf\", found \"{t}\""
+                ))),
+            },
+        }
+    }
+
+    /// Reads one robustness value.
+    pub fn f64<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        to_f64(Ext::deserialize(d)?)
+    }
+
+    /// Reads an optional robustness value (`null` or absent is `None`).
+    pub fn option<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
+        Option::<Ext>::deserialize(d)?.map(to_f64).transpose()
+    }
+
+    /// How plan.json writes a robustness value: a number when finite, else `"inf"` or
+    /// `"-inf"` (`null` for NaN, which no evaluation produces).
+    pub fn to_json(x: f64) -> serde_json::Value {
+        if x.is_finite() {
+            serde_json::Value::from(x)
+        } else if x.is_nan() {
+            serde_json::Value::Null
+        } else if x > 0.0 {
+            "inf".into()
+        } else {
+            "-inf".into()
+        }
+    }
+}
+
 /// One agent of a plan file.
 #[derive(Clone, Debug, PartialEq, Deserialize)]
 pub struct Track {
@@ -62,8 +113,10 @@ pub struct Iterate {
     /// Iteration.
     pub iter: usize,
     /// Exact robustness.
+    #[serde(deserialize_with = "extended::f64")]
     pub robustness: f64,
     /// Smooth robustness.
+    #[serde(deserialize_with = "extended::f64")]
     pub smooth_robustness: f64,
 }
 
@@ -78,10 +131,10 @@ pub struct PlanDoc {
     #[serde(default)]
     pub solver: Option<String>,
     /// Exact robustness of the plan.
-    #[serde(default)]
+    #[serde(default, deserialize_with = "extended::option")]
     pub robustness: Option<f64>,
     /// Smooth robustness of the plan.
-    #[serde(default)]
+    #[serde(default, deserialize_with = "extended::option")]
     pub smooth_robustness: Option<f64>,
     /// Whether the plan satisfies its mission.
     #[serde(default)]

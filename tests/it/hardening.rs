@@ -1,0 +1,352 @@
+//! Inputs that used to crash, abort or mislead (issue 10): each is now a located diagnostic
+//! and a documented exit code, never a panic (exit 101) or an abort (SIGABRT).
+
+use super::common::{stlc_cli, tmpdir};
+use std::path::{Path, PathBuf};
+
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn run(args: &[&str]) -> (Option<i32>, String, String) {
+    let o = stlc_cli(args);
+    (
+        o.status.code(),
+        String::from_utf8_lossy(&o.stdout).into_owned(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+/// Runs `stlc` and asserts it ended with `code` (not by a signal, not by a panic).
+fn expect(args: &[&str], code: i32) -> (String, String) {
+    let (c, out, err) = run(args);
+    assert_eq!(c, Some(code), "{args:?}\nstdout: {out}\nstderr: {err}");
+    assert!(!err.contains("panicked"), "{args:?}: {err}");
+    (out, err)
+}
+
+#[test]
+fn a_name_of_70000_characters_is_printed() {
+    let dir = tmpdir("hard-longname");
+    let n = "g".repeat(70_000);
+    let f = write(
+        &dir,
+        "long.stl",
+        &format!(
+            "region {n} = box([0, 0, 0], [1, 1, 1]);\nagent a {{ start = [0.5, 0.5, 0.5]; }}\nmission eventually[0, 1] (a in {n});\n"
+        ),
+    );
+    let f = f.to_str().unwrap();
+    let (out, _) = expect(&["check", f], 0);
+    // The short name is not padded to the long one's width.
+    assert!(
+        out.contains("\n  a  start [0.5, 0.5, 0.5]"),
+        "{}",
+        &out[..200]
+    );
+    assert!(out.contains(&n));
+    expect(&["dump-ir", f], 0);
+    let plan = dir.join("p.json");
+    let (c, _, err) = run(&[
+        "plan",
+        f,
+        "--max-iter",
+        "5",
+        "--out",
+        plan.to_str().unwrap(),
+    ]);
+    assert!(matches!(c, Some(0 | 3)), "{err}");
+}
+
+#[test]
+fn a_diagnostic_on_a_very_wide_line_names_its_place() {
+    let dir = tmpdir("hard-wide");
+    let pad = " ".repeat(70_000);
+    let f = write(
+        &dir,
+        "wide.stl",
+        &format!(
+            "region goal = box([1, 1, 0], [2, 2, 1]);\nagent a {{ start = [0, 0, 0]; }}\nmission {pad}eventually[0, 1] (a in gaol);\n"
+        ),
+    );
+    for cmd in ["check", "dump-ir"] {
+        let (_, err) = expect(&[cmd, f.to_str().unwrap()], 1);
+        assert!(err.contains("stlc::unknown-name"), "{err}");
+        assert!(
+            err.contains("wide.stl:3:70032: no region has this name"),
+            "{err}"
+        );
+        assert!(err.contains("line 3 is 70037 characters long"), "{err}");
+        assert!(err.contains("did you mean `goal`?"), "{err}");
+    }
+}
+
+#[test]
+fn horizons_and_sample_counts_beyond_the_limits_are_rejected_by_check() {
+    let dir = tmpdir("hard-huge");
+    let cases = [
+        ("always[0, 1e300] (a in G)", "", "1e300 segments"),
+        (
+            "always[0, 1] (a in G)",
+            "planner { dt = 1e-9s; tau = 1e-9s; }",
+            "segments of 1e-9 s",
+        ),
+        ("always[0, 1e5] (a in G)", "", "2000001 samples per signal"),
+        (
+            "always[0, 2000] (a in G)",
+            "planner { dt = 0.1s; tau = 1s; }",
+            "2001 waypoints",
+        ),
+    ];
+    for (i, (formula, planner, says)) in cases.iter().enumerate() {
+        let f = write(
+            &dir,
+            &format!("h{i}.stl"),
+            &format!(
+                "region G = box([0, 0, 0], [1, 1, 1]);\nagent a {{ start = [0.5, 0.5, 0.5]; }}\n{planner}\nmission {formula};\n"
+            ),
+        );
+        let f = f.to_str().unwrap();
+        let (_, err) = expect(&["check", f], 1);
+        assert!(
+            err.contains("stlc::mission-too-large") && err.contains(says),
+            "{err}"
+        );
+        // Every other command rejects it the same way, before any allocation.
+        for args in [vec!["dump-ir", f], vec!["plan", f]] {
+            let (_, err) = expect(&args, 1);
+            assert!(err.contains("stlc::mission-too-large"), "{err}");
+        }
+    }
+    // Huge segments on few samples: accepted, and the planner does not try to look at every
+    // millisecond of them.
+    let f = write(
+        &dir,
+        "longseg.stl",
+        "region G = box([0, 0, 0], [1, 1, 1]);\nagent a { start = [0.5, 0.5, 0.5]; }\nplanner { dt = 1e12s; tau = 1e12s; }\nmission always[0, 1e13] (a in G);\n",
+    );
+    let (c, _, err) = run(&["plan", f.to_str().unwrap(), "--max-iter", "5"]);
+    assert!(matches!(c, Some(0 | 3)), "{err}");
+}
+
+#[test]
+fn a_tape_beyond_its_limit_is_rejected_by_check_at_the_mission() {
+    let dir = tmpdir("hard-tape");
+    let f = write(
+        &dir,
+        "tape.stl",
+        "region G = box([-100, -100, 0], [100, 100, 100]);\nfleet u[20] { start in G; }\nplanner { tau = 32s; dt = 1ms; }\nmission forall d in u: always[0, 990] (d in G);\n",
+    );
+    let f = f.to_str().unwrap();
+    let (_, err) = expect(&["check", f], 1);
+    assert!(
+        err.contains("stlc::formula-too-large") && err.contains("tape.stl:4:9"),
+        "{err}"
+    );
+    expect(&["eval", f, "-"], 1);
+}
+
+#[test]
+fn non_finite_constants_are_errors_at_the_expression() {
+    let dir = tmpdir("hard-nonfinite");
+    for (i, (term, at)) in [
+        ("a.x <= p", "2:11"),
+        ("a.x <= 1e308 * 10 - 1e308 * 10", "2:30"),
+        ("a.x / 1e-320 <= 1", "2:23"),
+        ("a.x * 1e308 * 1e308 <= 1", "2:23"),
+        ("a.x + 1e308 + 1e308 <= 1", "2:22"),
+    ]
+    .iter()
+    .enumerate()
+    {
+        let param = if term.contains('p') && !term.contains("1e") {
+            "param p = 1e308 * 10;\n"
+        } else {
+            ""
+        };
+        let f = write(
+            &dir,
+            &format!("n{i}.stl"),
+            &format!(
+                "agent a {{ start = [0.5, 0.5, 0.5]; }}\n{param}mission always[0, 1] ({term});\n"
+            ),
+        );
+        let f = f.to_str().unwrap();
+        let (_, err) = expect(&["check", f], 1);
+        assert!(
+            err.contains("stlc::non-finite") && err.contains(&format!("n{i}.stl:{at}")),
+            "{term}: {err}"
+        );
+        expect(&["plan", f], 1);
+    }
+}
+
+#[test]
+fn an_always_true_mission_plans_and_its_plan_reads_back() {
+    let dir = tmpdir("hard-true");
+    let f = write(
+        &dir,
+        "true.stl",
+        "agent a { start = [0.5, 0.5, 0.5]; }\nmission true;\n",
+    );
+    let f = f.to_str().unwrap();
+    let (plan, svg) = (dir.join("p.json"), dir.join("p.svg"));
+    let (out, _) = expect(
+        &[
+            "plan",
+            f,
+            "--out",
+            plan.to_str().unwrap(),
+            "--plot",
+            svg.to_str().unwrap(),
+        ],
+        0,
+    );
+    assert!(out.contains("robustness         inf"), "{out}");
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&plan).unwrap()).unwrap();
+    assert_eq!(doc["robustness"], "inf");
+    assert_eq!(doc["history"][0]["robustness"], "inf");
+    let (out, _) = expect(&["eval", f, plan.to_str().unwrap(), "--json"], 0);
+    assert!(out.contains("\"satisfied\": true"), "{out}");
+    let html = dir.join("p.html");
+    expect(
+        &[
+            "view",
+            plan.to_str().unwrap(),
+            "--out",
+            html.to_str().unwrap(),
+        ],
+        0,
+    );
+    // A robustness text that is not inf is a located error, not a crash.
+    let bad = write(
+        &dir,
+        "bad.json",
+        &std::fs::read_to_string(&plan).unwrap().replacen(
+            "\"robustness\":\"inf\"",
+            "\"robustness\":\"lots\"",
+            1,
+        ),
+    );
+    let (_, err) = expect(
+        &["plot", bad.to_str().unwrap(), "--spec", f, "--out", "-"],
+        1,
+    );
+    assert!(
+        err.contains("expected a number, \"inf\" or \"-inf\""),
+        "{err}"
+    );
+}
+
+#[test]
+fn eval_reads_the_fleet_size_from_the_plan() {
+    let dir = tmpdir("hard-evalsize");
+    let plan = dir.join("p2.json");
+    let p = plan.to_str().unwrap();
+    expect(
+        &[
+            "plan",
+            "specs/reach_avoid.stl",
+            "--agents",
+            "2",
+            "--seed",
+            "4",
+            "--max-iter",
+            "300",
+            "--out",
+            p,
+        ],
+        0,
+    );
+    let (out, _) = expect(&["eval", "specs/reach_avoid.stl", p], 0);
+    let (same, _) = expect(&["eval", "specs/reach_avoid.stl", p, "--agents", "2"], 0);
+    assert_eq!(out, same);
+    let (_, err) = expect(&["eval", "specs/reach_avoid.stl", p, "--agents", "3"], 2);
+    assert!(
+        err.contains("`--agents 3`") && err.contains("the trajectory has 2"),
+        "{err}"
+    );
+}
+
+#[test]
+fn output_folders_are_checked_before_any_work() {
+    for args in [
+        vec![
+            "plan",
+            "specs/reach_avoid.stl",
+            "--out",
+            "no/such/dir/p.json",
+        ],
+        vec![
+            "plan",
+            "specs/reach_avoid.stl",
+            "--plot",
+            "no/such/dir/p.svg",
+        ],
+        vec![
+            "bench",
+            "reach_avoid:2",
+            "--runs",
+            "1",
+            "--out",
+            "no/such/dir/r.json",
+        ],
+    ] {
+        let (out, err) = expect(&args, 2);
+        assert!(
+            err.contains("the folder `no/such/dir` does not exist"),
+            "{args:?}: {err}"
+        );
+        assert!(out.is_empty(), "{args:?} did the work first: {out}");
+    }
+    let (_, err) = expect(
+        &["plot", "no-such-plan.json", "--out", "no/such/dir/p.svg"],
+        2,
+    );
+    assert!(err.contains("does not exist"), "{err}");
+}
+
+#[test]
+fn a_fifo_is_written_into_not_replaced() {
+    let dir = tmpdir("hard-fifo");
+    let plan = dir.join("p.json");
+    run(&[
+        "plan",
+        "specs/reach_avoid.stl",
+        "--agents",
+        "2",
+        "--max-iter",
+        "20",
+        "--polish",
+        "never",
+        "--out",
+        plan.to_str().unwrap(),
+    ]);
+    let fifo = dir.join("pipe");
+    let _ = std::fs::remove_file(&fifo);
+    let made = std::process::Command::new("mkfifo").arg(&fifo).status();
+    if !made.is_ok_and(|s| s.success()) {
+        eprintln!("skipped: no mkfifo");
+        return;
+    }
+    let reader = {
+        let fifo = fifo.clone();
+        std::thread::spawn(move || std::fs::read_to_string(&fifo).unwrap())
+    };
+    expect(
+        &[
+            "plot",
+            plan.to_str().unwrap(),
+            "--out",
+            fifo.to_str().unwrap(),
+        ],
+        0,
+    );
+    let svg = reader.join().unwrap();
+    assert!(svg.starts_with("<svg"), "{}", &svg[..svg.len().min(100)]);
+    use std::os::unix::fs::FileTypeExt;
+    assert!(std::fs::metadata(&fifo).unwrap().file_type().is_fifo());
+}
