@@ -100,7 +100,24 @@ impl Color {
 /// Parses the command line and runs the subcommand.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
-    let exit = match cli.command {
+    // Every phase recurses at most `stlc::syntax::MAX_DEPTH` deep (the front end refuses
+    // deeper input); the command runs on a thread with room for that in any build.
+    let exit = std::thread::Builder::new()
+        .name("stlc".into())
+        .stack_size(256 << 20)
+        .spawn(move || run(cli))
+        .map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)));
+    match exit {
+        Ok(e) => e.into(),
+        Err(e) => {
+            eprintln!("error: cannot start the command's thread: {e}");
+            Exit::Usage.into()
+        }
+    }
+}
+
+fn run(cli: Cli) -> Exit {
+    match cli.command {
         Command::Check(args) => check::run(args),
         Command::DumpIr(args) => dump_ir::run(args),
         Command::Eval(args) => eval::run(args),
@@ -109,8 +126,7 @@ pub fn main() -> ExitCode {
         Command::Plot(args) => picture::plot(args),
         Command::View(args) => picture::view(args),
         Command::Export(args) => export::run(args),
-    };
-    exit.into()
+    }
 }
 
 /// Writes to stdout. A closed pipe (`stlc dump-ir f.stl | head`) ends the output quietly
@@ -173,17 +189,9 @@ fn io_reason(e: &std::io::Error) -> String {
     }
 }
 
-/// Compiles on a thread with a large stack: right-associative chains such as `a -> b -> ...`
-/// nest as deep as they are long, and the checker recurses on them.
+/// Compiles a mission (on the command's thread: see [`main`]).
 pub fn compile(src: &str, opts: &stlc::sema::Options) -> stlc::Compiled {
-    std::thread::scope(|s| {
-        std::thread::Builder::new()
-            .stack_size(256 << 20)
-            .spawn_scoped(s, || stlc::compile(src, opts))
-            .expect("spawning the compiler thread")
-            .join()
-            .unwrap_or_else(|p| std::panic::resume_unwind(p))
-    })
+    stlc::compile(src, opts)
 }
 
 /// Prints diagnostics to stderr.

@@ -4,6 +4,7 @@ use super::mission::*;
 use super::print;
 use crate::diag::{Code, Diagnostic};
 use crate::span::Span;
+use crate::syntax::MAX_DEPTH;
 use crate::syntax::ast::{self, ExprKind, FieldKind, FormulaKind as AF, Ident};
 use nalgebra::Vector3;
 use std::collections::{HashMap, HashSet};
@@ -155,6 +156,12 @@ struct Checker<'a> {
     time_context: bool,
     nodes: usize,
     too_large: bool,
+    /// How deep the formula or term being expanded is nested (macros expanded).
+    depth: usize,
+    /// Checking macro bodies on their own (parameters unknown).
+    standalone: bool,
+    /// Whether nesting too deep was reported.
+    too_deep: bool,
     /// Named regions whose definition is invalid (already reported).
     bad_regions: Vec<RegionId>,
 }
@@ -181,6 +188,9 @@ pub fn check(parsed: &crate::syntax::Parsed, opts: &Options) -> (Option<Mission>
         time_context: false,
         nodes: 0,
         too_large: false,
+        depth: 0,
+        standalone: false,
+        too_deep: false,
         bad_regions: Vec::new(),
     };
     let mission = c.run(&parsed.file, parsed);
@@ -1263,7 +1273,9 @@ impl<'a> Checker<'a> {
             }
             let body = self.lets[i].body;
             let saved = self.nodes;
+            self.standalone = true;
             let _ = self.formula(body, &mut env);
+            self.standalone = false;
             self.nodes = saved;
             for (j, p) in self.lets[i].params.clone().iter().enumerate() {
                 if self.lets[i].params[..j].iter().any(|q| q.name == p.name) {
@@ -1385,21 +1397,11 @@ impl<'a> Checker<'a> {
         }
         let mut uses: Vec<(usize, Use, Span)> = Vec::new();
         let mut shadowed = Vec::new();
-        let lets: Vec<(String, Vec<Option<ParamKind>>)> = self
-            .lets
-            .iter()
-            .map(|l| {
-                (
-                    l.name.name.clone(),
-                    l.kinds.iter().map(|k| k.map(|(k, _)| k)).collect(),
-                )
-            })
-            .collect();
         let mut walker = UseWalker {
             params: &params,
             shadowed: &mut shadowed,
             uses: &mut uses,
-            lets: &lets,
+            lets: &self.lets,
             globals: &self.globals,
         };
         walker.formula(self.lets[i].body);
@@ -1784,7 +1786,39 @@ impl<'a> Checker<'a> {
         Some((lo, hi))
     }
 
+    /// Goes one level deeper; false (reported once) past [`MAX_DEPTH`], which macro
+    /// expansion can reach although every body is shallow.
+    fn enter(&mut self, span: Span) -> bool {
+        self.depth += 1;
+        if self.depth <= MAX_DEPTH {
+            return true;
+        }
+        self.depth -= 1;
+        if !self.too_deep {
+            self.too_deep = true;
+            self.push(
+                Diagnostic::new(
+                    Code::NestingTooDeep,
+                    span,
+                    format!("operators nested more than {MAX_DEPTH} deep once macros are expanded"),
+                )
+                .label("nesting passes the limit here")
+                .help("macros that call each other in a long chain nest their bodies; use fewer levels"),
+            );
+        }
+        false
+    }
+
     fn formula(&mut self, f: &'a ast::Formula, env: &mut Env) -> Formula {
+        if !self.enter(f.span) {
+            return fml(FormulaKind::True, f.span);
+        }
+        let out = self.formula_inner(f, env);
+        self.depth -= 1;
+        out
+    }
+
+    fn formula_inner(&mut self, f: &'a ast::Formula, env: &mut Env) -> Formula {
         let span = f.span;
         let bad = fml(FormulaKind::True, span);
         if !self.grow(1, span) {
@@ -2042,6 +2076,11 @@ impl<'a> Checker<'a> {
         let Some(mut inner) = self.bind_args(li, span, args, env) else {
             return bad;
         };
+        if self.standalone && inner.iter().all(|(_, b)| matches!(b, Binding::Poison)) {
+            // The callee's body gets the same check on its own: expanding it here again would
+            // make a chain of n macros cost n² (the arguments were checked by `bind_args`).
+            return bad;
+        }
         let body = self.lets[li].body;
         self.calls.push((li, span));
         let mut out = self.formula(body, &mut inner);
@@ -2056,6 +2095,15 @@ impl<'a> Checker<'a> {
     // ------------------------------------------------------------ terms
 
     fn term(&mut self, e: &'a ast::Expr, env: &Env) -> Val {
+        if !self.enter(e.span) {
+            return Val::Error;
+        }
+        let out = self.term_inner(e, env);
+        self.depth -= 1;
+        out
+    }
+
+    fn term_inner(&mut self, e: &'a ast::Expr, env: &Env) -> Val {
         let span = e.span;
         let scalar = |k: TermKind| Val::Scalar(term(k, span));
         match &e.kind {
@@ -2674,7 +2722,7 @@ struct UseWalker<'w, 'a> {
     params: &'w [String],
     shadowed: &'w mut Vec<String>,
     uses: &'w mut Vec<(usize, Use, Span)>,
-    lets: &'w [(String, Vec<Option<ParamKind>>)],
+    lets: &'w [LetInfo<'a>],
     globals: &'w HashMap<&'a str, (Global, Span)>,
 }
 
@@ -2706,8 +2754,9 @@ impl UseWalker<'_, '_> {
                     match a {
                         ast::Arg::Region(r) => self.region_expr(r),
                         ast::Arg::Expr(e) => {
-                            let kind =
-                                callee.and_then(|l| self.lets[l].1.get(j).copied().flatten());
+                            let kind = callee.and_then(|l| {
+                                self.lets[l].kinds.get(j).copied().flatten().map(|(k, _)| k)
+                            });
                             match (&e.kind, kind) {
                                 (ExprKind::Name(id), Some(k)) => self.record(id, Use::Kind(k)),
                                 (_, Some(ParamKind::Agent)) => self.agent(e),

@@ -16,6 +16,14 @@ struct StlParser;
 /// How deep `(`, `[` and `{` may nest before the front end refuses the file.
 pub const MAX_NESTING: usize = 256;
 
+/// How deep operators may nest in a formula or term, counting every operator applied: each
+/// `!`, unary `-` and temporal operator, each operator of a chain of binary operators (`a + b
+/// + c` nests 2 deep; `->` chains likewise), one per quantifier, predicate, call and `&&` or
+/// `||` chain (those are n-ary). The parser counts chains generously (every operand of a
+/// chain as deep as its deepest), and the checker counts again after macro expansion. No
+/// later phase recurses deeper than this, so none can run out of stack.
+pub const MAX_DEPTH: usize = 1000;
+
 /// The words that start an item; the parser resumes at one of them after a syntax error.
 const ITEM_KEYWORDS: &[&str] = &[
     "param", "region", "agent", "fleet", "planner", "let", "mission",
@@ -67,6 +75,8 @@ pub fn parse(src: &str) -> Parsed {
                 let mut lower = Lower {
                     base: pos,
                     diags: &mut out.diagnostics,
+                    depth: 0,
+                    too_deep: false,
                 };
                 out.file.items.push(lower.item(inner));
                 pos += end;
@@ -340,11 +350,57 @@ fn token_at(src: &str, at: usize) -> String {
 struct Lower<'d> {
     base: usize,
     diags: &'d mut Vec<Diagnostic>,
+    /// How deep the node being built is nested (see [`MAX_DEPTH`]).
+    depth: usize,
+    /// Whether this item was already reported as nested too deep.
+    too_deep: bool,
 }
 
 type P<'i> = Pair<'i, Rule>;
 
+/// What stands for a formula nested too deep to build (its item is reported and rejected).
+fn placeholder(span: Span) -> Formula {
+    Formula {
+        kind: FormulaKind::True,
+        span,
+    }
+}
+
+/// What stands for a term nested too deep to build.
+fn expr_placeholder(span: Span) -> Expr {
+    Expr {
+        kind: ExprKind::Number {
+            value: 0.0,
+            unit: None,
+        },
+        span,
+    }
+}
+
 impl Lower<'_> {
+    /// Goes `by` levels deeper for the operands of a node at `span`; false (reported once per
+    /// item) when that passes [`MAX_DEPTH`]. The caller restores `self.depth` after its
+    /// operands, and builds a placeholder instead of them when false.
+    fn deeper(&mut self, by: usize, span: Span) -> bool {
+        self.depth += by;
+        if self.depth <= MAX_DEPTH {
+            return true;
+        }
+        if !self.too_deep {
+            self.too_deep = true;
+            self.diags.push(
+                Diagnostic::new(
+                    Code::NestingTooDeep,
+                    span,
+                    format!("operators nested more than {MAX_DEPTH} deep"),
+                )
+                .label("nesting passes the limit here")
+                .help("split the formula into named parts with `let`, or write long sums and chains as smaller ones"),
+            );
+        }
+        false
+    }
+
     fn span(&self, p: &P) -> Span {
         let s = p.as_span();
         Span::new(self.base + s.start(), self.base + s.end())
@@ -489,9 +545,20 @@ impl Lower<'_> {
     }
 
     fn imp_chain(&mut self, p: P) -> Formula {
+        let span = self.span(&p);
+        let children: Vec<P> = p.into_inner().collect();
+        let k = children
+            .iter()
+            .filter(|c| c.as_rule() == Rule::imp_op)
+            .count();
+        let depth = self.depth;
+        if !self.deeper(k, span) {
+            self.depth = depth;
+            return placeholder(span);
+        }
         let mut operands = Vec::new();
         let mut ops = Vec::new();
-        for c in p.into_inner() {
+        for c in children {
             match c.as_rule() {
                 Rule::imp_op => ops.push(c.into_inner().next().unwrap().as_rule()),
                 _ => operands.push(self.or_chain(c)),
@@ -509,6 +576,7 @@ impl Lower<'_> {
             };
             acc = Formula { kind, span };
         }
+        self.depth = depth;
         acc
     }
 
@@ -519,11 +587,17 @@ impl Lower<'_> {
         make: fn(Vec<Formula>) -> FormulaKind,
     ) -> Formula {
         let span = self.span(&p);
-        let parts: Vec<Formula> = p
+        let children: Vec<P> = p
             .into_inner()
             .filter(|c| !matches!(c.as_rule(), Rule::or_op | Rule::and_op))
-            .map(|c| sub(self, c))
             .collect();
+        let depth = self.depth;
+        if !self.deeper(usize::from(children.len() > 1), span) {
+            self.depth = depth;
+            return placeholder(span);
+        }
+        let parts: Vec<Formula> = children.into_iter().map(|c| sub(self, c)).collect();
+        self.depth = depth;
         if parts.len() == 1 {
             parts.into_iter().next().unwrap()
         } else {
@@ -543,7 +617,14 @@ impl Lower<'_> {
     }
 
     fn until_chain(&mut self, p: P) -> Formula {
-        let mut it = p.into_inner();
+        let span = self.span(&p);
+        let children: Vec<P> = p.into_inner().collect();
+        let depth = self.depth;
+        if !self.deeper(children.len() / 2, span) {
+            self.depth = depth;
+            return placeholder(span);
+        }
+        let mut it = children.into_iter();
         let mut acc = self.unary(it.next().unwrap());
         let mut first_op: Option<Span> = None;
         while let Some(op) = it.next() {
@@ -572,13 +653,21 @@ impl Lower<'_> {
                 span,
             };
         }
+        self.depth = depth;
         acc
     }
 
     fn unary(&mut self, p: P) -> Formula {
+        let span = self.span(&p);
+        let children: Vec<P> = p.into_inner().collect();
+        let depth = self.depth;
+        if !self.deeper(children.len() - 1, span) {
+            self.depth = depth;
+            return placeholder(span);
+        }
         let mut prefixes = Vec::new();
         let mut atom = None;
-        for c in p.into_inner() {
+        for c in children {
             match c.as_rule() {
                 Rule::prefix_op => prefixes.push(c),
                 _ => atom = Some(self.atom(c)),
@@ -608,6 +697,7 @@ impl Lower<'_> {
             };
             acc = Formula { kind, span };
         }
+        self.depth = depth;
         acc
     }
 
@@ -622,6 +712,21 @@ impl Lower<'_> {
     fn atom(&mut self, p: P) -> Formula {
         let inner = p.into_inner().next().unwrap();
         let span = self.span(&inner);
+        let depth = self.depth;
+        let leaf = matches!(
+            inner.as_rule(),
+            Rule::kw_true | Rule::kw_false | Rule::formula_ref | Rule::paren_formula
+        );
+        if !self.deeper(usize::from(!leaf), span) {
+            self.depth = depth;
+            return placeholder(span);
+        }
+        let f = self.atom_inner(inner, span);
+        self.depth = depth;
+        f
+    }
+
+    fn atom_inner(&mut self, inner: P, span: Span) -> Formula {
         let kind = match inner.as_rule() {
             Rule::kw_true => FormulaKind::True,
             Rule::kw_false => FormulaKind::False,
@@ -717,7 +822,14 @@ impl Lower<'_> {
 
     /// `sum` and `product`: left-associative chains.
     fn binary(&mut self, p: P) -> Expr {
-        let mut it = p.into_inner();
+        let span = self.span(&p);
+        let children: Vec<P> = p.into_inner().collect();
+        let depth = self.depth;
+        if !self.deeper(children.len() / 2, span) {
+            self.depth = depth;
+            return expr_placeholder(span);
+        }
+        let mut it = children.into_iter();
         let first = it.next().unwrap();
         let mut acc = self.operand(first);
         while let Some(op) = it.next() {
@@ -740,6 +852,7 @@ impl Lower<'_> {
                 span,
             };
         }
+        self.depth = depth;
         acc
     }
 
@@ -752,9 +865,16 @@ impl Lower<'_> {
     }
 
     fn neg_term(&mut self, p: P) -> Expr {
+        let span = self.span(&p);
+        let children: Vec<P> = p.into_inner().collect();
+        let depth = self.depth;
+        if !self.deeper(children.len() - 1, span) {
+            self.depth = depth;
+            return expr_placeholder(span);
+        }
         let mut negs = Vec::new();
         let mut acc = None;
-        for c in p.into_inner() {
+        for c in children {
             match c.as_rule() {
                 Rule::neg => negs.push(self.span(&c)),
                 _ => acc = Some(self.postfix(c)),
@@ -768,11 +888,20 @@ impl Lower<'_> {
                 span,
             };
         }
+        self.depth = depth;
         acc
     }
 
     fn postfix(&mut self, p: P) -> Expr {
-        let mut it = p.into_inner();
+        let span = self.span(&p);
+        let children: Vec<P> = p.into_inner().collect();
+        let depth = self.depth;
+        // One for the primary (a call or a vector holds operands), one per field.
+        if !self.deeper(children.len(), span) {
+            self.depth = depth;
+            return expr_placeholder(span);
+        }
+        let mut it = children.into_iter();
         let mut acc = self.primary(it.next().unwrap());
         for a in it {
             let span = acc.span.to(self.span(&a));
@@ -785,6 +914,7 @@ impl Lower<'_> {
                 span,
             };
         }
+        self.depth = depth;
         acc
     }
 

@@ -350,3 +350,71 @@ fn a_fifo_is_written_into_not_replaced() {
     use std::os::unix::fs::FileTypeExt;
     assert!(std::fs::metadata(&fifo).unwrap().file_type().is_fifo());
 }
+
+#[test]
+fn deep_nesting_is_refused_at_the_limit_by_every_command() {
+    let dir = tmpdir("hard-deep");
+    let hdr = "region G = box([0, 0, 0], [1, 1, 1]);\nagent a { start = [0.5, 0.5, 0.5]; }\n";
+    let lets: String = (1..=3000)
+        .map(|i| format!("let f{i}(d) = always[0, 0.05] f{}(d);\n", i - 1))
+        .collect();
+    let cases = [
+        (
+            "always",
+            format!("mission {}(a in G);\n", "always[0, 0.05] ".repeat(10_000)),
+        ),
+        (
+            "plus",
+            format!(
+                "mission always[0, 1] (a.x{} >= 0);\n",
+                " + 1".repeat(150_000)
+            ),
+        ),
+        ("not", format!("mission {}(a in G);\n", "!".repeat(50_000))),
+        (
+            "neg",
+            format!("mission always[0, 1] ({}a.x >= 0);\n", "-".repeat(50_000)),
+        ),
+        (
+            "implies",
+            format!("mission {}(a in G);\n", "(a in G) -> ".repeat(10_000)),
+        ),
+        (
+            "macros",
+            format!("let f0(d) = (d in G);\n{lets}mission f3000(a);\n"),
+        ),
+    ];
+    for (name, body) in &cases {
+        let f = write(&dir, &format!("{name}.stl"), &format!("{hdr}{body}"));
+        let f = f.to_str().unwrap();
+        for args in [
+            vec!["check", f],
+            vec!["dump-ir", f],
+            vec!["eval", f, "-"],
+            vec!["plan", f],
+        ] {
+            let (_, err) = expect(&args, 1);
+            assert!(
+                err.contains("stlc::nesting-too-deep")
+                    && err.contains("nested more than 1000 deep"),
+                "{name} {args:?}: {}",
+                &err[..err.len().min(400)]
+            );
+        }
+    }
+    // Just under the limit, every command works.
+    let f = write(
+        &dir,
+        "ok.stl",
+        &format!("{hdr}mission {}(a in G);\n", "always[0, 0.05] ".repeat(990)),
+    );
+    let f = f.to_str().unwrap();
+    let plan = dir.join("ok.json");
+    let p = plan.to_str().unwrap();
+    expect(&["dump-ir", f], 0);
+    let (c, _, err) = run(&["plan", f, "--max-iter", "2", "--out", p]);
+    assert!(matches!(c, Some(0 | 3)), "{err}");
+    let (c, _, err) = run(&["eval", f, p]);
+    assert!(matches!(c, Some(0 | 3)), "{err}");
+    expect(&["plot", p, "--spec", f, "--out", "/dev/null"], 0);
+}

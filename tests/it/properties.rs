@@ -128,16 +128,29 @@ proptest! {
 
 #[test]
 fn deep_and_long_inputs_do_not_overflow() {
-    // Right-associative chains nest as deep as they are long.
-    let chain = vec!["a.x >= 0"; 2000].join(" -> ");
-    let src = format!("agent a {{ start = [0, 0, 0]; }}\nmission {chain};\n");
-    let out = std::thread::Builder::new()
-        .stack_size(64 << 20)
-        .spawn(move || stlc::compile(&src, &Default::default()).mission.is_some())
+    // Right-associative chains nest as deep as they are long: up to the documented limit they
+    // compile and lower on an ordinary 8 MiB stack (a main thread's)...
+    let chain = |n: usize| {
+        let c = vec!["a.x >= 0"; n].join(" -> ");
+        format!("agent a {{ start = [0, 0, 0]; }}\nmission {c};\n")
+    };
+    let src = chain(stlc::syntax::MAX_DEPTH - 10);
+    let lowered = std::thread::Builder::new()
+        .stack_size(8 << 20)
+        .spawn(move || {
+            let m = stlc::compile(&src, &Default::default()).mission.unwrap();
+            stlc::ir::lower(&m, stlc::ir::Smoothing::Lse).is_ok()
+        })
         .unwrap()
         .join()
         .unwrap();
-    assert!(out);
+    assert!(lowered);
+    // ... and past it they are refused at the chain, before any deep tree is built.
+    let src = chain(2 * stlc::syntax::MAX_DEPTH);
+    let out = stlc::compile(&src, &Default::default());
+    assert!(out.mission.is_none());
+    assert_eq!(out.diagnostics[0].code, stlc::diag::Code::NestingTooDeep);
+    assert_eq!(out.diagnostics[0].primary.as_ref().unwrap().span.start, 39);
     // Brackets deeper than the limit are refused with a diagnostic, not a crash.
     let deep = format!(
         "agent a {{ start = [0, 0, 0]; }}\nmission {}a.x >= 0{};\n",
