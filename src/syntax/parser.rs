@@ -17,11 +17,11 @@ struct StlParser;
 pub const MAX_NESTING: usize = 256;
 
 /// How deep operators may nest in a formula or term, counting every operator applied: each
-/// `!`, unary `-` and temporal operator, each operator of a chain of binary operators (`a + b
-/// + c` nests 2 deep; `->` chains likewise), one per quantifier, predicate, call and `&&` or
-/// `||` chain (those are n-ary). The parser counts chains generously (every operand of a
-/// chain as deep as its deepest), and the checker counts again after macro expansion. No
-/// later phase recurses deeper than this, so none can run out of stack.
+/// `!`, unary `-` and temporal operator, each operator of a chain of binary operators (a sum
+/// of three terms nests 2 deep; `->` chains likewise), one per quantifier, predicate, call and
+/// `&&` or `||` chain (those are n-ary). The parser counts chains generously (every operand
+/// of a chain as deep as its deepest), and the checker counts again after macro expansion.
+/// No later phase recurses deeper than this, so none can run out of stack.
 pub const MAX_DEPTH: usize = 1000;
 
 /// The words that start an item; the parser resumes at one of them after a syntax error.
