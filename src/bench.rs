@@ -64,7 +64,9 @@ pub const SUITES: [(&str, &str); 5] = [
 ];
 
 /// The studies of a suite name; `NAME:D` picks one fleet size of `reach_avoid` or `scale`.
-pub fn suite(name: &str) -> Option<Vec<Study>> {
+/// An unknown name, a size that is not a whole number from 1 to [`crate::sema::MAX_FLEET`],
+/// or a size for a suite that has a fixed fleet, is an error that says which.
+pub fn suite(name: &str) -> Result<Vec<Study>, String> {
     let ra = |d: usize, runs: usize| Study {
         name: "reach_avoid",
         spec: 0,
@@ -84,7 +86,7 @@ pub fn suite(name: &str) -> Option<Vec<Study>> {
         runs: 5,
     };
     let (base, d) = match name.split_once(':') {
-        Some((b, d)) => (b, Some(d.parse::<usize>().ok()?)),
+        Some((b, d)) => (b, Some(d)),
         None => (name, None),
     };
     let all = match base {
@@ -93,15 +95,29 @@ pub fn suite(name: &str) -> Option<Vec<Study>> {
         "reach_avoid_until" => vec![until],
         "surveillance" => vec![surv],
         "scale" => vec![ra(16, 3), ra(32, 3), ra(64, 3)],
-        _ => return None,
-    };
-    match d {
-        None => Some(all),
-        Some(d) if matches!(base, "reach_avoid" | "scale") && d >= 1 => {
-            let runs = if d > 8 { 3 } else { 20 };
-            Some(vec![ra(d, runs)])
+        _ => {
+            let names: Vec<String> = SUITES.iter().map(|(s, _)| format!("`{s}`")).collect();
+            return Err(format!(
+                "unknown suite `{base}`; the suites are {}",
+                names.join(", ")
+            ));
         }
-        Some(_) => None,
+    };
+    let Some(d) = d else { return Ok(all) };
+    if !matches!(base, "reach_avoid" | "scale") {
+        return Err(format!(
+            "`{name}`: the `{base}` study has a fixed fleet; only `reach_avoid:D` and `scale:D` take a size"
+        ));
+    }
+    match d.parse::<usize>() {
+        Ok(d) if (1..=crate::sema::MAX_FLEET).contains(&d) => {
+            let runs = if d > 8 { 3 } else { 20 };
+            Ok(vec![ra(d, runs)])
+        }
+        _ => Err(format!(
+            "`{name}`: the fleet size must be a whole number from 1 to {}",
+            crate::sema::MAX_FLEET
+        )),
     }
 }
 
@@ -164,9 +180,14 @@ pub fn instance(study: &Study, seed: u64) -> Result<Instance, String> {
             agents: study.agents,
         },
     );
-    let mission = out
-        .mission
-        .ok_or_else(|| format!("{path} does not compile"))?;
+    let mission = out.mission.ok_or_else(|| {
+        let why = out
+            .diagnostics
+            .iter()
+            .find(|d| d.is_error())
+            .map_or_else(String::new, |d| format!(": {}", d.message));
+        format!("{path} does not compile{why}")
+    })?;
     let tape = crate::ir::lower(&mission, Smoothing::Lse).map_err(|e| e.to_string())?;
     let mut starts = plan::starts::resolve(&mission, seed).map_err(|e| e.to_string())?;
     if study.name == "reach_avoid_until" {

@@ -8,6 +8,7 @@ use stlc::bench::{self, Solver};
 
 /// Arguments of `stlc bench`.
 #[derive(clap::Args)]
+#[command(allow_negative_numbers = true)]
 #[command(after_long_help = "\
 Suites: paper (the default: reach_avoid, reach_avoid_until, surveillance), reach_avoid \
 (D = 2, 4, 8; 20 runs each), reach_avoid_until (20 runs), surveillance (5 runs), scale \
@@ -90,16 +91,9 @@ pub fn run(args: Args) -> Exit {
     let mut studies = Vec::new();
     for n in &names {
         match bench::suite(n) {
-            Some(s) => studies.extend(s),
-            None => {
-                eprintln!(
-                    "error: unknown suite `{n}`; the suites are {}",
-                    bench::SUITES
-                        .iter()
-                        .map(|(s, _)| format!("`{s}`"))
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                );
+            Ok(s) => studies.extend(s),
+            Err(e) => {
+                eprintln!("error: {e}");
                 return Exit::Usage;
             }
         }

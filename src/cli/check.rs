@@ -4,11 +4,12 @@ use super::{Color, Exit};
 
 /// Arguments of `stlc check`.
 #[derive(clap::Args)]
+#[command(allow_negative_numbers = true)]
 pub struct Args {
     /// The mission file (`-` reads standard input).
     file: String,
     /// Override the size of the file's fleet (the file must have exactly one fleet).
-    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..=stlc::sema::MAX_FLEET as u64))]
+    #[arg(long, value_name = "N", value_parser = super::fleet_size)]
     agents: Option<u64>,
     /// Treat warnings as errors (exit 1 if there is any).
     #[arg(long)]

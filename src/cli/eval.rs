@@ -6,6 +6,7 @@ use stlc::sema::print::num;
 
 /// Arguments of `stlc eval`.
 #[derive(clap::Args)]
+#[command(allow_negative_numbers = true)]
 pub struct Args {
     /// The mission file.
     file: String,
@@ -13,7 +14,7 @@ pub struct Args {
     /// (a plan.json written by `stlc plan` works too). `-` reads standard input.
     trajectory: String,
     /// Override the size of the file's fleet.
-    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..=stlc::sema::MAX_FLEET as u64))]
+    #[arg(long, value_name = "N", value_parser = super::fleet_size)]
     agents: Option<u64>,
     /// Print `{"robustness", "smooth_robustness", "delta", "satisfied"}` as JSON.
     #[arg(long)]

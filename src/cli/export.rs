@@ -7,6 +7,7 @@ use stlc::viz::PlanDoc;
 
 /// Arguments of `stlc export`.
 #[derive(clap::Args)]
+#[command(allow_negative_numbers = true)]
 #[command(after_long_help = "\
 Formats:
   crazyswarm  one CSV per UAV in DIR (uav[3] -> uav_3.csv), Crazyswarm's uav_trajectory layout: \

@@ -283,7 +283,14 @@ pub fn load_mission_fit(
     }
     match out.mission {
         Some(m) if !deny_warnings || out.diagnostics.is_empty() => Ok((src, m)),
-        _ => Err(Exit::Rejected),
+        Some(_) => {
+            eprintln!(
+                "error: {}: rejected because warnings are denied (--deny-warnings)",
+                src.name
+            );
+            Err(Exit::Rejected)
+        }
+        None => Err(Exit::Rejected),
     }
 }
 
@@ -471,4 +478,15 @@ pub fn write_output(path: &str, body: &str) -> std::io::Result<()> {
         let _ = std::fs::remove_file(&tmp);
     }
     result
+}
+
+/// `--agents N`: a whole number from 1 to [`stlc::sema::MAX_FLEET`].
+pub fn fleet_size(s: &str) -> Result<u64, String> {
+    match s.trim().parse::<i128>() {
+        Ok(n) if (1..=stlc::sema::MAX_FLEET as i128).contains(&n) => Ok(n as u64),
+        _ => Err(format!(
+            "the fleet size must be a whole number from 1 to {}",
+            stlc::sema::MAX_FLEET
+        )),
+    }
 }

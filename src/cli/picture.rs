@@ -6,6 +6,7 @@ use stlc::viz::PlanDoc;
 
 /// Arguments of `stlc plot`.
 #[derive(clap::Args)]
+#[command(allow_negative_numbers = true)]
 #[command(after_long_help = "\
 The SVG has three parts: (a) top (x-y) and side (x-z) views of every trajectory over the \
 mission's regions, coloured by role (green: to reach, red: to avoid, amber: both; grey: not in \
@@ -30,6 +31,7 @@ pub struct PlotArgs {
 
 /// Arguments of `stlc view`.
 #[derive(clap::Args)]
+#[command(allow_negative_numbers = true)]
 #[command(after_long_help = "\
 The page is one self-contained file that works offline: open it in a browser \
 (`xdg-open plan.html`). Drag to orbit, scroll to zoom, double-click to reset the view, space or \

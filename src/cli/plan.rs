@@ -10,6 +10,7 @@ use stlc::sema::print::num;
 
 /// Arguments of `stlc plan`.
 #[derive(clap::Args)]
+#[command(allow_negative_numbers = true)]
 #[command(after_long_help = "\
 Exit status: 0 when the plan satisfies the mission (exact robustness > 0), 3 when it does not \
 (the best plan found is still written with --out), 1 when the mission file is rejected, 2 for \
@@ -20,7 +21,7 @@ pub struct Args {
     /// The mission file (`-` reads standard input).
     file: String,
     /// Override the size of the file's fleet.
-    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..=stlc::sema::MAX_FLEET as u64))]
+    #[arg(long, value_name = "N", value_parser = super::fleet_size)]
     agents: Option<u64>,
     /// Seed of the random starts (default: the file's `seed`, else 1).
     #[arg(long, value_name = "S")]

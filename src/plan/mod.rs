@@ -202,6 +202,13 @@ pub struct Problem<'t> {
 impl<'t> Problem<'t> {
     /// The problem of a mission with the given starts (see [`starts::resolve`]).
     pub fn new(m: &Mission, tape: &'t Tape, starts: Vec<Vector3<f64>>) -> Result<Self, PlanError> {
+        if m.agents.is_empty() {
+            return Err(PlanError::Setting(
+                "the mission has no agents, so there is nothing to plan; declare one with \
+                 `agent NAME { start = [x, y, z]; }` or a `fleet`"
+                    .into(),
+            ));
+        }
         if starts.len() != m.agents.len() {
             return Err(PlanError::Starts(format!(
                 "{} starts given for {} agents",

@@ -1976,26 +1976,42 @@ impl<'a> Checker<'a> {
                         self.shadow_warning(v);
                     }
                 }
-                let tuples: Vec<Vec<AgentId>> = if vars.len() == 1 {
-                    members.iter().map(|&m| vec![m]).collect()
+                let n = members.len();
+                let count = if vars.len() == 1 {
+                    n
                 } else {
-                    let mut t = Vec::new();
-                    for (i, &a) in members.iter().enumerate() {
-                        for &b in &members[i + 1..] {
-                            t.push(vec![a, b]);
-                        }
-                    }
-                    t
+                    n * n.saturating_sub(1) / 2
                 };
-                let mut parts = Vec::with_capacity(tuples.len());
-                for t in tuples {
-                    for (v, &a) in vars.iter().zip(&t) {
-                        env.push((v.name.clone(), Binding::Agent(a)));
+                // The members (or pairs, in the order (1,2), (1,3), .., (2,3), ...), made as
+                // they are needed.
+                let tuples = (0..n).flat_map(|i| {
+                    let single = vars.len() == 1;
+                    let from = if single { i } else { i + 1 };
+                    let to = if single { i + 1 } else { n };
+                    (from..to).map(move |j| (i, j))
+                });
+                let mut parts = Vec::new();
+                for (idx, (i, j)) in tuples.enumerate() {
+                    let before = self.nodes;
+                    env.push((vars[0].name.clone(), Binding::Agent(members[i])));
+                    if vars.len() == 2 {
+                        env.push((vars[1].name.clone(), Binding::Agent(members[j])));
                     }
                     parts.push(self.formula(body, env));
                     env.truncate(env.len() - vars.len());
                     if self.too_large {
                         return bad;
+                    }
+                    if idx == 0 {
+                        // Count the expansion before building it: every instance is as large
+                        // as the first (the body is the same, only the agents differ).
+                        let per = (self.nodes - before).max(1);
+                        let rest = per.saturating_mul(count - 1);
+                        if self.nodes.saturating_add(rest) > MAX_FORMULA_NODES {
+                            self.grow(rest, body.span);
+                            return bad;
+                        }
+                        parts.reserve_exact(count - 1);
                     }
                 }
                 let and = *quant == ast::Quant::Forall;

@@ -188,8 +188,23 @@ fn starts_item(text: &str) -> bool {
 }
 
 /// The keyword and name of an item that failed to parse, when they can be read.
+/// `text` after leading white space and comments (`// ...` lines, `/* ... */` blocks).
+fn skip_trivia(mut text: &str) -> &str {
+    loop {
+        let t = text.trim_start();
+        if let Some(rest) = t.strip_prefix("//") {
+            text = rest.find('\n').map_or("", |i| &rest[i..]);
+        } else if let Some(rest) = t.strip_prefix("/*") {
+            text = rest.find("*/").map_or("", |i| &rest[i + 2..]);
+        } else {
+            return t;
+        }
+    }
+}
+
+/// The keyword and name of the item at the start of `text` (after comments).
 fn item_head(text: &str) -> (String, Option<String>) {
-    let mut words = text
+    let mut words = skip_trivia(text)
         .split(|c: char| !(c.is_ascii_alphanumeric() || c == '_'))
         .filter(|w| !w.is_empty());
     let kw = words.next().unwrap_or("").to_string();

@@ -144,8 +144,12 @@ fn suites_and_the_summary_table() {
         ]
     );
     assert_eq!(names("scale:64"), [("reach_avoid", Some(64), 3)]);
-    assert!(bench::suite("surveillance:4").is_none());
-    assert!(bench::suite("nope").is_none());
+    let err = |s: &str| bench::suite(s).unwrap_err();
+    assert!(err("surveillance:4").contains("has a fixed fleet"));
+    assert!(err("nope").contains("unknown suite `nope`"));
+    assert!(err("reach_avoid:0").contains("from 1 to 4096"));
+    assert!(err("reach_avoid:5000").contains("from 1 to 4096"));
+    assert!(err("scale:two").contains("from 1 to 4096"));
 
     assert_eq!(bench::mean_std(&[]), None);
     let (m, s) = bench::mean_std(&[1.0, 2.0, 3.0, 4.0]).unwrap();
@@ -271,7 +275,10 @@ fn bench_cli_runs_both_solvers_on_the_same_starts_and_replays() {
 
     let o = stlc_cli(&["bench", "reach_avoid:two"]);
     assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("unknown suite `reach_avoid:two`"));
+    assert!(
+        String::from_utf8_lossy(&o.stderr)
+            .contains("`reach_avoid:two`: the fleet size must be a whole number")
+    );
     let o = stlc_cli(&["bench", "--runs", "0"]);
     assert_eq!(o.status.code(), Some(2));
 }
