@@ -4,7 +4,8 @@
 //! - 0: success;
 //! - 1: the input was rejected (diagnostics on stderr);
 //! - 2: usage or I/O error (bad options, unreadable file);
-//! - 3: the input was evaluated (or planned) and does not satisfy the mission.
+//! - 3: the input was evaluated (or planned) and does not satisfy the mission;
+//! - 130: interrupted (Ctrl-C).
 
 use clap::{Parser, Subcommand};
 use std::io::{IsTerminal, Read};
@@ -29,6 +30,8 @@ pub enum Exit {
     Usage = 2,
     /// Evaluated, and the mission is not satisfied.
     Unsatisfied = 3,
+    /// Interrupted by Ctrl-C (SIGINT).
+    Interrupted = 130,
 }
 
 impl From<Exit> for ExitCode {
@@ -100,6 +103,15 @@ impl Color {
 /// Parses the command line and runs the subcommand.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
+    // Ctrl-C: end the progress line a terminal may be showing, then exit 130 (128 + SIGINT),
+    // as shells expect of an interrupted command. Files are written atomically, so none is
+    // left half-written.
+    let _ = ctrlc::set_handler(|| {
+        if std::io::stderr().is_terminal() {
+            eprintln!();
+        }
+        std::process::exit(Exit::Interrupted as i32);
+    });
     // Every phase recurses at most `stlc::syntax::MAX_DEPTH` deep (the front end refuses
     // deeper input); the command runs on a thread with room for that in any build.
     let exit = std::thread::Builder::new()

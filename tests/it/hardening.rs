@@ -418,3 +418,95 @@ fn deep_nesting_is_refused_at_the_limit_by_every_command() {
     assert!(matches!(c, Some(0 | 3)), "{err}");
     expect(&["plot", p, "--spec", f, "--out", "/dev/null"], 0);
 }
+
+#[test]
+fn ctrl_c_during_plan_exits_130() {
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_stlc"))
+        .args([
+            "plan",
+            "specs/reach_avoid.stl",
+            "--agents",
+            "8",
+            "--max-iter",
+            "1000000",
+            "--budget",
+            "1000000",
+            "--patience",
+            "1000000",
+        ])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Let it get into the planner (it would run for minutes), then interrupt it.
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let killed = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn messages_say_what_is_wrong() {
+    let dir = tmpdir("hard-messages");
+    // A comment before a broken item: only the real error, not a false `unknown name T`.
+    let f = write(
+        &dir,
+        "comment.stl",
+        "// c\nparam T = 8 s;\nregion G = box([0, 0, 0], [1, 1, 1]);\nagent a { start = [0.5, 0.5, 0.5]; }\nmission eventually[0, T] (a in G);\n",
+    );
+    let (_, err) = expect(&["check", f.to_str().unwrap()], 1);
+    assert!(
+        err.contains("1 error") && !err.contains("unknown name"),
+        "{err}"
+    );
+    let spec = std::fs::read_to_string(super::common::root("specs/reach_avoid.stl"))
+        .unwrap()
+        .replace("param T = 8s;", "param T = 8 s;");
+    let f = write(&dir, "spaced.stl", &spec);
+    let (_, err) = expect(&["check", f.to_str().unwrap()], 1);
+    assert!(
+        err.contains("1 error") && !err.contains("unknown name"),
+        "{err}"
+    );
+    // Negative numbers reach the option's own check.
+    let (_, err) = expect(&["check", "specs/reach_avoid.stl", "--agents", "-1"], 2);
+    assert!(
+        err.contains("whole number from 1 to 4096") && !err.contains("-- -1"),
+        "{err}"
+    );
+    let (_, err) = expect(&["plan", "specs/reach_avoid.stl", "--k", "-1"], 2);
+    assert!(
+        err.contains("`--k` must be a positive number, found -1"),
+        "{err}"
+    );
+    // --deny-warnings says why it rejects.
+    let f = write(
+        &dir,
+        "warn.stl",
+        "region G = box([0, 0, 0], [1, 1, 1]);\nagent a { start = [0.5, 0.5, 0.5]; }\nmission always[0, 0.33] (a in G);\n",
+    );
+    let (_, err) = expect(&["check", f.to_str().unwrap(), "--deny-warnings"], 1);
+    assert!(
+        err.contains("warnings are denied (--deny-warnings)"),
+        "{err}"
+    );
+    // A mission without agents has nothing to plan.
+    let f = write(&dir, "none.stl", "mission true;\n");
+    let (_, err) = expect(&["plan", f.to_str().unwrap()], 2);
+    assert!(err.contains("the mission has no agents"), "{err}");
+    // Bench suites: what is wrong with the name.
+    let (_, err) = expect(&["bench", "reach_avoid:0"], 2);
+    assert!(err.contains("from 1 to 4096"), "{err}");
+    let (_, err) = expect(&["bench", "surveillance:4"], 2);
+    assert!(err.contains("fixed fleet"), "{err}");
+}
