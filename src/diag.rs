@@ -140,6 +140,9 @@ codes! {
     /// A constant expression whose value is infinite or not a number: `param p = 1e308 * 10;`,
     /// `a.x / 1e-320`.
     NonFinite = "non-finite", Error;
+    /// A region the mission asks an agent to be in, lying wholly outside the planner's
+    /// workspace: no plan can satisfy that part.
+    UnreachableRegion = "unreachable-region", Warning;
 }
 
 impl fmt::Display for Code {

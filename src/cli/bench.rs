@@ -54,7 +54,7 @@ pub struct Args {
     out: Option<String>,
     /// Threads for FBDL's agents (default: all cores). The results do not depend on it; the
     /// times do.
-    #[arg(long, value_name = "T")]
+    #[arg(long, value_name = "T", value_parser = stlc::plan::parse_threads)]
     threads: Option<usize>,
     /// No progress bar (it is only drawn when stderr is a terminal anyway).
     #[arg(long)]

@@ -103,7 +103,7 @@ pub fn run(args: Args) -> Exit {
         let verdict = if satisfied {
             "satisfied"
         } else if exact == 0.0 {
-            "inconclusive (robustness 0)"
+            "inconclusive: exactly on the boundary"
         } else {
             "violated"
         };

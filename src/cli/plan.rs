@@ -97,7 +97,7 @@ pub struct Args {
     #[arg(long, value_name = "B", default_value_t = 1)]
     block: usize,
     /// Threads for the agents of a group (default: all cores). Does not change the result.
-    #[arg(long, value_name = "T")]
+    #[arg(long, value_name = "T", value_parser = stlc::plan::parse_threads)]
     threads: Option<usize>,
     /// No progress line (it is only drawn when stderr is a terminal anyway).
     #[arg(long)]

@@ -127,6 +127,13 @@ pub fn plan(
             "the groups are not a partition of the agents".into(),
         ));
     }
+    if s.threads > super::MAX_THREADS {
+        return Err(PlanError::Setting(format!(
+            "at most {} threads, not {}",
+            super::MAX_THREADS,
+            s.threads
+        )));
+    }
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(s.threads)
         .build()

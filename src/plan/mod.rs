@@ -137,7 +137,8 @@ pub struct Settings {
     pub patience: usize,
     /// See `patience`, m.
     pub threshold: f64,
-    /// Threads for the agents of one group (0: all cores). The result does not depend on it.
+    /// Threads for the agents of one group (0: all cores), at most [`MAX_THREADS`]. The result
+    /// does not depend on it.
     pub threads: usize,
     /// Multi-start: when a run of Algorithm 1 ends without satisfying the mission, run it
     /// again (up to this many times) from a new random feasible initial point; the best plan
@@ -415,6 +416,21 @@ pub fn peak_steps(map: &SplineMap) -> usize {
     let per_ms = (map.tau / 1e-3).round().max(1.0);
     let cap = (MAX_PEAK_STEPS / map.segments.max(1)).max(1) as f64;
     per_ms.min(cap) as usize
+}
+
+/// The most threads a plan may use (`--threads`): far above any core count this runs on, far
+/// below what would take seconds to start.
+pub const MAX_THREADS: usize = 1024;
+
+/// `--threads T`: a whole number from 1 to [`MAX_THREADS`] (0, "all cores", is the default
+/// when the option is absent).
+pub fn parse_threads(s: &str) -> Result<usize, String> {
+    match s.trim().parse::<i128>() {
+        Ok(n) if (1..=MAX_THREADS as i128).contains(&n) => Ok(n as usize),
+        _ => Err(format!(
+            "the thread count must be a whole number from 1 to {MAX_THREADS}"
+        )),
+    }
 }
 
 /// [`Peaks`] of waypoints `wp` (`[j] = [x, y, z]`).

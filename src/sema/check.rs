@@ -399,7 +399,7 @@ impl<'a> Checker<'a> {
                     return None;
                 }
                 let (segments, per_segment) = (segments as usize, per_segment as usize);
-                Some(Mission {
+                let m = Mission {
                     agents: std::mem::take(&mut self.agents),
                     fleets: std::mem::take(&mut self.fleets),
                     regions: std::mem::take(&mut self.regions),
@@ -408,7 +408,9 @@ impl<'a> Checker<'a> {
                     horizon,
                     segments,
                     samples: segments * per_segment + 1,
-                })
+                };
+                self.unreachable_regions(&m);
+                Some(m)
             }
         }
     }
@@ -1106,8 +1108,8 @@ impl<'a> Checker<'a> {
                         except.iter().map(|e| self.region(e, &Vec::new())).collect();
                     match (r, ex.iter().all(Option::is_some)) {
                         (Some(r), true) => {
-                            self.start_region_in_workspace(r, region.span());
-                            let except = ex.into_iter().flatten().collect();
+                            let except: Vec<RegionId> = ex.into_iter().flatten().collect();
+                            self.start_region_in_workspace(r, &except, region.span());
                             starts = Some(vec![Start::Random { region: r, except }; n]);
                         }
                         _ => ok = false,
@@ -1224,17 +1226,84 @@ impl<'a> Checker<'a> {
         }
     }
 
-    fn start_region_in_workspace(&mut self, r: RegionId, span: Span) {
-        if let Some((wlo, whi)) = self.planner.workspace {
-            let (lo, hi) = self.regions[r].shape.bounding_box();
-            if (0..3).any(|l| hi[l] < wlo[l] || lo[l] > whi[l]) {
+    fn start_region_in_workspace(&mut self, r: RegionId, except: &[RegionId], span: Span) {
+        let (lo, hi) = self.regions[r].shape.bounding_box();
+        let Some((wlo, whi)) = self.planner.workspace else {
+            if let Some(&e) = except
+                .iter()
+                .find(|&&e| self.regions[e].shape.covers(&lo, &hi))
+            {
                 self.push(
                     Diagnostic::new(
                         Code::StartOutsideWorkspace,
                         span,
-                        "start region does not meet the planner's workspace",
+                        "no start can be drawn from this region",
                     )
-                    .label("no point of this region is in the workspace"),
+                    .label("every point of it is excluded")
+                    .help(format!(
+                        "`except {}` covers the whole region",
+                        super::print::region_name_of(&self.regions, e)
+                    )),
+                );
+            }
+            return;
+        };
+        if (0..3).any(|l| hi[l] < wlo[l] || lo[l] > whi[l]) {
+            self.push(
+                Diagnostic::new(
+                    Code::StartOutsideWorkspace,
+                    span,
+                    "start region does not meet the planner's workspace",
+                )
+                .label("no point of this region is in the workspace"),
+            );
+            return;
+        }
+        // The part of the region in the workspace (a box around it), all excluded?
+        let (blo, bhi) = (lo.sup(&wlo), hi.inf(&whi));
+        if let Some(&e) = except
+            .iter()
+            .find(|&&e| self.regions[e].shape.covers(&blo, &bhi))
+        {
+            self.push(
+                Diagnostic::new(
+                    Code::StartOutsideWorkspace,
+                    span,
+                    "no start can be drawn from this region inside the planner's workspace",
+                )
+                .label("every point of it in the workspace is excluded")
+                .help(format!(
+                    "`except {}` covers all of the region that lies in the workspace",
+                    super::print::region_name_of(&self.regions, e)
+                )),
+            );
+        }
+    }
+
+    /// Warns about a region the mission asks an agent to be in (only under an even number
+    /// of negations) that lies wholly outside the workspace.
+    fn unreachable_regions(&mut self, m: &Mission) {
+        let Some((wlo, whi)) = m.planner.workspace else {
+            return;
+        };
+        let roles = super::roles::region_roles(m);
+        for (r, role) in roles.iter().enumerate() {
+            if *role != super::roles::Role::Reach {
+                continue;
+            }
+            let (lo, hi) = m.regions[r].shape.bounding_box();
+            if (0..3).any(|l| hi[l] < wlo[l] || lo[l] > whi[l]) {
+                self.push(
+                    Diagnostic::new(
+                        Code::UnreachableRegion,
+                        m.regions[r].span,
+                        format!(
+                            "region `{}` lies outside the planner's workspace",
+                            super::print::region_name_of(&m.regions, r)
+                        ),
+                    )
+                    .label("no point of this region is in the workspace")
+                    .help("the mission asks an agent to be in it, and every plan stays in the workspace: move the region or widen the workspace"),
                 );
             }
         }

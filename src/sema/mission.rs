@@ -127,6 +127,17 @@ impl Shape {
         }
     }
 
+    /// Whether the shape contains the whole box `[lo, hi]`.
+    pub fn covers(&self, lo: &Vector3<f64>, hi: &Vector3<f64>) -> bool {
+        match *self {
+            Shape::Box { lo: a, hi: b } => (0..3).all(|l| a[l] <= lo[l] && hi[l] <= b[l]),
+            Shape::Ball { center, radius } => (0..8).all(|corner| {
+                let p = Vector3::from_fn(|l, _| if corner >> l & 1 == 1 { hi[l] } else { lo[l] });
+                (p - center).norm() <= radius
+            }),
+        }
+    }
+
     /// The smallest axis-aligned box containing the shape.
     pub fn bounding_box(&self) -> (Vector3<f64>, Vector3<f64>) {
         match *self {

@@ -4,6 +4,7 @@
 mod check;
 pub mod mission;
 pub mod print;
+pub mod roles;
 
 pub use check::{MAX_FLEET, MAX_FORMULA_NODES, Options, check};
 pub use mission::*;

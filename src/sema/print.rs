@@ -34,12 +34,17 @@ pub fn shape(s: &Shape) -> String {
     }
 }
 
+/// A region's name in a list of regions, or its shape for an inline one.
+pub fn region_name_of(regions: &[Region], r: RegionId) -> String {
+    match &regions[r].name {
+        Some(n) => n.clone(),
+        None => shape(&regions[r].shape),
+    }
+}
+
 /// A region by name, or its shape if it was written inline.
 pub fn region_name(m: &Mission, r: RegionId) -> String {
-    match &m.regions[r].name {
-        Some(n) => n.clone(),
-        None => shape(&m.regions[r].shape),
-    }
+    region_name_of(&m.regions, r)
 }
 
 /// Where an agent starts.

@@ -78,7 +78,14 @@ fn json_error(json: &str, e: &serde_json::Error) -> TrajError {
         .map(str::len)
         .sum::<usize>()
         + column.saturating_sub(1);
-    let rest = json.get(at..).unwrap_or("").trim_start_matches('-');
+    let here = json.get(at..).unwrap_or("");
+    let rest = here.trim_start_matches('-');
+    let before = json.get(..at).unwrap_or("");
+    let sign = if rest.len() < here.len() || before.ends_with('-') {
+        "-"
+    } else {
+        ""
+    };
     let word: String = rest
         .chars()
         .take_while(|c| c.is_ascii_alphabetic())
@@ -94,7 +101,7 @@ fn json_error(json: &str, e: &serde_json::Error) -> TrajError {
     if ["NaN", "nan", "Infinity", "inf", "infinity", "Inf"].contains(&word.as_str()) {
         return TrajError {
             code: TrajCode::NonFinite,
-            message: format!("`{word}` is not a finite number (and not valid JSON)"),
+            message: format!("`{sign}{word}` is not a finite number (and not valid JSON)"),
             position,
         };
     }
@@ -117,6 +124,10 @@ pub fn parse(json: &str, mission: &Mission, tape: &Tape) -> Result<Signals, Vec<
     };
     let dt = obj.get("dt").and_then(Value::as_f64);
     match dt {
+        None if obj.contains_key("dt") => errors.push(err(
+            TrajCode::Format,
+            format!("`dt` must be a number of seconds, found {}", obj["dt"]),
+        )),
         None => errors.push(err(TrajCode::Format, "missing `dt` (the sampling time, s)")),
         Some(dt) if (dt - tape.dt).abs() > 1e-9 * tape.dt.max(1.0) => errors.push(err(
             TrajCode::Dt,

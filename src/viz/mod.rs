@@ -4,7 +4,7 @@
 //! Pure, like the rest of the library: both take a [`PlanDoc`] (a plan.json read by
 //! [`PlanDoc::parse`]) and the checked mission it was planned for, and return text.
 
-use crate::sema::{Formula, FormulaKind, Mission, RegionId, Shape};
+use crate::sema::{Mission, RegionId, Shape};
 use serde::Deserialize;
 
 pub mod svg;
@@ -207,8 +207,16 @@ impl PlanDoc {
             .map(|h| h.iter)
     }
 
-    /// For each track, the mission's agent of the same name.
+    /// For each track, the mission's agent of the same name. A plan sampled at another `dt`
+    /// than the mission's does not fit it (as `stlc eval` says too).
     pub fn match_agents(&self, m: &Mission) -> Result<Vec<usize>, VizError> {
+        let dt = m.planner.dt;
+        if (self.dt - dt).abs() > 1e-9 * dt.max(1.0) {
+            return Err(err(format!(
+                "the plan is sampled every {} s but the mission every {dt} s: it was made for another mission",
+                self.dt
+            )));
+        }
         self.agents
             .iter()
             .map(|t| {
@@ -231,78 +239,7 @@ impl PlanDoc {
     }
 }
 
-/// What the mission asks of a region, from the polarity of its memberships `a in R`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Role {
-    /// Only under an even number of negations: a region to reach (or stay in).
-    Reach,
-    /// Only under an odd number: a region to avoid.
-    Avoid,
-    /// Under both.
-    Both,
-    /// Not in the mission formula (start regions, the arena).
-    Unused,
-}
-
-impl Role {
-    /// `reach`, `avoid`, `reach and avoid`, `not in the mission`.
-    pub fn describe(self) -> &'static str {
-        match self {
-            Role::Reach => "reach",
-            Role::Avoid => "avoid",
-            Role::Both => "reach and avoid",
-            Role::Unused => "not in the mission",
-        }
-    }
-}
-
-/// The role of every region of the mission, by [`RegionId`].
-pub fn region_roles(m: &Mission) -> Vec<Role> {
-    let mut pos = vec![false; m.regions.len()];
-    let mut neg = vec![false; m.regions.len()];
-    walk(&m.formula, true, &mut pos, &mut neg);
-    pos.iter()
-        .zip(&neg)
-        .map(|(&p, &n)| match (p, n) {
-            (true, false) => Role::Reach,
-            (false, true) => Role::Avoid,
-            (true, true) => Role::Both,
-            (false, false) => Role::Unused,
-        })
-        .collect()
-}
-
-fn walk(f: &Formula, positive: bool, pos: &mut [bool], neg: &mut [bool]) {
-    use FormulaKind::*;
-    match &f.kind {
-        True | False | Pred { .. } => {}
-        In { region, .. } => {
-            let r: RegionId = *region;
-            if positive {
-                pos[r] = true;
-            } else {
-                neg[r] = true;
-            }
-        }
-        Not(a) => walk(a, !positive, pos, neg),
-        And(xs) | Or(xs) => xs.iter().for_each(|x| walk(x, positive, pos, neg)),
-        Implies(a, b) => {
-            walk(a, !positive, pos, neg);
-            walk(b, positive, pos, neg);
-        }
-        Iff(a, b) => {
-            for x in [a, b] {
-                walk(x, true, pos, neg);
-                walk(x, false, pos, neg);
-            }
-        }
-        Always { body, .. } | Eventually { body, .. } => walk(body, positive, pos, neg),
-        Until { lhs, rhs, .. } => {
-            walk(lhs, positive, pos, neg);
-            walk(rhs, positive, pos, neg);
-        }
-    }
-}
+pub use crate::sema::roles::{Role, region_roles};
 
 /// A region's display name: its name, or `region #i` for an inline one.
 pub fn region_name(m: &Mission, r: RegionId) -> String {

@@ -421,7 +421,7 @@ fn deep_nesting_is_refused_at_the_limit_by_every_command() {
 
 #[test]
 fn ctrl_c_during_plan_exits_130() {
-    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_stlc"))
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_stlc"))
         .args([
             "plan",
             "specs/reach_avoid.stl",
@@ -509,4 +509,69 @@ fn messages_say_what_is_wrong() {
     assert!(err.contains("from 1 to 4096"), "{err}");
     let (_, err) = expect(&["bench", "surveillance:4"], 2);
     assert!(err.contains("fixed fleet"), "{err}");
+}
+
+#[test]
+fn trajectory_and_plan_mismatches_are_named() {
+    let dir = tmpdir("hard-traj");
+    let t = write(&dir, "dt.json", r#"{"dt": "0.05", "agents": []}"#);
+    let (_, err) = expect(&["eval", "specs/reach_avoid.stl", t.to_str().unwrap()], 1);
+    assert!(
+        err.contains("`dt` must be a number of seconds, found \"0.05\""),
+        "{err}"
+    );
+    let t = write(
+        &dir,
+        "inf.json",
+        r#"{"dt": 0.05, "agents": [{"name": "uav[1]", "p": [[-Infinity, 0, 0]]}]}"#,
+    );
+    let (_, err) = expect(&["eval", "specs/reach_avoid.stl", t.to_str().unwrap()], 1);
+    assert!(err.contains("`-Infinity` is not a finite number"), "{err}");
+    // A plan sampled at another dt is refused by plot and view, as by eval.
+    let plan = dir.join("p.json");
+    let (c, _, err) = run(&[
+        "plan",
+        "specs/reach_avoid.stl",
+        "--agents",
+        "2",
+        "--max-iter",
+        "5",
+        "--out",
+        plan.to_str().unwrap(),
+    ]);
+    assert!(matches!(c, Some(0 | 3)), "{err}");
+    let other = std::fs::read_to_string(super::common::root("specs/reach_avoid.stl"))
+        .unwrap()
+        .replace("dt = 50ms;", "dt = 100ms;");
+    let spec = write(&dir, "other.stl", &other);
+    for cmd in ["plot", "view"] {
+        let (_, err) = expect(
+            &[
+                cmd,
+                plan.to_str().unwrap(),
+                "--spec",
+                spec.to_str().unwrap(),
+                "--out",
+                "-",
+            ],
+            1,
+        );
+        assert!(
+            err.contains("sampled every 0.05 s but the mission every 0.1 s"),
+            "{err}"
+        );
+    }
+    // `workspace = G` with starts drawn from the arena except G: refused at the start.
+    let ws = std::fs::read_to_string(super::common::root("specs/reach_avoid.stl"))
+        .unwrap()
+        .replace("workspace = arena;", "workspace = G;");
+    let f = write(&dir, "ws.stl", &ws);
+    let (_, err) = expect(&["check", f.to_str().unwrap()], 1);
+    assert!(
+        err.contains("stlc::start-outside-workspace") && err.contains("`except G` covers"),
+        "{err}"
+    );
+    // --threads has a ceiling.
+    let (_, err) = expect(&["plan", "specs/reach_avoid.stl", "--threads", "100000"], 2);
+    assert!(err.contains("from 1 to 1024"), "{err}");
 }

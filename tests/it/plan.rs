@@ -156,9 +156,19 @@ fn random_starts_are_deterministic_separated_and_outside_except() {
             assert!((p - q).amax() >= m.planner.start_separation);
         }
     }
-    // A start region entirely inside an excepted one cannot be sampled: an error, not a hang.
-    let (m, _) = mission_of(
+    // A start region entirely inside an excepted one is refused by `check`...
+    let out = stlc::compile(
         "region A = box([0,0,0],[1,1,1]); agent a { start in A except A; } mission eventually[0,2] (a in A);",
+        &Default::default(),
+    );
+    assert_eq!(
+        out.diagnostics[0].code,
+        stlc::diag::Code::StartOutsideWorkspace
+    );
+    // ... and one that two excepted regions cover together cannot be sampled: an error from
+    // the planner, not a hang.
+    let (m, _) = mission_of(
+        "region A = box([0,0,0],[1,1,1]); agent a { start in A except box([0,0,0],[0.5,1,1]), box([0.5,0,0],[1,1,1]); } mission eventually[0,2] (a in A);",
         None,
     );
     let e = plan::starts::resolve(&m, 1).unwrap_err();
