@@ -34,9 +34,48 @@ fn fail<E: std::fmt::Debug>(e: E) -> VizError {
     err(format!("cannot draw the picture: {e:?}"))
 }
 
+/// The largest magnitude an axis may reach: past it (say 1e308), plotters' tick computation
+/// does not terminate, and no trajectory of metres or seconds gets there.
+const MAX_AXIS: f64 = 1e15;
+
+/// An axis range plotters can lay out: both ends finite and within [`MAX_AXIS`], and wide
+/// enough at its magnitude that ticks advance in f64 (at least 1e-6 of it).
+fn axis(lo: f64, hi: f64, what: &str) -> Res<std::ops::Range<f64>> {
+    let m = lo.abs().max(hi.abs());
+    if !(m <= MAX_AXIS) {
+        return Err(err(format!(
+            "the plan's {what} reach {m:e}, too large to draw (at most {MAX_AXIS:e})"
+        )));
+    }
+    let min = (m * 1e-6).max(1e-9);
+    if hi - lo < min {
+        let mid = 0.5 * (lo + hi);
+        return Ok(mid - min / 2.0..mid + min / 2.0);
+    }
+    Ok(lo..hi)
+}
+
 /// The SVG of a plan for mission `m`.
 pub fn plot(doc: &PlanDoc, m: &Mission) -> Res<String> {
     let ids = doc.match_agents(m)?;
+    for (i, t) in doc.agents.iter().enumerate() {
+        for (key, list) in [
+            ("p", &t.p),
+            ("v", &t.v),
+            ("a", &t.a),
+            ("waypoints", &t.waypoints),
+        ] {
+            if let Some((k, x)) = list
+                .iter()
+                .enumerate()
+                .find_map(|(k, q)| q.iter().find(|x| !(x.abs() <= MAX_AXIS)).map(|x| (k, x)))
+            {
+                return Err(err(format!(
+                    "agents[{i}].{key}[{k}] is {x:e}, too large to draw (at most {MAX_AXIS:e})"
+                )));
+            }
+        }
+    }
     let height = MAP_H + ROB_H + AGENT_H * doc.agents.len() as u32;
     let mut out = String::new();
     {
@@ -136,7 +175,7 @@ fn map_view(
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(50)
-        .build_cartesian_2d(x0..x1, y0..y1)
+        .build_cartesian_2d(axis(x0, x1, "positions")?, axis(y0, y1, "positions")?)
         .map_err(fail)?;
     chart
         .configure_mesh()
@@ -293,7 +332,10 @@ fn robustness(area: &DrawingArea<SVGBackend, Shift>, doc: &PlanDoc) -> Res<()> {
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(60)
-        .build_cartesian_2d(0.0..last, (lo - pad)..(hi + pad))
+        .build_cartesian_2d(
+            axis(0.0, last, "iterations")?,
+            axis(lo - pad, hi + pad, "robustness values")?,
+        )
         .map_err(fail)?;
     chart
         .configure_mesh()
@@ -388,7 +430,10 @@ fn kinematics(
         .margin(8)
         .x_label_area_size(32)
         .y_label_area_size(55)
-        .build_cartesian_2d(0.0..t_end.max(doc.dt), (lo - pad)..(hi + pad))
+        .build_cartesian_2d(
+            axis(0.0, t_end.max(doc.dt), "times")?,
+            axis(lo - pad, hi + pad, what)?,
+        )
         .map_err(fail)?;
     chart
         .configure_mesh()

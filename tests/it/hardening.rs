@@ -575,3 +575,53 @@ fn trajectory_and_plan_mismatches_are_named() {
     let (_, err) = expect(&["plan", "specs/reach_avoid.stl", "--threads", "100000"], 2);
     assert!(err.contains("from 1 to 1024"), "{err}");
 }
+
+/// Runs `stlc` with a deadline: a hang is a failure, not a stuck test run.
+fn run_within(args: &[&str], secs: u64) -> Option<i32> {
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_stlc"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let start = std::time::Instant::now();
+    loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            return s.code();
+        }
+        if start.elapsed().as_secs() >= secs {
+            let _ = child.kill();
+            panic!("{args:?} did not finish in {secs} s");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
+
+/// Plans found by fuzzing (and their relatives) in `tests/fixtures/plans/`: each is drawn or
+/// refused with exit 1, never a hang, a panic or an abort.
+#[test]
+fn fuzz_found_plans_are_drawn_or_refused() {
+    let dir = super::common::root("tests/fixtures/plans");
+    let mut n = 0;
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let p = e.unwrap().path();
+        let p = p.to_str().unwrap();
+        for cmd in ["plot", "view"] {
+            let code = run_within(
+                &[
+                    cmd,
+                    p,
+                    "--spec",
+                    "specs/reach_avoid.stl",
+                    "--out",
+                    "/dev/null",
+                ],
+                60,
+            );
+            assert!(matches!(code, Some(0 | 1)), "{cmd} {p}: {code:?}");
+        }
+        n += 1;
+    }
+    assert!(n >= 2);
+}
