@@ -8,7 +8,7 @@ use stlc::sema::print::num;
 #[derive(clap::Args)]
 #[command(allow_negative_numbers = true)]
 pub struct Args {
-    /// The mission file.
+    /// The mission file (`-` reads standard input).
     file: String,
     /// The trajectory: `{"dt": .., "agents": [{"name": "uav[1]", "p": [[x,y,z], ..], "v": .., "a": ..}]}`
     /// (a plan.json written by `stlc plan` works too). `-` reads standard input.
