@@ -208,10 +208,12 @@ fn suggest<'n>(name: &str, candidates: impl IntoIterator<Item = &'n str>) -> Opt
             // Any two short names are one edit apart; only a change of case counts.
             name.eq_ignore_ascii_case(cand)
         } else {
-            let d = strsim::levenshtein(&name.to_lowercase(), &cand.to_lowercase());
-            d <= (name.len().max(cand.len()) / 3).max(1) || strsim::jaro_winkler(name, cand) >= 0.92
+            // Case-insensitive (docs/language.md); a swap of two letters is one edit.
+            let (n, c) = (name.to_lowercase(), cand.to_lowercase());
+            let d = strsim::osa_distance(&n, &c);
+            d <= (name.len().max(cand.len()) / 3).max(1) || strsim::jaro_winkler(&n, &c) >= 0.92
         };
-        let d = strsim::levenshtein(name, cand);
+        let d = strsim::osa_distance(&name.to_lowercase(), &cand.to_lowercase());
         if close && best.is_none_or(|(bd, b)| (d, cand) < (bd, b)) {
             best = Some((d, cand));
         }
@@ -452,10 +454,11 @@ impl<'a> Checker<'a> {
         if self.broken.contains(&id.name) {
             return;
         }
+        // Names only: built-in functions are suggested for calls (`unknown function`), and
+        // `Tmax` is not a misspelt `max`.
         let locals = env.iter().map(|(n, _)| n.as_str());
         let globals = self.globals.keys().copied();
-        let builtins = BUILTINS.iter().map(|(n, _)| *n);
-        let names: Vec<&str> = locals.chain(globals).chain(builtins).collect();
+        let names: Vec<&str> = locals.chain(globals).collect();
         let mut d = Diagnostic::new(
             Code::UnknownName,
             id.span,
@@ -1116,6 +1119,24 @@ impl<'a> Checker<'a> {
                     }
                 }
                 ("start", FieldKind::Assign(ast::Value::Expr(e))) => {
+                    if let ExprKind::Name(id) = &e.kind
+                        && matches!(
+                            self.globals.get(id.name.as_str()),
+                            Some((Global::Region(_), _))
+                        )
+                    {
+                        let name = &id.name;
+                        self.wrong_kind(
+                            e.span,
+                            "a region",
+                            "a point",
+                            Some(format!(
+                                "to draw the start from region `{name}`, write `start in {name};`"
+                            )),
+                        );
+                        ok = false;
+                        continue;
+                    }
                     match self.starts(e, n, fleet_size) {
                         Some(s) => starts = Some(s),
                         None => ok = false,

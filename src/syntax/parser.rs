@@ -24,6 +24,34 @@ pub const MAX_NESTING: usize = 256;
 /// No later phase recurses deeper than this, so none can run out of stack.
 pub const MAX_DEPTH: usize = 1000;
 
+/// The reserved words (docs/language.md): not names.
+const RESERVED: &[&str] = &[
+    "param",
+    "region",
+    "agent",
+    "fleet",
+    "planner",
+    "let",
+    "mission",
+    "box",
+    "ball",
+    "forall",
+    "exists",
+    "pair",
+    "in",
+    "agents",
+    "always",
+    "eventually",
+    "until",
+    "not",
+    "and",
+    "or",
+    "implies",
+    "iff",
+    "true",
+    "false",
+];
+
 /// The words that start an item; the parser resumes at one of them after a syntax error.
 const ITEM_KEYWORDS: &[&str] = &[
     "param", "region", "agent", "fleet", "planner", "let", "mission",
@@ -317,6 +345,40 @@ fn syntax_error(src: &str, at: usize, e: &pest::error::Error<Rule>) -> Diagnosti
     };
     if wants_semi && !near.ends_with(';') && !near.ends_with('}') {
         d = d.help("items end with `;` (blocks with `}`)");
+    }
+    let word: String = src[at..]
+        .chars()
+        .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+        .collect();
+    // `forall d in uav always ...`: the set is fine, the `:` after it is missing.
+    if expected.iter().any(|x| x == "`:`")
+        && !word.is_empty()
+        && !RESERVED.contains(&word.as_str())
+        && !src[at + word.len()..].trim_start().starts_with(':')
+    {
+        let end = at + word.len();
+        return Diagnostic::new(
+            Code::Syntax,
+            Span::new(end, end),
+            "expected `:` after the quantifier's set",
+        )
+        .label("add `:` here")
+        .help(format!("write `... in {word}: FORMULA`"));
+    }
+    if expected.iter().any(|x| x == "a name") && RESERVED.contains(&word.as_str()) {
+        d = d.help(format!("`{word}` is a reserved word; choose another name"));
+    }
+    // `eventually(0, T) ...`: intervals are written with square brackets.
+    let before = &src[at.saturating_sub(40)..at];
+    let temporal = ["always", "eventually", "until", "G", "F", "U"];
+    if let Some(op) = temporal.iter().find(|op| {
+        before.rfind(&format!("{op}(")).is_some_and(|i| {
+            i == 0 || !before[..i].ends_with(|c: char| c.is_ascii_alphanumeric() || c == '_')
+        })
+    }) {
+        d = d.help(format!(
+            "intervals are written in square brackets: `{op}[a, b] ...`, not `{op}(a, b)`"
+        ));
     }
     if found == "`==`" || found == "`!=`" || found == "`=`" {
         d = d.help("predicates compare with `<`, `<=`, `>`, `>=`; for equality use a band, e.g. `abs(a.x - 1) <= 0.05`");

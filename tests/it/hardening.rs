@@ -625,3 +625,49 @@ fn fuzz_found_plans_are_drawn_or_refused() {
     }
     assert!(n >= 2);
 }
+
+#[test]
+fn diagnostics_point_at_the_fix() {
+    let dir = tmpdir("hard-diags");
+    let hdr =
+        "region goal = box([0, 0, 0], [1, 1, 1]);\nparam T = 8;\nfleet uav[2] { start in goal; }\n";
+    for (body, says, not) in [
+        (
+            "mission eventually[0, 1] (uav[1] in Gaol);",
+            "did you mean `goal`?",
+            "",
+        ),
+        (
+            "mission always[0, Tmax] (uav[1] in goal);",
+            "unknown name `Tmax`",
+            "`max`",
+        ),
+        (
+            "region until = box([0, 0, 0], [1, 1, 1]);\nmission true;",
+            "`until` is a reserved word",
+            "",
+        ),
+        (
+            "mission eventually(0, 1) (uav[1] in goal);",
+            "intervals are written in square brackets",
+            "",
+        ),
+        (
+            "mission forall d in uav always[0, 1] (d in goal);",
+            "expected `:` after the quantifier's set",
+            "",
+        ),
+        (
+            "agent b { start = goal; }\nmission true;",
+            "write `start in goal;`",
+            "",
+        ),
+    ] {
+        let f = write(&dir, "d.stl", &format!("{hdr}{body}\n"));
+        let (_, err) = expect(&["check", f.to_str().unwrap()], 1);
+        assert!(err.contains(says), "{body}: {err}");
+        if !not.is_empty() {
+            assert!(!err.contains(not), "{body}: {err}");
+        }
+    }
+}
