@@ -42,7 +42,7 @@ const MAX_AXIS: f64 = 1e15;
 /// enough at its magnitude that ticks advance in f64 (at least 1e-6 of it).
 fn axis(lo: f64, hi: f64, what: &str) -> Res<std::ops::Range<f64>> {
     let m = lo.abs().max(hi.abs());
-    if !(m <= MAX_AXIS) {
+    if m.is_nan() || m > MAX_AXIS {
         return Err(err(format!(
             "the plan's {what} reach {m:e}, too large to draw (at most {MAX_AXIS:e})"
         )));
@@ -68,7 +68,7 @@ pub fn plot(doc: &PlanDoc, m: &Mission) -> Res<String> {
             if let Some((k, x)) = list
                 .iter()
                 .enumerate()
-                .find_map(|(k, q)| q.iter().find(|x| !(x.abs() <= MAX_AXIS)).map(|x| (k, x)))
+                .find_map(|(k, q)| q.iter().find(|x| x.is_nan() || x.abs() > MAX_AXIS).map(|x| (k, x)))
             {
                 return Err(err(format!(
                     "agents[{i}].{key}[{k}] is {x:e}, too large to draw (at most {MAX_AXIS:e})"
