@@ -65,11 +65,11 @@ pub fn plot(doc: &PlanDoc, m: &Mission) -> Res<String> {
             ("a", &t.a),
             ("waypoints", &t.waypoints),
         ] {
-            if let Some((k, x)) = list
-                .iter()
-                .enumerate()
-                .find_map(|(k, q)| q.iter().find(|x| x.is_nan() || x.abs() > MAX_AXIS).map(|x| (k, x)))
-            {
+            if let Some((k, x)) = list.iter().enumerate().find_map(|(k, q)| {
+                q.iter()
+                    .find(|x| x.is_nan() || x.abs() > MAX_AXIS)
+                    .map(|x| (k, x))
+            }) {
                 return Err(err(format!(
                     "agents[{i}].{key}[{k}] is {x:e}, too large to draw (at most {MAX_AXIS:e})"
                 )));
