@@ -23,14 +23,19 @@ fn plan(dir: &Path) -> (PathBuf, Value) {
         "--out",
         out.to_str().unwrap(),
     ]);
+    assert_ok(&o);
+    let doc = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    (out, doc)
+}
+
+/// Asserts a command exited 0, showing its stderr if not.
+fn assert_ok(o: &std::process::Output) {
     assert_eq!(
         o.status.code(),
         Some(0),
         "{}",
         String::from_utf8_lossy(&o.stderr)
     );
-    let doc = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
-    (out, doc)
 }
 
 fn export(plan: &Path, args: &[&str]) -> std::process::Output {
@@ -104,12 +109,7 @@ fn crazyswarm_files_reproduce_the_plan() {
         &path,
         &["--format", "crazyswarm", "--out", cs.to_str().unwrap()],
     );
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    assert_ok(&o);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("wrote 2 files"), "{err}");
     let dt = doc["dt"].as_f64().unwrap();
@@ -184,12 +184,7 @@ fn setpoints_stay_within_limits_and_ned_is_enu_remapped() {
             enu.to_str().unwrap(),
         ],
     );
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    assert_ok(&o);
     let o = export(
         &path,
         &[
@@ -201,12 +196,7 @@ fn setpoints_stay_within_limits_and_ned_is_enu_remapped() {
             ned.to_str().unwrap(),
         ],
     );
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    assert_ok(&o);
     let src = std::fs::read_to_string(root("specs/reach_avoid.stl")).unwrap();
     let m = stlc::compile(&src, &stlc::sema::Options { agents: Some(2) })
         .mission
@@ -271,12 +261,7 @@ fn json_pieces_and_plan_export_agree() {
         &path,
         &["--format", "json", "--out", file.to_str().unwrap()],
     );
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    assert_ok(&o);
     let j: Value = serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
     // The same pieces from `stlc plan --export` right after planning.
     let cs = dir.join("from-plan");
@@ -294,12 +279,7 @@ fn json_pieces_and_plan_export_agree() {
         "--export",
         &format!("crazyswarm:{}", cs.display()),
     ]);
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    assert_ok(&o);
     assert!(String::from_utf8_lossy(&o.stdout).contains("wrote 2 files to"));
     let agents = j["agents"].as_array().unwrap();
     assert_eq!(agents.len(), 2);
@@ -361,12 +341,7 @@ fn unsatisfied_and_incomplete_plans_are_refused_unless_forced() {
             &bad,
             &["-f", "crazyswarm", "-o", out.to_str().unwrap(), "--force"],
         );
-        assert_eq!(
-            o.status.code(),
-            Some(0),
-            "{}",
-            String::from_utf8_lossy(&o.stderr)
-        );
+        assert_ok(&o);
         assert!(out.join("uav_1.csv").exists());
     }
     // `plan --export` of an unsatisfied plan: exit 3, nothing exported, the reason said.
@@ -579,12 +554,7 @@ fn outputs_go_through_symlinks_and_into_devices() {
     let _ = std::fs::remove_file(&link);
     std::os::unix::fs::symlink("target.json", &link).unwrap();
     let o = export(&path, &["-f", "json", "-o", link.to_str().unwrap()]);
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    assert_ok(&o);
     assert!(
         std::fs::symlink_metadata(&link)
             .unwrap()
@@ -607,12 +577,7 @@ fn outputs_go_through_symlinks_and_into_devices() {
     );
     // /dev/null is written to, not replaced.
     let o = export(&path, &["-f", "json", "-o", "/dev/null"]);
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    assert_ok(&o);
     use std::os::unix::fs::FileTypeExt;
     assert!(
         std::fs::metadata("/dev/null")

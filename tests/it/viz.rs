@@ -462,7 +462,7 @@ fn view_renders_in_headless_chromium() {
     let spec = d.join("ball.stl");
     std::fs::write(
         &spec,
-        "region B = ball([1, 1, 1], 0.5);\nagent a { start = [0, 0, 1]; }\nmission eventually[0, 1] (a in B);\n",
+        "region B = ball([1, 1, 1], 0.5);\nplanner { dt = 500ms; }\nagent a { start = [0, 0, 1]; }\nmission eventually[0, 1] (a in B);\n",
     )
     .unwrap();
     let traj = d.join("traj.json");
