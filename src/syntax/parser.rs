@@ -369,7 +369,11 @@ fn syntax_error(src: &str, at: usize, e: &pest::error::Error<Rule>) -> Diagnosti
         d = d.help(format!("`{word}` is a reserved word; choose another name"));
     }
     // `eventually(0, T) ...`: intervals are written with square brackets.
-    let before = &src[at.saturating_sub(40)..at];
+    let mut from = at.saturating_sub(40);
+    while !src.is_char_boundary(from) {
+        from += 1;
+    }
+    let before = &src[from..at];
     let temporal = ["always", "eventually", "until", "G", "F", "U"];
     if let Some(op) = temporal.iter().find(|op| {
         before.rfind(&format!("{op}(")).is_some_and(|i| {

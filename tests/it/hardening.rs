@@ -671,3 +671,18 @@ fn diagnostics_point_at_the_fix() {
         }
     }
 }
+
+/// Sources found by fuzzing in `tests/fixtures/fuzz_sources/`: each is checked (exit 0) or
+/// rejected with diagnostics (exit 1), never a panic.
+#[test]
+fn fuzz_found_sources_are_checked_or_rejected() {
+    let dir = super::common::root("tests/fixtures/fuzz_sources");
+    let mut n = 0;
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let p = e.unwrap().path();
+        let code = run_within(&["check", p.to_str().unwrap()], 60);
+        assert!(matches!(code, Some(0 | 1)), "{}: {code:?}", p.display());
+        n += 1;
+    }
+    assert!(n >= 1);
+}
