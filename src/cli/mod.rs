@@ -201,11 +201,6 @@ fn io_reason(e: &std::io::Error) -> String {
     }
 }
 
-/// Compiles a mission (on the command's thread: see [`main`]).
-pub fn compile(src: &str, opts: &stlc::sema::Options) -> stlc::Compiled {
-    stlc::compile(src, opts)
-}
-
 /// Prints diagnostics to stderr.
 pub fn report(diags: &[stlc::diag::Diagnostic], src: &Source, color: Color) {
     if diags.is_empty() {
@@ -264,7 +259,7 @@ pub fn load_mission_fit(
     let opts = stlc::sema::Options {
         agents: agents.map(|n| n as usize),
     };
-    let mut out = compile(&src.text, &opts);
+    let mut out = stlc::compile(&src.text, &opts);
     if let (Some(n), Some(m)) = (fit, &out.mission) {
         if m.agents.len() != n {
             if let Some(a) = agents {
@@ -277,7 +272,7 @@ pub fn load_mission_fit(
             let fleet = m.fleets.len() == 1;
             let fixed = m.agents.iter().filter(|a| a.fleet.is_none()).count();
             if fleet && n > fixed {
-                let sized = compile(
+                let sized = stlc::compile(
                     &src.text,
                     &stlc::sema::Options {
                         agents: Some(n - fixed),

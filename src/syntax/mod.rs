@@ -3,4 +3,4 @@
 pub mod ast;
 mod parser;
 
-pub use parser::{MAX_DEPTH, MAX_NESTING, Parsed, parse};
+pub use parser::{MAX_DEPTH, MAX_NESTING, Parsed, RESERVED, parse};

@@ -25,7 +25,7 @@ pub const MAX_NESTING: usize = 256;
 pub const MAX_DEPTH: usize = 1000;
 
 /// The reserved words (docs/language.md): not names.
-const RESERVED: &[&str] = &[
+pub const RESERVED: &[&str] = &[
     "param",
     "region",
     "agent",

@@ -2,31 +2,17 @@
 
 use proptest::prelude::*;
 
-const TOKENS: &[&str] = &[
-    "param",
-    "region",
-    "agent",
-    "fleet",
-    "planner",
-    "let",
-    "mission",
-    "box",
-    "ball",
-    "forall",
-    "exists",
-    "pair",
-    "in",
-    "agents",
-    "always",
-    "eventually",
-    "until",
-    "not",
-    "and",
-    "or",
-    "implies",
-    "iff",
-    "true",
-    "false",
+/// Every reserved word and [`EXTRA_TOKENS`].
+fn tokens() -> Vec<&'static str> {
+    stlc::syntax::RESERVED
+        .iter()
+        .chain(EXTRA_TOKENS)
+        .copied()
+        .collect()
+}
+
+/// Tokens beyond the reserved words (`stlc::syntax::RESERVED`).
+const EXTRA_TOKENS: &[&str] = &[
     "except",
     "G",
     "F",
@@ -115,12 +101,12 @@ proptest! {
     }
 
     #[test]
-    fn random_tokens_never_panic(toks in proptest::collection::vec(proptest::sample::select(TOKENS), 0..60)) {
+    fn random_tokens_never_panic(toks in proptest::collection::vec(proptest::sample::select(tokens()), 0..60)) {
         compile(&toks.join(" "));
     }
 
     #[test]
-    fn tokens_after_a_valid_prelude_never_panic(toks in proptest::collection::vec(proptest::sample::select(TOKENS), 0..40)) {
+    fn tokens_after_a_valid_prelude_never_panic(toks in proptest::collection::vec(proptest::sample::select(tokens()), 0..40)) {
         let src = format!("region R = box([0,0,0],[1,1,1]);\nfleet uav[2] {{ start in R; }}\nagent a {{ start = [0,0,0]; }}\nlet m(d, Q) = F[0,1] (d in Q);\nmission {};\n", toks.join(" "));
         compile(&src);
     }
