@@ -72,6 +72,11 @@ pub struct Parsed {
 
 /// Parses a whole mission file.
 pub fn parse(src: &str) -> Parsed {
+    parse_with(src, true)
+}
+
+/// [`parse`], with the conjunct-at-a-time reading of missions on or off (the tests compare).
+fn parse_with(src: &str, by_conjuncts: bool) -> Parsed {
     let mut out = Parsed::default();
     let limit = match prescan(src) {
         Ok(limit) => limit,
@@ -90,6 +95,14 @@ pub fn parse(src: &str) -> Parsed {
     let mut pos = 0;
     while pos <= src.len() {
         let rest = &src[pos..];
+        if let Some((item, end)) = by_conjuncts
+            .then(|| mission_by_conjuncts(rest, pos, &mut out.diagnostics))
+            .flatten()
+        {
+            out.file.items.push(item);
+            pos += end;
+            continue;
+        }
         match StlParser::parse(Rule::next_item, rest) {
             Ok(mut pairs) => {
                 let top = pairs.next().expect("next_item always yields its pair");
@@ -121,6 +134,61 @@ pub fn parse(src: &str) -> Parsed {
         }
     }
     out
+}
+
+/// Reads a `mission` item whose formula is a conjunction of two or more parts 64 conjuncts at
+/// a time (see `mission_open` in the grammar), so that pest's token queue holds those, not the
+/// file. Returns the item and its end in `rest`, or `None` (nothing consumed, nothing
+/// reported) when `rest` does not start with such an item: then the whole-item parse reads
+/// it, and reports its errors. Both ways build the same tree (tested).
+fn mission_by_conjuncts(
+    rest: &str,
+    base: usize,
+    diags: &mut Vec<Diagnostic>,
+) -> Option<(Item, usize)> {
+    let open = StlParser::parse(Rule::mission_open, rest).ok()?.next()?;
+    let kw = open.into_inner().next()?;
+    let (kw_start, mut off) = (kw.as_span().start(), kw.as_span().end());
+    let mut local = Vec::new();
+    let mut lower = Lower {
+        base,
+        diags: &mut local,
+        // The operands of an n-ary `&&` (`Lower::nary`).
+        depth: 1,
+        too_deep: false,
+    };
+    let mut parts = Vec::new();
+    let end = 'read: loop {
+        let batch = StlParser::parse(Rule::conjuncts, &rest[off..]).ok()?.next()?;
+        lower.base = base + off;
+        let mut end = off;
+        for p in batch.into_inner() {
+            match p.as_rule() {
+                Rule::until_chain => {
+                    lower.depth = 1;
+                    parts.push(lower.until_chain(p));
+                }
+                Rule::and_op => end = off + p.as_span().end(),
+                _ if parts.len() == 1 => return None, // one conjunct: nothing to gain
+                _ => break 'read off + p.as_span().end(),
+            }
+        }
+        off = end;
+    };
+    let first = parts.first()?.span;
+    let formula_span = first.to(parts.last()?.span);
+    diags.append(&mut local);
+    let item = Item {
+        kind: ItemKind::Mission {
+            keyword: Span::new(base + kw_start, base + kw.as_span().end()),
+            body: Formula {
+                kind: FormulaKind::And(parts),
+                span: formula_span,
+            },
+        },
+        span: Span::new(base + kw_start, base + end),
+    };
+    Some((item, end))
 }
 
 struct Limit {
@@ -1047,5 +1115,101 @@ impl Lower<'_> {
             r => unreachable!("not a primary: {r:?}"),
         };
         Expr { kind, span }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Both readings of a file: the same items, names of broken items and diagnostics.
+    fn same_both_ways(src: &str) {
+        let a = parse_with(src, true);
+        let b = parse_with(src, false);
+        assert_eq!(a.file, b.file, "trees differ for:\n{src}");
+        assert_eq!(a.broken, b.broken, "broken items differ for:\n{src}");
+        let render = |p: &Parsed| format!("{:?}", p.diagnostics);
+        assert_eq!(render(&a), render(&b), "diagnostics differ for:\n{src}");
+    }
+
+    #[test]
+    fn conjunct_reading_builds_the_whole_item_tree() {
+        let head = "region G = box([0, 0, 0], [1, 1, 1]);\nagent a { start = [0, 0, 0]; }\n";
+        let missions = [
+            "mission a in G && !(a in G);",
+            "mission a in G&&a.x>0 and  a.y < 1 /* c */ ;",
+            "mission // c\n  a in G && // between\n a.x > 0\n\n ;",
+            "mission a in G && a.x > 0 || a.y > 0;",
+            "mission a in G && a.x > 0 -> a.y > 0;",
+            "mission a in G && (a.x > 0 || a.y > 0) && always[0, 1] a in G U[0, 1] a.z > 0;",
+            "mission a in G && a.x > 0 U[0, 1] a.y > 0 U[0, 1] a.z > 0;",
+            "mission forall d in agents: d in G && d.x > 0;",
+            "mission a in G && ;",
+            "mission a in G && a.x >;",
+            "mission a in G && a.x > 0",
+            "mission a in G;",
+            "mission a in G && a.x > 0; mission a.y > 0 && a in G;",
+            "mission a in G && G[0, 1] F[0, 2] a.x > 0 && true && false;",
+        ];
+        for m in missions {
+            same_both_ways(&format!("{head}{m}\n"));
+        }
+        // The conjunct reading is taken where it applies, and only there.
+        let mut d = Vec::new();
+        assert!(mission_by_conjuncts(" mission a in G && a.x > 0 ;", 0, &mut d).is_some());
+        assert!(mission_by_conjuncts("mission a in G;", 0, &mut d).is_none());
+        assert!(mission_by_conjuncts("mission a in G && a.x > 0 || a.y > 0;", 0, &mut d).is_none());
+        assert!(mission_by_conjuncts("let m = a in G && a.x > 0;", 0, &mut d).is_none());
+        let long: Vec<String> = (0..200).map(|i| format!("a.x <= {i}")).collect();
+        let long = format!("mission {};", long.join(" && "));
+        let (item, end) = mission_by_conjuncts(&long, 0, &mut d).unwrap();
+        assert_eq!(end, long.len());
+        assert!(
+            matches!(item.kind, ItemKind::Mission { body: Formula { kind: FormulaKind::And(ref v), .. }, .. } if v.len() == 200)
+        );
+        assert!(d.is_empty());
+        // Long chains: batches of 64 conjuncts, a broken conjunct or an `||` in any batch.
+        for n in [63, 64, 65, 127, 128, 129, 200] {
+            let chain: Vec<String> = (0..n).map(|i| format!("a.x <= {i}")).collect();
+            same_both_ways(&format!("{head}mission {};\n", chain.join(" && ")));
+            for at in [0, 1, 62, 63, 64, n - 1] {
+                let mut broken = chain.clone();
+                broken[at.min(n - 1)] = "a.x <=".into();
+                same_both_ways(&format!("{head}mission {};\n", broken.join(" && ")));
+                let mut or = chain.clone();
+                or[at.min(n - 1)] = "a.x <= 1 || a.y > 2".into();
+                same_both_ways(&format!("{head}mission {};\n", or.join(" && ")));
+            }
+        }
+        // Nested right at and past the operator limit, inside the second conjunct.
+        for n in [MAX_DEPTH - 2, MAX_DEPTH - 1, MAX_DEPTH, MAX_DEPTH + 1] {
+            let deep = format!("mission a in G && {}a in G;", "!".repeat(n));
+            same_both_ways(&format!("{head}{deep}\n"));
+        }
+        for spec in [
+            include_str!("../../specs/reach_avoid.stl"),
+            include_str!("../../specs/reach_avoid_until.stl"),
+            include_str!("../../specs/surveillance.stl"),
+        ] {
+            same_both_ways(spec);
+        }
+    }
+
+    #[test]
+    fn conjunct_reading_agrees_on_every_fixture() {
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures");
+        let mut seen = 0;
+        for sub in ["bad", "fuzz_sources"] {
+            for e in std::fs::read_dir(format!("{dir}/{sub}")).unwrap() {
+                let path = e.unwrap().path();
+                if path.extension().is_some_and(|x| x == "stl")
+                    && let Ok(src) = std::fs::read_to_string(&path)
+                {
+                    same_both_ways(&src);
+                    seen += 1;
+                }
+            }
+        }
+        assert!(seen > 20, "only {seen} fixtures read");
     }
 }
