@@ -726,6 +726,22 @@ impl<'a> Checker<'a> {
                     None
                 }
             },
+            ast::RegionRef::Indexed { name, span, .. } => {
+                let found = match self.lookup(&name.name, env) {
+                    Some(Ok(Binding::Poison)) => return None,
+                    Some(Err(Global::Fleet(_))) => "an agent",
+                    Some(Err(g)) => g.kind(),
+                    Some(Ok(b)) => Self::binding_kind(b),
+                    None => {
+                        self.unknown(name, env, "fleet");
+                        return None;
+                    }
+                };
+                let help = "`in` needs a region on its right, and regions are not indexed; to \
+                            keep two agents close, compare their distance: `dist(a, b) <= 0.5`";
+                self.wrong_kind(*span, found, "a region", Some(help.into()));
+                None
+            }
         }
     }
 
@@ -2881,6 +2897,7 @@ impl UseWalker<'_, '_> {
                 match region {
                     ast::RegionRef::Name(id) => self.record(id, Use::Kind(ParamKind::Region)),
                     ast::RegionRef::Inline(r) => self.region_expr(r),
+                    ast::RegionRef::Indexed { index, .. } => self.expr(index),
                 }
             }
             AF::Not(a) => self.formula(a),

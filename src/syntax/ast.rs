@@ -150,6 +150,16 @@ pub enum RegionRef {
     Name(Ident),
     /// An inline shape.
     Inline(RegionExpr),
+    /// `NAME[INDEX]` where a region is expected: never valid (regions are not indexed; this
+    /// is usually a fleet member), kept so that the checker reports what it is.
+    Indexed {
+        /// The indexed name.
+        name: Ident,
+        /// The index.
+        index: Box<Expr>,
+        /// The whole reference.
+        span: Span,
+    },
 }
 
 impl RegionRef {
@@ -158,6 +168,7 @@ impl RegionRef {
         match self {
             RegionRef::Name(i) => i.span,
             RegionRef::Inline(r) => r.span,
+            RegionRef::Indexed { span, .. } => *span,
         }
     }
 }

@@ -123,8 +123,11 @@ fn parse_with(src: &str, by_conjuncts: bool) -> Parsed {
                 pos += end;
             }
             Err(e) => {
-                let at = pos + error_pos(&e);
-                out.diagnostics.push(syntax_error(src_full, at, &e));
+                let (at, punct) = match furthest_punctuation(rest, &e) {
+                    Some((at, tokens)) => (pos + at, Some(tokens)),
+                    None => (pos + error_pos(&e), None),
+                };
+                out.diagnostics.push(syntax_error(src_full, at, &e, punct));
                 out.broken.push(item_head(rest));
                 match resync(src, pos, at) {
                     Some(next) => pos = next,
@@ -363,26 +366,63 @@ fn describe(rule: Rule) -> Option<&'static str> {
     })
 }
 
-fn syntax_error(src: &str, at: usize, e: &pest::error::Error<Rule>) -> Diagnostic {
+/// Whether `token` is punctuation (keywords and operators are described by their rules).
+fn is_punctuation(token: &str) -> bool {
+    !token.is_empty() && token.chars().all(|c| "(){}[];:,=".contains(c))
+}
+
+/// Where pest got furthest when that was a punctuation mark, such as the `;` after a complete
+/// `box(...)`: pest's error position counts only rules, so it would point back inside the box.
+/// Returns the place after the trivia there, in `rest`, and the marks expected.
+fn furthest_punctuation(rest: &str, e: &pest::error::Error<Rule>) -> Option<(usize, Vec<String>)> {
+    let attempts = e.parse_attempts()?;
+    let at = attempts.max_position;
+    if at <= error_pos(e) || at > rest.len() || !rest.is_char_boundary(at) {
+        return None;
+    }
+    let mut tokens: Vec<String> = Vec::new();
+    for t in attempts.expected_tokens() {
+        let t = format!("`{t}`");
+        if is_punctuation(&t[1..t.len() - 1]) && !tokens.contains(&t) {
+            tokens.push(t);
+        }
+    }
+    if tokens.is_empty() {
+        return None;
+    }
+    Some((rest.len() - skip_trivia(&rest[at..]).len(), tokens))
+}
+
+/// The diagnostic for a syntax error at `at`. `punct`: the marks expected there when pest got
+/// furthest with one (see [`furthest_punctuation`]); else the rules and marks pest reports.
+fn syntax_error(
+    src: &str,
+    at: usize,
+    e: &pest::error::Error<Rule>,
+    punct: Option<Vec<String>>,
+) -> Diagnostic {
     let mut expected: Vec<String> = Vec::new();
     let mut push = |s: String| {
         if !expected.contains(&s) {
             expected.push(s);
         }
     };
-    if let pest::error::ErrorVariant::ParsingError { positives, .. } = &e.variant {
-        for r in positives {
-            if let Some(d) = describe(*r) {
-                push(d.to_string());
+    if let Some(marks) = punct {
+        marks.into_iter().for_each(&mut push);
+    } else {
+        if let pest::error::ErrorVariant::ParsingError { positives, .. } = &e.variant {
+            for r in positives {
+                if let Some(d) = describe(*r) {
+                    push(d.to_string());
+                }
             }
         }
-    }
-    if let Some(attempts) = e.parse_attempts() {
-        for t in attempts.expected_tokens() {
-            // Keywords and operators are described by their rules above; keep punctuation.
-            let token = t.to_string();
-            if !token.is_empty() && token.chars().all(|c| "(){}[];:,=".contains(c)) {
-                push(format!("`{token}`"));
+        if let Some(attempts) = e.parse_attempts() {
+            for t in attempts.expected_tokens() {
+                let token = t.to_string();
+                if is_punctuation(&token) {
+                    push(format!("`{token}`"));
+                }
             }
         }
     }
@@ -432,6 +472,26 @@ fn syntax_error(src: &str, at: usize, e: &pest::error::Error<Rule>) -> Diagnosti
         )
         .label("add `:` here")
         .help(format!("write `... in {word}: FORMULA`"));
+    }
+    // The same, where the error is already after the set (the furthest mark was the `:`).
+    if expected == ["`:`"] {
+        let set: String = near
+            .chars()
+            .rev()
+            .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+            .collect::<Vec<_>>()
+            .into_iter()
+            .rev()
+            .collect();
+        let set = if set.is_empty() { "SET".to_string() } else { set };
+        return Diagnostic::new(
+            Code::Syntax,
+            Span::new(near.len(), near.len()),
+            "expected `:` after the quantifier's set",
+        )
+        .label("add `:` here")
+        .also(Span::new(at, at + width), format!("found {found}"))
+        .help(format!("write `... in {set}: FORMULA`"));
     }
     if expected.iter().any(|x| x == "a name") && RESERVED.contains(&word.as_str()) {
         d = d.help(format!("`{word}` is a reserved word; choose another name"));
@@ -674,6 +734,16 @@ impl Lower<'_> {
         let inner = p.into_inner().next().unwrap();
         match inner.as_rule() {
             Rule::ident => RegionRef::Name(self.ident(inner)),
+            Rule::indexed => {
+                let span = self.span(&inner);
+                let mut it = inner.into_inner();
+                let name = self.ident(it.next().unwrap());
+                RegionRef::Indexed {
+                    name,
+                    index: Box::new(self.expr(it.next().unwrap())),
+                    span,
+                }
+            }
             _ => RegionRef::Inline(self.region_expr(inner)),
         }
     }

@@ -662,6 +662,17 @@ fn diagnostics_point_at_the_fix() {
             "write `start in goal;`",
             "",
         ),
+        // The missing `;` is at the end of the region's line, not inside its box.
+        (
+            "region U = box([0, 0, 0], [1, 1, 1])\nmission true;",
+            "d.stl:4:37]",
+            "arithmetic operator",
+        ),
+        (
+            "mission uav[1] in uav[2];",
+            "expected a region, found an agent",
+            "stlc::syntax",
+        ),
     ] {
         let f = write(&dir, "d.stl", &format!("{hdr}{body}\n"));
         let (_, err) = expect(&["check", f.to_str().unwrap()], 1);
