@@ -8,6 +8,7 @@ mod cli;
 mod diagnostics;
 mod eval;
 mod export;
+mod golden;
 mod hardening;
 mod ir;
 mod plan;
