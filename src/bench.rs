@@ -7,7 +7,7 @@
 //! solvers are deterministic given the starts, so a run is repeated alone by its seed.
 
 use crate::ir::{Smoothing, Tape};
-use crate::plan::{self, Plan, Problem, Schedule, Settings};
+use crate::plan::{self, Method, Plan, Polish, Problem, Schedule, Settings, Solver};
 use crate::sema::{Mission, Options};
 use nalgebra::Vector3;
 use serde::Serialize;
@@ -121,34 +121,6 @@ pub fn suite(name: &str) -> Result<Vec<Study>, String> {
     }
 }
 
-/// The solvers compared.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Solver {
-    /// FBDL, Algorithm 1 with its defaults.
-    Fbdl,
-    /// The centralized SQP baseline with its defaults.
-    Centralized,
-    /// FBDL followed by the centralized polish (`stlc plan --polish always`).
-    #[serde(rename = "fbdl+polish")]
-    FbdlPolish,
-    /// FBDL, polished only when unsatisfied (`stlc plan`'s default).
-    #[serde(rename = "fbdl+rescue")]
-    FbdlRescue,
-}
-
-impl Solver {
-    /// `fbdl` or `centralized`.
-    pub fn name(self) -> &'static str {
-        match self {
-            Solver::Fbdl => "fbdl",
-            Solver::Centralized => "centralized",
-            Solver::FbdlPolish => "fbdl+polish",
-            Solver::FbdlRescue => "fbdl+rescue",
-        }
-    }
-}
-
 /// A compiled study instance.
 pub struct Instance {
     /// The mission at the study's fleet size.
@@ -216,8 +188,9 @@ pub struct Run {
     pub spec: String,
     /// Number of agents.
     pub agents: usize,
-    /// The solver.
-    pub solver: Solver,
+    /// The method's label ([`Method::label`]): `fbdl`, `fbdl+rescue`, `fbdl+polish` or
+    /// `centralized`.
+    pub solver: String,
     /// The seed of the starts.
     pub seed: u64,
     /// The starts, one per agent in the mission's order (the `stlc plan --starts` format's
@@ -241,72 +214,82 @@ pub struct Run {
     pub replay: String,
 }
 
-/// Solves one instance with `solver` (`seed`: FBDL's restarts; `threads`: 0 for all cores,
-/// FBDL only).
-pub fn solve(inst: &Instance, solver: Solver, seed: u64, threads: usize) -> Result<Plan, String> {
-    let problem =
-        Problem::new(&inst.mission, &inst.tape, inst.starts.clone()).map_err(|e| e.to_string())?;
+/// The method a run of `solver` uses on `inst` (for FBDL, polished as `polish` says): the
+/// defaults of `stlc plan`, with `seed` (FBDL's restarts) and `threads` (0 for all cores;
+/// the result does not depend on it).
+pub fn method(inst: &Instance, solver: Solver, polish: Polish, seed: u64, threads: usize) -> Method {
     let k = crate::ir::DEFAULT_K;
-    let mut quiet = |_: &plan::Progress| {};
-    let fbdl = Settings {
-        k,
-        threads,
-        seed,
-        ..Settings::default()
-    };
-    let sqp = plan::central::SqpSettings {
+    let sqp = plan::SqpSettings {
         k,
         ..Default::default()
     };
-    let sched = Schedule::default_for(&inst.mission);
     match solver {
-        Solver::Fbdl => plan::plan(&problem, &fbdl, &sched, &mut quiet),
-        Solver::Centralized => plan::central::plan(&problem, &sqp, &mut quiet),
-        Solver::FbdlPolish | Solver::FbdlRescue => {
-            let when = if solver == Solver::FbdlPolish {
-                plan::central::Polish::Always
-            } else {
-                plan::central::Polish::Unsatisfied
-            };
-            plan::plan(&problem, &fbdl, &sched, &mut quiet)
-                .and_then(|r| plan::central::polish_when(&problem, r, when, &sqp))
-                .map(|(r, _)| r)
-        }
+        Solver::Fbdl => Method::Fbdl {
+            settings: Settings {
+                k,
+                threads,
+                seed,
+                ..Settings::default()
+            },
+            schedule: Schedule::default_for(&inst.mission),
+            polish,
+            sqp,
+        },
+        Solver::Centralized => Method::Centralized(sqp),
     }
-    .map_err(|e| e.to_string())
 }
 
-/// Runs `study` with `seed` on `solver`.
-pub fn run(study: &Study, seed: u64, solver: Solver, threads: usize) -> Result<Run, String> {
+/// Solves one instance with `method`.
+pub fn solve(inst: &Instance, method: &Method) -> Result<Plan, String> {
+    let problem =
+        Problem::new(&inst.mission, &inst.tape, inst.starts.clone()).map_err(|e| e.to_string())?;
+    plan::solve(&problem, method, &mut |_| {}).map_err(|e| e.to_string())
+}
+
+/// Runs `study` with `seed` on `solver` (for FBDL, polished as `polish` says).
+pub fn run(
+    study: &Study,
+    seed: u64,
+    solver: Solver,
+    polish: Polish,
+    threads: usize,
+) -> Result<Run, String> {
     let inst = instance(study, seed)?;
-    let r = solve(&inst, solver, seed, threads)?;
+    let m = method(&inst, solver, polish, seed, threads);
+    let r = solve(&inst, &m)?;
     let suite = match study.agents {
         Some(d) => format!("{}:{d}", study.name),
         None => study.name.to_string(),
+    };
+    let polish_flag = match &m {
+        Method::Fbdl {
+            polish: Polish::Always,
+            ..
+        } => " --polish always",
+        Method::Fbdl {
+            polish: Polish::Unsatisfied,
+            ..
+        } => " --polish unsatisfied",
+        _ => "",
     };
     Ok(Run {
         study: study.name.to_string(),
         spec: study.spec_path().to_string(),
         agents: inst.mission.agents.len(),
-        solver,
+        solver: m.label().to_string(),
         seed,
         starts: inst.starts.iter().map(|p| [p[0], p[1], p[2]]).collect(),
-        satisfied: r.robustness > 0.0,
+        satisfied: r.satisfied(),
         robustness: r.robustness,
         smooth_robustness: r.smooth_robustness,
         t_sat_s: r.t_sat,
         t_term_s: r.t_term,
         iterations: r.iterations,
-        stop: format!("{:?}", r.stop),
-        replay: match solver {
-            Solver::FbdlPolish => {
-                format!("stlc bench {suite} --seed {seed} --runs 1 --solver fbdl --polish")
-            }
-            _ => format!(
-                "stlc bench {suite} --seed {seed} --runs 1 --solver {}",
-                solver.name()
-            ),
-        },
+        stop: r.stop.name().to_string(),
+        replay: format!(
+            "stlc bench {suite} --seed {seed} --runs 1 --solver {}{polish_flag}",
+            m.name()
+        ),
     })
 }
 
@@ -326,19 +309,24 @@ pub fn mean_std(xs: &[f64]) -> Option<(f64, f64)> {
 }
 
 /// The paper's figures for a study cell: (T_sat, T_term, robustness), means.
-pub fn paper(study: &str, agents: usize, solver: Solver) -> Option<(f64, f64, f64)> {
+pub fn paper(study: &str, agents: usize, label: &str) -> Option<(f64, f64, f64)> {
+    let solver = if label.starts_with("fbdl") {
+        Solver::Fbdl
+    } else {
+        Solver::Centralized
+    };
     use Solver::*;
     Some(match (study, agents, solver) {
         ("reach_avoid", 2, Centralized) => (0.135, 2.763, 0.209),
-        ("reach_avoid", 2, Fbdl | FbdlPolish | FbdlRescue) => (0.084, 0.931, 0.188),
+        ("reach_avoid", 2, Fbdl) => (0.084, 0.931, 0.188),
         ("reach_avoid", 4, Centralized) => (0.609, 6.994, 0.121),
-        ("reach_avoid", 4, Fbdl | FbdlPolish | FbdlRescue) => (0.276, 1.9141, 0.059),
+        ("reach_avoid", 4, Fbdl) => (0.276, 1.9141, 0.059),
         ("reach_avoid", 8, Centralized) => (3.033, 23.468, 0.064),
-        ("reach_avoid", 8, Fbdl | FbdlPolish | FbdlRescue) => (1.081, 6.672, 0.023),
+        ("reach_avoid", 8, Fbdl) => (1.081, 6.672, 0.023),
         ("reach_avoid_until", 2, Centralized) => (1.83, 19.8, 0.149),
-        ("reach_avoid_until", 2, Fbdl | FbdlPolish | FbdlRescue) => (0.35, 0.96, 0.045),
+        ("reach_avoid_until", 2, Fbdl) => (0.35, 0.96, 0.045),
         ("surveillance", 3, Centralized) => (33.0, 64.01, 0.096),
-        ("surveillance", 3, Fbdl | FbdlPolish | FbdlRescue) => (14.67, 44.05, 0.094),
+        ("surveillance", 3, Fbdl) => (14.67, 44.05, 0.094),
         _ => return None,
     })
 }
@@ -350,8 +338,8 @@ pub struct Row {
     pub study: String,
     /// Agents.
     pub agents: usize,
-    /// Solver.
-    pub solver: Solver,
+    /// The method's label.
+    pub solver: String,
     /// Runs.
     pub runs: usize,
     /// Runs whose plan satisfies the mission.
@@ -368,9 +356,9 @@ pub struct Row {
 
 /// Groups runs by (study, agents, solver), in first-seen order.
 pub fn summarize(runs: &[Run]) -> Vec<Row> {
-    let mut keys: Vec<(String, usize, Solver)> = Vec::new();
+    let mut keys: Vec<(String, usize, String)> = Vec::new();
     for r in runs {
-        let k = (r.study.clone(), r.agents, r.solver);
+        let k = (r.study.clone(), r.agents, r.solver.clone());
         if !keys.contains(&k) {
             keys.push(k);
         }
@@ -410,7 +398,7 @@ pub fn table(rows: &[Row]) -> String {
     o.push_str("| study | D | solver | T_sat (s) | paper | T_term (s) | paper | robustness | paper | iterations | success |\n");
     o.push_str("|---|---|---|---|---|---|---|---|---|---|---|\n");
     for r in rows {
-        let p = paper(&r.study, r.agents, r.solver);
+        let p = paper(&r.study, r.agents, &r.solver);
         let cmp = |ours: Option<f64>, theirs: Option<f64>, digits: usize| match (ours, theirs) {
             (Some(a), Some(b)) if b != 0.0 => format!("{b:.digits$} ({:.2}×)", a / b),
             (_, Some(b)) => format!("{b:.digits$}"),
@@ -425,7 +413,7 @@ pub fn table(rows: &[Row]) -> String {
             "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.0} | {}/{} |\n",
             r.study,
             r.agents,
-            r.solver.name(),
+            r.solver,
             t_sat,
             cmp(r.t_sat.map(|x| x.0), p.map(|x| x.0), 3),
             pm(r.t_term, 3),

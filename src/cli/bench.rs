@@ -4,7 +4,8 @@
 use super::Exit;
 use serde_json::json;
 use std::io::IsTerminal;
-use stlc::bench::{self, Solver};
+use stlc::bench;
+use stlc::plan::{Polish, Solver};
 
 /// Arguments of `stlc bench`.
 #[derive(clap::Args)]
@@ -41,12 +42,12 @@ pub struct Args {
     #[arg(long, value_name = "S", default_value_t = 1)]
     seed: u64,
     /// Which solvers to run.
-    #[arg(long, value_enum, default_value_t = Which::Both)]
+    #[arg(long, value_enum, default_value_t = Which(&[Solver::Fbdl, Solver::Centralized]))]
     solver: Which,
     /// When FBDL's plans are polished by the centralized solver (as `stlc plan --polish`):
     /// `never` (the default here: FBDL alone), `unsatisfied` (`stlc plan`'s default; reported
     /// as `fbdl+rescue`) or `always` (`fbdl+polish`). `--polish` alone is `always`.
-    #[arg(long, value_enum, value_name = "WHEN", default_value_t = super::plan::PolishArg::Never,
+    #[arg(long, value_enum, value_name = "WHEN", default_value_t = super::plan::PolishArg(Polish::Never),
           num_args = 0..=1, default_missing_value = "always")]
     polish: super::plan::PolishArg,
     /// Write every run (seed, starts, figures) and the summary as JSON.
@@ -61,12 +62,25 @@ pub struct Args {
     no_progress: bool,
 }
 
-/// `--solver` values.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-enum Which {
-    Fbdl,
-    Centralized,
-    Both,
+/// `--solver` values: which of the library's [`Solver`]s to run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Which(&'static [Solver]);
+
+impl clap::ValueEnum for Which {
+    fn value_variants<'a>() -> &'a [Self] {
+        &[
+            Which(&[Solver::Fbdl]),
+            Which(&[Solver::Centralized]),
+            Which(&[Solver::Fbdl, Solver::Centralized]),
+        ]
+    }
+
+    fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
+        Some(clap::builder::PossibleValue::new(match self.0 {
+            [one] => one.name(),
+            _ => "both",
+        }))
+    }
 }
 
 fn cpu_model() -> String {
@@ -106,16 +120,8 @@ pub fn run(args: Args) -> Exit {
         eprintln!("error: {e}");
         return Exit::Usage;
     }
-    let fbdl = match args.polish {
-        super::plan::PolishArg::Never => Solver::Fbdl,
-        super::plan::PolishArg::Unsatisfied => Solver::FbdlRescue,
-        super::plan::PolishArg::Always => Solver::FbdlPolish,
-    };
-    let solvers: Vec<Solver> = match args.solver {
-        Which::Fbdl => vec![fbdl],
-        Which::Centralized => vec![Solver::Centralized],
-        Which::Both => vec![fbdl, Solver::Centralized],
-    };
+    let solvers = args.solver.0;
+    let polish = args.polish.0;
     let total: usize = studies
         .iter()
         .map(|s| args.runs.unwrap_or(s.runs) * solvers.len())
@@ -138,14 +144,14 @@ pub fn run(args: Args) -> Exit {
     for study in &studies {
         for i in 0..args.runs.unwrap_or(study.runs) {
             let seed = args.seed + i as u64;
-            for &solver in &solvers {
+            for &solver in solvers {
                 bar.set_message(format!(
                     "{} D={} {} seed {seed}",
                     study.name,
                     study.agents.map_or("-".to_string(), |d| d.to_string()),
                     solver.name()
                 ));
-                match bench::run(study, seed, solver, threads) {
+                match bench::run(study, seed, solver, polish, threads) {
                     Ok(r) => runs.push(r),
                     Err(e) => {
                         bar.finish_and_clear();

@@ -5,7 +5,7 @@ use serde_json::{Value, json};
 use std::fmt::Write;
 use std::io::IsTerminal;
 use std::time::{Duration, Instant};
-use stlc::plan::{self, Plan, Problem, Schedule, Settings, StepRule};
+use stlc::plan::{self, Method, Plan, Polish, Problem, Schedule, Settings, Solver, StepRule};
 use stlc::sema::print::num;
 
 /// Arguments of `stlc plan`.
@@ -51,8 +51,8 @@ pub struct Args {
     #[arg(long, value_name = "FILE")]
     starts: Option<String>,
     /// The method: FBDL (Algorithm 1, distributed) or the centralized SQP baseline.
-    #[arg(long, value_enum, default_value_t = Solver::Fbdl)]
-    solver: Solver,
+    #[arg(long, value_enum, default_value_t = SolverArg(Solver::Fbdl))]
+    solver: SolverArg,
     /// Iteration limit of one run (default: 2000 for fbdl, 500 for centralized).
     #[arg(long, value_name = "R")]
     max_iter: Option<usize>,
@@ -78,7 +78,7 @@ pub struct Args {
     /// FBDL: when to polish the plan with the centralized solver (SQP started from FBDL's
     /// plan, run to a local optimum; a joint, not distributed, solve). `--polish` alone is
     /// `always`.
-    #[arg(long, value_enum, value_name = "WHEN", default_value_t = PolishArg::Unsatisfied,
+    #[arg(long, value_enum, value_name = "WHEN", default_value_t = PolishArg(Polish::Unsatisfied),
           num_args = 0..=1, default_missing_value = "always")]
     polish: PolishArg,
     /// FBDL: iterations of all runs together (continuation and restarts included).
@@ -107,44 +107,62 @@ pub struct Args {
     color: Color,
 }
 
-/// `--polish` values.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum PolishArg {
-    /// Never: FBDL's plan as it is.
-    Never,
-    /// Only when FBDL's plan does not satisfy the mission (a last attempt before giving up).
-    Unsatisfied,
-    /// Always (for robustness).
-    Always,
-}
+/// `--polish` values: the library's [`Polish`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PolishArg(pub Polish);
 
-impl From<PolishArg> for plan::central::Polish {
-    fn from(p: PolishArg) -> Self {
-        match p {
-            PolishArg::Never => plan::central::Polish::Never,
-            PolishArg::Unsatisfied => plan::central::Polish::Unsatisfied,
-            PolishArg::Always => plan::central::Polish::Always,
-        }
+impl clap::ValueEnum for PolishArg {
+    fn value_variants<'a>() -> &'a [Self] {
+        &[
+            PolishArg(Polish::Never),
+            PolishArg(Polish::Unsatisfied),
+            PolishArg(Polish::Always),
+        ]
+    }
+
+    fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
+        use clap::builder::PossibleValue;
+        Some(match self.0 {
+            Polish::Never => PossibleValue::new("never").help("Never: FBDL's plan as it is"),
+            Polish::Unsatisfied => PossibleValue::new("unsatisfied").help(
+                "Only when FBDL's plan does not satisfy the mission (a last attempt before giving up)",
+            ),
+            Polish::Always => PossibleValue::new("always").help("Always (for robustness)"),
+        })
     }
 }
 
-/// `--solver` values.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum Solver {
-    /// Fly-by-Distributed-Logic: Algorithm 1, one convex subproblem per agent of a group.
-    Fbdl,
-    /// Centralized: SQP over every agent's waypoints at once (L-BFGS Hessian, clarabel QPs,
-    /// Armijo line search), run to a local optimum.
-    Centralized,
+/// `--solver` values: the library's [`Solver`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SolverArg(pub Solver);
+
+impl clap::ValueEnum for SolverArg {
+    fn value_variants<'a>() -> &'a [Self] {
+        &[SolverArg(Solver::Fbdl), SolverArg(Solver::Centralized)]
+    }
+
+    fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
+        use clap::builder::PossibleValue;
+        let help = match self.0 {
+            Solver::Fbdl => {
+                "Fly-by-Distributed-Logic: Algorithm 1, one convex subproblem per agent of a group"
+            }
+            Solver::Centralized => {
+                "Centralized: SQP over every agent's waypoints at once (L-BFGS Hessian, clarabel \
+                 QPs, Armijo line search), run to a local optimum"
+            }
+        };
+        Some(PossibleValue::new(self.0.name()).help(help))
+    }
 }
 
-impl Solver {
-    /// `fbdl` or `centralized`, as written in plan.json.
-    pub fn name(self) -> &'static str {
-        match self {
-            Solver::Fbdl => "fbdl",
-            Solver::Centralized => "centralized",
+/// A setting the library refused, said with its command-line flag.
+pub fn setting_error(e: plan::PlanError) -> Exit {
+    match e {
+        plan::PlanError::Invalid { setting, rule } => {
+            usage(format!("`--{}` {rule}", setting.replace('_', "-")))
         }
+        e => usage(e),
     }
 }
 
@@ -190,36 +208,38 @@ fn read_starts(path: &str, agents: usize) -> Result<Vec<nalgebra::Vector3<f64>>,
 
 /// Runs `stlc plan`.
 pub fn run(args: Args) -> Exit {
-    if args.max_iter == Some(0) {
-        return usage("`--max-iter` must be at least 1");
-    }
-    if args.budget == 0 {
-        return usage("`--budget` must be at least 1");
-    }
-    let max_iter = args.max_iter.unwrap_or(match args.solver {
+    let solver = args.solver.0;
+    let max_iter = args.max_iter.unwrap_or(match solver {
         Solver::Fbdl => plan::DEFAULT_MAX_ITER,
         Solver::Centralized => plan::central::DEFAULT_MAX_ITER,
     });
+    // Every setting is checked before anything is read; `k` and the seed follow from the
+    // mission and are filled in below.
+    let mut settings = Settings {
+        alpha: args.alpha,
+        step: args.gamma.map_or(StepRule::Paper, StepRule::Constant),
+        max_iter,
+        patience: args.patience,
+        threshold: args.threshold,
+        threads: args.threads.unwrap_or(0),
+        restarts: args.restarts,
+        budget: args.budget,
+        k_steps: args.k_steps,
+        ..Settings::default()
+    };
+    let mut sqp = plan::SqpSettings {
+        max_iter: if solver == Solver::Centralized {
+            max_iter
+        } else {
+            plan::central::DEFAULT_MAX_ITER
+        },
+        ..Default::default()
+    };
+    if let Err(e) = settings.validate().and_then(|()| sqp.validate()) {
+        return setting_error(e);
+    }
     if args.block == 0 {
         return usage("`--block` must be at least 1");
-    }
-    if args.patience == 0 {
-        return usage("`--patience` must be at least 1");
-    }
-    if !(args.alpha.is_finite() && args.alpha > 0.0) {
-        return usage(format!(
-            "`--alpha` must be a positive number, found {}",
-            args.alpha
-        ));
-    }
-    if !(args.threshold.is_finite() && args.threshold >= 0.0) {
-        return usage(format!(
-            "`--threshold` must be a number >= 0, found {}",
-            args.threshold
-        ));
-    }
-    if let Some(g) = args.gamma.filter(|g| !(*g > 0.0 && *g <= 1.0)) {
-        return usage(format!("`--gamma` must be in (0, 1], found {g}"));
     }
     let exports: Vec<super::export::Target> = args
         .export
@@ -287,27 +307,22 @@ pub fn run(args: Args) -> Exit {
         Ok(p) => p,
         Err(e) => return usage(e),
     };
-    let settings = Settings {
-        k,
-        alpha: args.alpha,
-        step: args.gamma.map_or(StepRule::Paper, StepRule::Constant),
-        max_iter,
-        patience: args.patience,
-        threshold: args.threshold,
-        threads: args.threads.unwrap_or(0),
-        restarts: args.restarts,
-        budget: args.budget,
-        k_steps: args.k_steps,
-        seed,
+    settings.k = k;
+    settings.seed = seed;
+    sqp.k = k;
+    let method = match solver {
+        Solver::Fbdl => Method::Fbdl {
+            settings,
+            schedule,
+            polish: args.polish.0,
+            sqp,
+        },
+        Solver::Centralized => Method::Centralized(sqp),
     };
 
     let show = !args.no_progress && std::io::stderr().is_terminal();
     let bar = if show {
-        let len = match args.solver {
-            Solver::Fbdl => args.budget,
-            Solver::Centralized => max_iter,
-        };
-        let b = indicatif::ProgressBar::new(len as u64);
+        let b = indicatif::ProgressBar::new(method.iteration_bound() as u64);
         b.set_style(
             indicatif::ProgressStyle::with_template("{spinner} iter {pos:>5}/{len} {msg}")
                 .expect("a valid template"),
@@ -329,26 +344,11 @@ pub fn run(args: Args) -> Exit {
             ));
         }
     };
-    let sqp = plan::central::SqpSettings {
-        k,
-        max_iter: if args.solver == Solver::Centralized {
-            max_iter
-        } else {
-            plan::central::DEFAULT_MAX_ITER
-        },
-        ..Default::default()
-    };
-    let result = match args.solver {
-        Solver::Fbdl => plan::plan(&problem, &settings, &schedule, &mut on_progress)
-            .and_then(|r| plan::central::polish_when(&problem, r, args.polish.into(), &sqp)),
-        Solver::Centralized => {
-            plan::central::plan(&problem, &sqp, &mut on_progress).map(|r| (r, false))
-        }
-    };
+    let result = plan::solve(&problem, &method, &mut on_progress);
     bar.finish_and_clear();
-    let (result, polished) = match result {
+    let result = match result {
         Ok(r) => r,
-        Err(e) => return usage(e),
+        Err(e) => return setting_error(e),
     };
 
     let peaks: Vec<plan::Peaks> = result
@@ -356,25 +356,10 @@ pub fn run(args: Args) -> Exit {
         .iter()
         .map(|w| plan::peaks(&problem.map, w, plan::peak_steps(&problem.map)))
         .collect();
-    let summary = summary(
-        &src.name,
-        &m,
-        &problem,
-        (args.solver, &settings, &schedule, polished),
-        seed,
-        &result,
-        &peaks,
-    );
+    let summary = summary(&src.name, &m, &problem, &method, seed, &result, &peaks);
     let mut text = summary;
     let doc = (args.out.is_some() || args.plot.is_some() || !exports.is_empty()).then(|| {
-        plan_json(
-            &src.name,
-            seed,
-            &m,
-            &problem,
-            (args.solver, &settings, polished),
-            &result,
-        )
+        plan_json(&src.name, seed, &m, &problem, &method, &result)
     });
     if let (Some(path), Some(doc)) = (&args.out, &doc) {
         let body = serde_json::to_string(doc).expect("JSON of finite numbers") + "\n";
@@ -419,30 +404,58 @@ pub fn run(args: Args) -> Exit {
         }
     }
     super::out(&text);
-    if let Some(e) = export_failed.filter(|_| result.robustness > 0.0) {
+    if let Some(e) = export_failed.filter(|_| result.satisfied()) {
         return e;
     }
-    if result.robustness > 0.0 {
+    if result.satisfied() {
         Exit::Ok
     } else {
         Exit::Unsatisfied
     }
 }
 
-#[allow(clippy::too_many_arguments)]
+/// Why a phase stopped, in words.
+fn stop_reason(stop: plan::StopReason, method: &Method) -> String {
+    match stop {
+        plan::StopReason::MaxIter => "iteration limit".to_string(),
+        plan::StopReason::Budget => "iteration budget used up".to_string(),
+        plan::StopReason::Stalled => match method {
+            Method::Fbdl { settings: s, .. } => format!(
+                "best robustness gained < {} in {} iterations",
+                s.threshold, s.patience
+            ),
+            Method::Centralized(_) => "best robustness stalled".to_string(),
+        },
+        plan::StopReason::Converged => format!(
+            "local optimum: predicted ascent < {}",
+            plan::central::DEFAULT_TOL
+        ),
+        plan::StopReason::LineSearch => {
+            "local optimum: no ascent along the QP step, even after a restart".to_string()
+        }
+        plan::StopReason::SolverFailed => "the QP solver failed".to_string(),
+    }
+}
+
 fn summary(
     name: &str,
     m: &stlc::sema::Mission,
     p: &Problem,
-    (solver, s, sched, polish): (Solver, &Settings, &Schedule, bool),
+    method: &Method,
     seed: u64,
     r: &Plan,
     peaks: &[plan::Peaks],
 ) -> String {
     let mut o = String::new();
-    let sat = r.robustness > 0.0;
-    let method = match solver {
-        Solver::Fbdl => format!(
+    let sat = r.satisfied();
+    let polish = r.polished();
+    let k = method.k();
+    let method_text = match method {
+        Method::Fbdl {
+            settings: s,
+            schedule: sched,
+            ..
+        } => format!(
             "fbdl{}, alpha = {}, {} group{}{}",
             if polish { " + centralized polish" } else { "" },
             s.alpha,
@@ -454,14 +467,14 @@ fn summary(
                 String::new()
             }
         ),
-        Solver::Centralized => format!("centralized SQP (L-BFGS memory {})", plan::central::MEMORY),
+        Method::Centralized(_) => format!("centralized SQP (L-BFGS memory {})", plan::central::MEMORY),
     };
     writeln!(
         o,
-        "plan: {name}: {} agent{}, seed {seed}, k = {}, {method}",
+        "plan: {name}: {} agent{}, seed {seed}, k = {}, {method_text}",
         p.agents(),
         if p.agents() == 1 { "" } else { "s" },
-        num(s.k),
+        num(k),
     )
     .unwrap();
     writeln!(
@@ -478,20 +491,14 @@ fn summary(
         num(r.delta)
     )
     .unwrap();
-    let why = match r.stop {
-        plan::StopReason::MaxIter => "iteration limit".to_string(),
-        plan::StopReason::Stalled => format!(
-            "best robustness gained < {} in {} iterations",
-            s.threshold, s.patience
-        ),
-        plan::StopReason::Converged => format!(
-            "local optimum: predicted ascent < {}",
-            plan::central::DEFAULT_TOL
-        ),
-        plan::StopReason::LineSearch => {
-            "local optimum: no ascent along the QP step, even after a restart".to_string()
-        }
-        plan::StopReason::SolverFailed => "the QP solver failed".to_string(),
+    let why = if polish {
+        r.phases
+            .iter()
+            .map(|ph| format!("{}: {}", ph.solver, stop_reason(ph.stop, method)))
+            .collect::<Vec<_>>()
+            .join("; then ")
+    } else {
+        stop_reason(r.stop, method)
     };
     writeln!(
         o,
@@ -512,11 +519,18 @@ fn summary(
         100.0 * r.tape_s / r.t_term.max(1e-12)
     )
     .unwrap();
-    if r.qp_failures > 0 {
+    if r.qp_failures.total() > 0 {
+        let by: Vec<String> = r
+            .qp_failures
+            .0
+            .iter()
+            .map(|(status, n)| format!("{status} {n}"))
+            .collect();
         writeln!(
             o,
-            "warning            {} subproblem(s) failed to solve; those agents kept their waypoints",
-            r.qp_failures
+            "warning            {} subproblem(s) failed to solve ({}); those agents kept their waypoints",
+            r.qp_failures.total(),
+            by.join(", ")
         )
         .unwrap();
     }
@@ -579,7 +593,7 @@ fn plan_json(
     seed: u64,
     m: &stlc::sema::Mission,
     p: &Problem,
-    (solver, s, polish): (Solver, &Settings, bool),
+    method: &Method,
     r: &Plan,
 ) -> Value {
     use stlc::sema::Signal;
@@ -610,10 +624,10 @@ fn plan_json(
         .collect();
     json!({
         "spec": spec,
-        "solver": solver.name(),
-        "polish": polish,
+        "solver": method.name(),
+        "polish": r.polished(),
         "seed": seed,
-        "satisfied": r.robustness > 0.0,
+        "satisfied": r.satisfied(),
         "robustness": ext(r.robustness),
         "smooth_robustness": ext(r.smooth_robustness),
         "delta": r.delta,
@@ -623,8 +637,20 @@ fn plan_json(
         "t_term_s": r.t_term,
         "tau": m.planner.tau,
         "dt": m.planner.dt,
-        "k": s.k,
-        "alpha": (solver == Solver::Fbdl).then_some(s.alpha),
+        "k": method.k(),
+        "alpha": match method {
+            Method::Fbdl { settings, .. } => Some(settings.alpha),
+            Method::Centralized(_) => None,
+        },
+        "stop": r.stop.name(),
+        "phases": r.phases.iter().map(|ph| json!({
+            "solver": ph.solver,
+            "iterations": ph.iterations,
+            "stop": ph.stop.name(),
+            "robustness": ext(ph.robustness),
+            "time_s": ph.time_s,
+        })).collect::<Vec<_>>(),
+        "qp_failures": r.qp_failures.0,
         "agents": agents,
         "history": history,
     })

@@ -18,11 +18,16 @@
 //! from a random feasible point: every agent's projection of a uniform workspace point, up
 //! to `restarts` times). `budget` bounds the iterations of all of them together.
 //!
-//! The agents of a group solve in parallel; each writes only its own waypoints, so the result
-//! is bit-for-bit the same whatever the thread count.
+//! Each agent is an [`Agent`] (its waypoints, its projections, its step); they publish their
+//! waypoints through an [`Exchange`] (here [`Shared`], in memory). The agents of a group
+//! step in parallel; each writes only its own waypoints, so the result is bit-for-bit the
+//! same whatever the thread count. The bookkeeping is the [`Recorder`] the centralized
+//! solver uses too.
 
-use super::qp::{AxisQp, Outcome};
-use super::{HistoryEntry, Plan, PlanError, Problem, Schedule, Settings};
+use super::agent::{Agent, Exchange, Shared};
+use super::outcome::{Plan, Progress, StopReason, satisfies};
+use super::record::Recorder;
+use super::{PlanError, Problem, Schedule, Settings};
 use crate::ir::{Evaluator, Signals};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -44,52 +49,37 @@ fn restart_target(p: &Problem, a: usize, rng: &mut ChaCha8Rng) -> [f64; 3] {
     })
 }
 
-/// Reported after every iteration.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Progress {
-    /// Iteration.
-    pub iter: usize,
-    /// Exact robustness of the iterate.
-    pub robustness: f64,
-    /// Smooth robustness of the iterate.
-    pub smooth_robustness: f64,
-    /// Best exact robustness so far.
-    pub best: f64,
-    /// The iteration limit.
-    pub max_iter: usize,
-}
-
-/// Why the iteration stopped.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum StopReason {
-    /// The iteration limit was reached.
-    MaxIter,
-    /// The best robustness stopped improving (by the threshold, for the patience).
-    Stalled,
-    /// Centralized: the QP step predicts less ascent than the tolerance (a local optimum).
-    Converged,
-    /// Centralized: no step along the QP direction increases the smooth robustness.
-    LineSearch,
-    /// Centralized: the QP solver failed.
-    SolverFailed,
-}
-
-/// Copies every agent's waypoints into the flat layout of [`Problem::hover`].
-fn gather(states: &[AgentState], out: &mut [f64]) {
-    let mut at = 0;
-    for st in states {
-        out[at..at + st.y.len()].copy_from_slice(&st.y);
-        at += st.y.len();
+/// Copies every agent's published waypoints into `out`, laid out as [`Problem::hover`].
+fn gather(ex: &dyn Exchange, agents: usize, out: &mut [f64]) {
+    let per = out.len() / agents.max(1);
+    for b in 0..agents {
+        out[b * per..(b + 1) * per].copy_from_slice(ex.waypoints(b));
     }
 }
 
-struct AgentState {
-    qps: Vec<AxisQp>,
-    /// Waypoints, `(N+1) × 3` column-major.
-    y: Vec<f64>,
-    g: Vec<f64>,
-    z: Vec<f64>,
-    out: Vec<f64>,
+/// Checks FBDL's settings and schedule against `p`.
+pub fn validate(p: &Problem, s: &Settings, sched: &Schedule) -> Result<(), PlanError> {
+    s.validate()?;
+    if sched.block == 0 {
+        return Err(PlanError::Invalid {
+            setting: "block",
+            rule: "must be at least 1".into(),
+        });
+    }
+    let agents = p.agents();
+    let mut seen = vec![false; agents];
+    let partition = sched.groups.iter().all(|g| {
+        !g.is_empty()
+            && g
+                .iter()
+                .all(|&a| a < agents && !std::mem::replace(&mut seen[a], true))
+    }) && seen.iter().all(|x| *x);
+    if !partition {
+        return Err(PlanError::Setting(
+            "the groups are not a partition of the agents".into(),
+        ));
+    }
+    Ok(())
 }
 
 /// Runs Algorithm 1 on `p`.
@@ -99,106 +89,35 @@ pub fn plan(
     sched: &Schedule,
     progress: &mut dyn FnMut(&Progress),
 ) -> Result<Plan, PlanError> {
-    if !(s.k > 0.0 && s.k.is_finite()) {
-        return Err(PlanError::Setting(format!(
-            "k must be positive, not {}",
-            s.k
-        )));
-    }
-    if !(s.alpha > 0.0 && s.alpha.is_finite()) {
-        return Err(PlanError::Setting(format!(
-            "alpha must be positive, not {}",
-            s.alpha
-        )));
-    }
-    let agents = p.agents();
-    let mut seen = vec![false; agents];
-    for g in &sched.groups {
-        for &a in g {
-            if a >= agents || std::mem::replace(&mut seen[a], true) {
-                return Err(PlanError::Setting(
-                    "the groups are not a partition of the agents".into(),
-                ));
-            }
-        }
-    }
-    if seen.iter().any(|x| !x) || sched.groups.iter().any(|g| g.is_empty()) {
-        return Err(PlanError::Setting(
-            "the groups are not a partition of the agents".into(),
-        ));
-    }
-    if s.threads > super::MAX_THREADS {
-        return Err(PlanError::Setting(format!(
-            "at most {} threads, not {}",
-            super::MAX_THREADS,
-            s.threads
-        )));
-    }
+    validate(p, s, sched)?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(s.threads)
         .build()
         .map_err(|e| PlanError::Setting(format!("cannot start threads: {e}")))?;
 
+    let agents = p.agents();
     let n1 = p.n1();
-    let n = n1 - 1;
     let hover = p.hover();
-    let mut states = Vec::with_capacity(agents);
-    for a in 0..agents {
-        let mut qps = Vec::with_capacity(3);
-        for l in 0..3 {
-            let qp = AxisQp::new(&p.map, p.starts[a][l], &p.limits[a][l]).map_err(|why| {
-                PlanError::InfeasibleStart {
-                    agent: p.names[a].clone(),
-                    why: format!("on the {} axis, {why}", ["x", "y", "z"][l]),
-                }
-            })?;
-            qps.push(qp);
-        }
-        states.push(AgentState {
-            qps,
-            y: hover[a * 3 * n1..(a + 1) * 3 * n1].to_vec(),
-            g: vec![0.0; 3 * n1],
-            z: vec![0.0; n],
-            out: vec![0.0; n],
-        });
-    }
+    let mut fleet: Vec<Agent> = (0..agents)
+        .map(|a| Agent::new(p, a))
+        .collect::<Result<_, _>>()?;
+    let mut ex = Shared::new(hover.clone(), 3 * n1);
+    let mut grads = vec![vec![0.0; 3 * n1]; agents];
 
-    let t0 = Instant::now();
+    let mut rec = Recorder::start(s.max_iter, progress);
     let mut ev = Evaluator::new(p.tape);
     let mut sig = p.signals(&hover);
     let mut grad = Signals::zeros(agents, p.map.samples);
     let mut smooth = ev.gradient(&sig, s.k, &mut grad);
     let mut exact = ev.exact(&sig);
-    let mut history = vec![HistoryEntry {
-        iter: 0,
-        robustness: exact,
-        smooth_robustness: smooth,
-        time_s: t0.elapsed().as_secs_f64(),
-    }];
-    let mut best = hover.clone();
+    rec.initial(&hover, exact, smooth);
     let mut abest = hover.clone();
-    let (mut best_r, mut best_iter) = (exact, 0);
-    let (mut t_sat, mut sat_iter) = if exact > 0.0 {
-        (Some(t0.elapsed().as_secs_f64()), Some(0))
-    } else {
-        (None, None)
-    };
     let mut in_group = vec![false; agents];
-    let mut qp_failures = 0;
     let mut stop = StopReason::MaxIter;
-    let mut iterations = 0;
-    let (mut qp_s, mut tape_s) = (0.0, 0.0);
-    progress(&Progress {
-        iter: 0,
-        robustness: exact,
-        smooth_robustness: smooth,
-        best: best_r,
-        max_iter: s.max_iter,
-    });
 
     'attempts: for attempt in 0..=s.restarts {
         if attempt > 0 {
-            if best_r > 0.0 {
+            if satisfies(rec.best_robustness()) {
                 break;
             }
             // Multi-start: a new feasible initial point, each agent flying as fast as its
@@ -206,45 +125,38 @@ pub fn plan(
             let tq = Instant::now();
             let mut rng = ChaCha8Rng::seed_from_u64(s.seed);
             rng.set_stream(attempt as u64);
-            for (a, st) in states.iter_mut().enumerate() {
-                let target = restart_target(p, a, &mut rng);
-                for (l, &goal) in target.iter().enumerate() {
-                    let col = l * n1 + 1..(l + 1) * n1;
-                    st.z.fill(goal);
-                    let hover_col = &hover[a * 3 * n1 + col.start..a * 3 * n1 + col.end];
-                    if st.qps[l].project(&st.z, hover_col, &mut st.out) == Outcome::Failed {
-                        qp_failures += 1;
-                    }
-                    st.y[col].copy_from_slice(&st.out);
-                }
+            for (a, agent) in fleet.iter_mut().enumerate() {
+                agent.fly_towards(restart_target(p, a, &mut rng));
+                ex.publish(a, agent.waypoints());
             }
-            qp_s += tq.elapsed().as_secs_f64();
+            rec.qp_s += tq.elapsed().as_secs_f64();
             let tt = Instant::now();
-            for (a, st) in states.iter().enumerate() {
-                p.fill_signals(a, &st.y, &mut sig);
+            for a in 0..agents {
+                p.fill_signals(a, ex.waypoints(a), &mut sig);
             }
             ev.gradient(&sig, s.k, &mut grad);
             exact = ev.exact(&sig);
-            tape_s += tt.elapsed().as_secs_f64();
+            rec.tape_s += tt.elapsed().as_secs_f64();
         }
         let mut abest_r = exact;
-        gather(&states, &mut abest);
+        gather(&ex, agents, &mut abest);
         for phase in 0..=s.k_steps {
             // Continuation on k: an unsatisfied run goes on from its best iterate with a
             // sharper smoothing (k × 4 per step), the smooth optimum nearer the exact one.
             let k = s.k * 4f64.powi(phase as i32);
             if phase > 0 {
-                if best_r > 0.0 {
+                if satisfies(rec.best_robustness()) {
                     break;
                 }
-                for (a, st) in states.iter_mut().enumerate() {
-                    st.y.copy_from_slice(&abest[a * 3 * n1..(a + 1) * 3 * n1]);
-                    p.fill_signals(a, &st.y, &mut sig);
+                for (a, agent) in fleet.iter_mut().enumerate() {
+                    agent.set_waypoints(&abest[a * 3 * n1..(a + 1) * 3 * n1]);
+                    ex.publish(a, agent.waypoints());
+                    p.fill_signals(a, ex.waypoints(a), &mut sig);
                 }
                 let tt = Instant::now();
                 ev.gradient(&sig, k, &mut grad);
                 exact = ev.exact(&sig);
-                tape_s += tt.elapsed().as_secs_f64();
+                rec.tape_s += tt.elapsed().as_secs_f64();
             }
             let (mut reference, mut last_gain) = (exact, 0);
             for r in 1.. {
@@ -256,68 +168,31 @@ pub fn plan(
                 let gamma = s.step.gamma(r);
                 let tq = Instant::now();
                 let alpha = s.alpha;
-                let failures: usize = pool.install(|| {
-                    states
+                pool.install(|| {
+                    fleet
                         .par_iter_mut()
-                        .enumerate()
-                        .filter(|(a, _)| in_group[*a])
-                        .map(|(a, st)| {
-                            p.pull_gradient(a, &grad, &mut st.g);
-                            let mut failed = 0;
-                            for l in 0..3 {
-                                let col = l * n1 + 1..(l + 1) * n1;
-                                for j in 0..n {
-                                    st.z[j] = st.y[col.start + j] + st.g[col.start + j] / alpha;
-                                }
-                                if st.qps[l].project(&st.z, &st.y[col.clone()], &mut st.out)
-                                    == Outcome::Failed
-                                {
-                                    failed += 1;
-                                }
-                                for (y, yh) in st.y[col].iter_mut().zip(&st.out) {
-                                    *y += gamma * (yh - *y);
-                                }
-                            }
-                            failed
-                        })
-                        .sum()
+                        .zip(grads.par_iter_mut())
+                        .filter(|(agent, _)| in_group[agent.index()])
+                        .for_each(|(agent, g)| {
+                            p.pull_gradient(agent.index(), &grad, g);
+                            agent.step(g, alpha, gamma);
+                        });
                 });
-                qp_failures += failures;
-                qp_s += tq.elapsed().as_secs_f64();
+                for &a in group {
+                    ex.publish(a, fleet[a].waypoints());
+                }
+                rec.qp_s += tq.elapsed().as_secs_f64();
                 let tt = Instant::now();
                 for &a in group {
-                    p.fill_signals(a, &states[a].y, &mut sig);
+                    p.fill_signals(a, ex.waypoints(a), &mut sig);
                 }
                 smooth = ev.gradient(&sig, k, &mut grad);
                 exact = ev.exact(&sig);
-                tape_s += tt.elapsed().as_secs_f64();
-                let now = t0.elapsed().as_secs_f64();
-                iterations += 1;
-                history.push(HistoryEntry {
-                    iter: iterations,
-                    robustness: exact,
-                    smooth_robustness: smooth,
-                    time_s: now,
-                });
-                if exact > 0.0 && t_sat.is_none() {
-                    t_sat = Some(now);
-                    sat_iter = Some(iterations);
-                }
-                if exact > best_r {
-                    best_r = exact;
-                    best_iter = iterations;
-                    gather(&states, &mut best);
-                }
-                progress(&Progress {
-                    iter: iterations,
-                    robustness: exact,
-                    smooth_robustness: smooth,
-                    best: best_r,
-                    max_iter: s.max_iter,
-                });
+                rec.tape_s += tt.elapsed().as_secs_f64();
+                rec.iterate(exact, smooth, |best| gather(&ex, agents, best));
                 if exact > abest_r {
                     abest_r = exact;
-                    gather(&states, &mut abest);
+                    gather(&ex, agents, &mut abest);
                 }
                 // The run's best: a phase starts from it, so this is the phase's best too.
                 if abest_r > reference + s.threshold {
@@ -328,8 +203,8 @@ pub fn plan(
                     stop = StopReason::Stalled;
                     break;
                 }
-                if iterations >= s.budget {
-                    stop = StopReason::MaxIter;
+                if rec.iterations() >= s.budget {
+                    stop = StopReason::Budget;
                     break 'attempts;
                 }
                 if r >= s.max_iter {
@@ -339,27 +214,8 @@ pub fn plan(
             }
         }
     }
-    let t_term = t0.elapsed().as_secs_f64();
-
-    let signals = p.signals(&best);
-    let robustness = ev.exact(&signals);
-    let smooth_robustness = ev.smooth(&signals, s.k);
-    let waypoints = p.waypoints_of(&best);
-    Ok(Plan {
-        waypoints,
-        signals,
-        robustness,
-        smooth_robustness,
-        delta: p.tape.delta(s.k),
-        iterations,
-        best_iter,
-        t_sat,
-        sat_iter,
-        t_term,
-        stop,
-        qp_failures,
-        qp_s,
-        tape_s,
-        history,
-    })
+    for agent in &mut fleet {
+        rec.failures.merge(&agent.take_failures());
+    }
+    Ok(rec.finish(p, &mut ev, s.k, "fbdl", stop))
 }

@@ -1,19 +1,32 @@
 //! Phase 4: trajectory planning. A checked mission and its tape become waypoints per agent
 //! that maximise the smooth robustness under the kinematic limits (FBDL, Algorithm 1).
 //!
+//! The front door is [`solve`]: a [`Problem`] and a [`Method`] in, a [`Plan`] out.
+//!
 //! - [`starts`]: start positions (fixed, or drawn from the seed);
 //! - [`qp`]: the per-agent, per-axis projection QPs (clarabel);
+//! - [`agent`]: one vehicle's step of Algorithm 1, and the [`Exchange`] agents talk through;
 //! - [`fbdl`]: Algorithm 1 itself;
-//! - [`central`]: the centralized baseline (SQP with a limited-memory BFGS Hessian);
+//! - [`central`]: the centralized baseline (SQP with a limited-memory BFGS Hessian), also the
+//!   polish of FBDL's plans;
+//! - [`outcome`]: the [`Plan`], [`Progress`], [`StopReason`], history;
+//! - `record`: the bookkeeping both solvers share;
 //! - [`Problem`]: everything fixed for one plan — the spline map `L`, the starts, the limits,
 //!   the tape.
 //!
 //! Like the rest of the library it does no I/O: progress is reported through a callback and
 //! the result is a [`Plan`] value.
+//!
+//! A new planner backend is one file (a function from `&Problem`, its settings and the
+//! progress callback to a [`Plan`], reporting through the recorder) and one [`Method`]
+//! variant that [`solve`] dispatches on.
 
+pub mod agent;
 pub mod central;
 pub mod fbdl;
+pub mod outcome;
 pub mod qp;
+mod record;
 pub mod starts;
 
 use crate::ir::{Signals, Tape};
@@ -21,7 +34,143 @@ use crate::sema::{Axis, Mission, Signal};
 use crate::traj::SplineMap;
 use nalgebra::Vector3;
 
-pub use fbdl::{Progress, StopReason, plan};
+pub use agent::{Agent, Exchange, Shared};
+pub use central::{Polish, SqpSettings};
+pub use outcome::{HistoryEntry, Phase, Plan, Progress, QpFailures, StopReason, satisfies};
+
+/// Which solver: the one enum that names them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Solver {
+    /// Fly-by-Distributed-Logic: Algorithm 1, one convex subproblem per agent of a group.
+    Fbdl,
+    /// Centralized: SQP over every agent's waypoints at once.
+    Centralized,
+}
+
+impl Solver {
+    /// Every solver.
+    pub const ALL: [Solver; 2] = [Solver::Fbdl, Solver::Centralized];
+
+    /// `fbdl` or `centralized`, as written in plan.json and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Solver::Fbdl => "fbdl",
+            Solver::Centralized => "centralized",
+        }
+    }
+}
+
+/// How to plan: a solver with all its settings.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Method {
+    /// FBDL (Algorithm 1 with its continuation and restarts), then the centralized solver
+    /// from its plan when `polish` wants it.
+    Fbdl {
+        /// Algorithm 1's settings.
+        settings: Settings,
+        /// Which agents step together.
+        schedule: Schedule,
+        /// When the centralized solver polishes the plan.
+        polish: Polish,
+        /// The polish's settings.
+        sqp: SqpSettings,
+    },
+    /// The centralized solver alone, from the hover point.
+    Centralized(SqpSettings),
+}
+
+impl Method {
+    /// The solver.
+    pub fn solver(&self) -> Solver {
+        match self {
+            Method::Fbdl { .. } => Solver::Fbdl,
+            Method::Centralized(_) => Solver::Centralized,
+        }
+    }
+
+    /// `fbdl` or `centralized`, as written in plan.json.
+    pub fn name(&self) -> &'static str {
+        self.solver().name()
+    }
+
+    /// The label of `stlc bench`'s rows: `fbdl`, `fbdl+rescue` (polished when unsatisfied),
+    /// `fbdl+polish` (always polished) or `centralized`.
+    pub fn label(&self) -> &'static str {
+        match self {
+            Method::Fbdl {
+                polish: Polish::Never,
+                ..
+            } => "fbdl",
+            Method::Fbdl {
+                polish: Polish::Unsatisfied,
+                ..
+            } => "fbdl+rescue",
+            Method::Fbdl {
+                polish: Polish::Always,
+                ..
+            } => "fbdl+polish",
+            Method::Centralized(_) => "centralized",
+        }
+    }
+
+    /// The smoothing constant `k` the plan is judged with.
+    pub fn k(&self) -> f64 {
+        match self {
+            Method::Fbdl { settings, .. } => settings.k,
+            Method::Centralized(s) => s.k,
+        }
+    }
+
+    /// The iteration limit shown with progress: FBDL's budget, the centralized solver's
+    /// `max_iter`.
+    pub fn iteration_bound(&self) -> usize {
+        match self {
+            Method::Fbdl { settings, .. } => settings.budget,
+            Method::Centralized(s) => s.max_iter,
+        }
+    }
+
+    /// Checks every setting (before any work).
+    pub fn validate(&self, p: &Problem) -> Result<(), PlanError> {
+        match self {
+            Method::Fbdl {
+                settings,
+                schedule,
+                sqp,
+                ..
+            } => {
+                fbdl::validate(p, settings, schedule)?;
+                sqp.validate()
+            }
+            Method::Centralized(s) => s.validate(),
+        }
+    }
+}
+
+/// Plans `p` with `method`, reporting every iterate to `progress`.
+pub fn solve(
+    p: &Problem,
+    method: &Method,
+    progress: &mut dyn FnMut(&Progress),
+) -> Result<Plan, PlanError> {
+    method.validate(p)?;
+    match method {
+        Method::Fbdl {
+            settings,
+            schedule,
+            polish,
+            sqp,
+        } => {
+            let first = fbdl::plan(p, settings, schedule, progress)?;
+            if polish.wanted(first.robustness) {
+                central::polish(p, first, sqp)
+            } else {
+                Ok(first)
+            }
+        }
+        Method::Centralized(s) => central::plan(p, s, progress),
+    }
+}
 
 /// Why a plan could not be made.
 #[derive(Clone, Debug, PartialEq)]
@@ -40,7 +189,15 @@ pub enum PlanError {
         /// Why.
         why: String,
     },
-    /// A setting out of range.
+    /// A setting out of range: `setting` (its name in [`Settings`] or [`SqpSettings`])
+    /// `rule` (for example "must be at least 1").
+    Invalid {
+        /// The setting's field name.
+        setting: &'static str,
+        /// What is wrong, said after the name.
+        rule: String,
+    },
+    /// A request that cannot be planned.
     Setting(String),
     /// The number of starts given does not match the agents.
     Starts(String),
@@ -55,6 +212,7 @@ impl std::fmt::Display for PlanError {
             PlanError::InfeasibleStart { agent, why } => {
                 write!(f, "the start of `{agent}` is infeasible: {why}")
             }
+            PlanError::Invalid { setting, rule } => write!(f, "`{setting}` {rule}"),
             PlanError::Setting(s) => write!(f, "{s}"),
             PlanError::Starts(s) => write!(f, "{s}"),
         }
@@ -149,6 +307,46 @@ pub struct Settings {
     /// Continuation on `k`: when a run ends unsatisfied, continue it from its best iterate
     /// with `k × 4`, up to this many times, before any restart. 0 is the paper's algorithm.
     pub k_steps: usize,
+}
+
+impl Settings {
+    /// Checks every setting against its range.
+    pub fn validate(&self) -> Result<(), PlanError> {
+        let bad = |setting: &'static str, rule: String| Err(PlanError::Invalid { setting, rule });
+        if !(self.k > 0.0 && self.k.is_finite()) {
+            return bad("k", format!("must be positive, not {}", self.k));
+        }
+        if !(self.alpha.is_finite() && self.alpha > 0.0) {
+            return bad("alpha", format!("must be a positive number, found {}", self.alpha));
+        }
+        if let StepRule::Constant(g) = self.step {
+            if !(g > 0.0 && g <= 1.0) {
+                return bad("gamma", format!("must be in (0, 1], found {g}"));
+            }
+        }
+        if !(self.threshold.is_finite() && self.threshold >= 0.0) {
+            return bad(
+                "threshold",
+                format!("must be a number >= 0, found {}", self.threshold),
+            );
+        }
+        for (setting, v) in [
+            ("max_iter", self.max_iter),
+            ("budget", self.budget),
+            ("patience", self.patience),
+        ] {
+            if v == 0 {
+                return bad(setting, "must be at least 1".into());
+            }
+        }
+        if self.threads > MAX_THREADS {
+            return bad(
+                "threads",
+                format!("must be at most {MAX_THREADS}, not {}", self.threads),
+            );
+        }
+        Ok(())
+    }
 }
 
 impl Default for Settings {
@@ -343,54 +541,6 @@ impl<'t> Problem<'t> {
 /// Offset of `[agent][signal][x]` in [`Signals::data`] (the three axes follow contiguously).
 fn sig_base(a: usize, signal: Signal, samples: usize) -> usize {
     ((a * 3 + signal as usize) * 3 + Axis::X as usize) * samples
-}
-
-/// One line of a plan's history.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct HistoryEntry {
-    /// Iteration (0: the initial point).
-    pub iter: usize,
-    /// Exact robustness of the iterate.
-    pub robustness: f64,
-    /// Smooth robustness of the iterate.
-    pub smooth_robustness: f64,
-    /// Wall-clock time since the start of the solve, s.
-    pub time_s: f64,
-}
-
-/// A finished plan: the best iterate by exact robustness.
-#[derive(Clone, Debug)]
-pub struct Plan {
-    /// Waypoints of every agent: `[agent][j] = [x, y, z]`, `j = 0 .. N`.
-    pub waypoints: Vec<Vec<[f64; 3]>>,
-    /// The sampled signals of the plan.
-    pub signals: Signals,
-    /// Exact robustness.
-    pub robustness: f64,
-    /// Smooth robustness.
-    pub smooth_robustness: f64,
-    /// The bound `δ` at the plan's `k`.
-    pub delta: f64,
-    /// Iterations run.
-    pub iterations: usize,
-    /// The iteration the plan comes from.
-    pub best_iter: usize,
-    /// Time to the first iterate with robustness > 0, s.
-    pub t_sat: Option<f64>,
-    /// The iteration of `t_sat`.
-    pub sat_iter: Option<usize>,
-    /// Time of the whole solve, s.
-    pub t_term: f64,
-    /// Why it stopped.
-    pub stop: StopReason,
-    /// Subproblems the solver failed on (the agent then kept its waypoints for that axis).
-    pub qp_failures: usize,
-    /// Time in the subproblems (gradient pull-back and QPs), s.
-    pub qp_s: f64,
-    /// Time in the tape (signals, smooth gradient, exact robustness), s.
-    pub tape_s: f64,
-    /// Every iterate's robustness.
-    pub history: Vec<HistoryEntry>,
 }
 
 /// The largest per-axis speed and acceleration of one agent's trajectory, and the largest

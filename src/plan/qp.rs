@@ -67,12 +67,13 @@ fn k4(tau: f64) -> f64 {
 }
 
 /// What a projection did.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Outcome {
     /// Solved (possibly pulled back onto the polytope by rounding).
     Solved,
-    /// The solver failed; the answer is the current point, unchanged.
-    Failed,
+    /// The solver failed, with this status (see [`super::QpFailures`]); the answer is the
+    /// current point, unchanged.
+    Failed(String),
 }
 
 impl AxisQp {
@@ -185,15 +186,15 @@ impl AxisQp {
         // (the velocity variables have no linear cost: q[n..] stays 0)
         // The relaxation first: when its answer is inside the workspace at every sample it
         // is the projection onto the full polytope too.
-        if !solve(&mut self.solver, &self.q, out) {
+        if let Err(status) = solve(&mut self.solver, &self.q, out) {
             out.copy_from_slice(current);
-            return Outcome::Failed;
+            return Outcome::Failed(status);
         }
         let outside = self.full.is_some() && self.workspace_violation(out) > WORKSPACE_SLACK;
         if let Some(full) = self.full.as_mut().filter(|_| outside) {
-            if !solve(full, &self.q, out) {
+            if let Err(status) = solve(full, &self.q, out) {
                 out.copy_from_slice(current);
-                return Outcome::Failed;
+                return Outcome::Failed(status);
             }
         }
         self.pull_back(out);
@@ -238,28 +239,33 @@ impl AxisQp {
     }
 }
 
-/// Whether clarabel's answer can be used: solved (or almost) and finite.
-pub(super) fn solved(sol: &clarabel::solver::DefaultSolution<f64>) -> bool {
-    matches!(
+/// Whether clarabel's answer can be used: solved (or almost) and finite. Else the status
+/// it failed with: clarabel's (`MaxIterations`, `NumericalError`, ...), or `NonFinite`.
+pub(super) fn solved(sol: &clarabel::solver::DefaultSolution<f64>) -> Result<(), String> {
+    if !matches!(
         sol.status,
         SolverStatus::Solved | SolverStatus::AlmostSolved
-    ) && sol.x.iter().all(|x| x.is_finite())
+    ) {
+        return Err(format!("{:?}", sol.status));
+    }
+    if !sol.x.iter().all(|x| x.is_finite()) {
+        return Err("NonFinite".into());
+    }
+    Ok(())
 }
 
-/// Sets `q`, solves, and copies the waypoints of the answer to `out`; false on failure.
+/// Sets `q`, solves, and copies the waypoints of the answer to `out`; the status on failure.
 // `&Vec`: clarabel's `update_q` takes a sized container.
 #[allow(clippy::ptr_arg)]
-fn solve(solver: &mut DefaultSolver<f64>, q: &Vec<f64>, out: &mut [f64]) -> bool {
+fn solve(solver: &mut DefaultSolver<f64>, q: &Vec<f64>, out: &mut [f64]) -> Result<(), String> {
     if solver.update_q(q).is_err() {
-        return false;
+        return Err("UpdateRejected".into());
     }
     solver.solve();
     let sol = &solver.solution;
-    let ok = solved(sol);
-    if ok {
-        out.copy_from_slice(&sol.x[..out.len()]);
-    }
-    ok
+    solved(sol)?;
+    out.copy_from_slice(&sol.x[..out.len()]);
+    Ok(())
 }
 
 /// The QP clarabel solves: the same polytope written with the waypoint velocities as extra

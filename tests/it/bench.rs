@@ -2,7 +2,8 @@
 //! `stlc bench`.
 
 use super::common::{stlc_cli, tmpdir};
-use stlc::bench::{self, Solver};
+use stlc::bench;
+use stlc::plan::Solver;
 use stlc::plan::{self, Problem, Settings};
 
 #[test]
@@ -21,7 +22,7 @@ fn centralized_solves_reach_avoid_to_a_local_optimum_within_the_limits() {
         plan.stop,
         plan.iterations
     );
-    assert_eq!(plan.qp_failures, 0);
+    assert_eq!(plan.qp_failures.total(), 0);
     assert!(plan.t_sat.is_some());
     let iters: Vec<usize> = plan.history.iter().map(|h| h.iter).collect();
     assert_eq!(iters, (0..=plan.iterations).collect::<Vec<_>>());
@@ -55,13 +56,13 @@ fn restarts_rescue_instances_the_plain_algorithm_misses() {
             seed,
             ..Settings::default()
         };
-        let a = plan::plan(&p, &plain, &sched, &mut |_| {}).unwrap();
+        let a = plan::fbdl::plan(&p, &plain, &sched, &mut |_| {}).unwrap();
         let multi = Settings {
             alpha: 1e-3,
             seed,
             ..Settings::default()
         };
-        let b = plan::plan(&p, &multi, &sched, &mut |_| {}).unwrap();
+        let b = plan::fbdl::plan(&p, &multi, &sched, &mut |_| {}).unwrap();
         if a.robustness <= 0.0 {
             missed += 1;
             assert!(b.robustness > 0.0, "seed {seed}: {}", b.robustness);
@@ -155,11 +156,11 @@ fn suites_and_the_summary_table() {
     let (m, s) = bench::mean_std(&[1.0, 2.0, 3.0, 4.0]).unwrap();
     assert!((m - 2.5).abs() < 1e-15 && (s - (5.0f64 / 3.0).sqrt()).abs() < 1e-12);
 
-    let run = |solver, seed, rob: f64, t_sat: Option<f64>| bench::Run {
+    let run = |solver: Solver, seed, rob: f64, t_sat: Option<f64>| bench::Run {
         study: "reach_avoid".into(),
         spec: "specs/reach_avoid.stl".into(),
         agents: 2,
-        solver,
+        solver: solver.name().into(),
         seed,
         starts: vec![[0.0; 3]; 2],
         satisfied: rob > 0.0,
@@ -180,8 +181,8 @@ fn suites_and_the_summary_table() {
     let rows = bench::summarize(&runs);
     assert_eq!(rows.len(), 2);
     assert_eq!(
-        (rows[0].solver, rows[0].runs, rows[0].satisfied),
-        (Solver::Fbdl, 2, 1)
+        (rows[0].solver.as_str(), rows[0].runs, rows[0].satisfied),
+        ("fbdl", 2, 1)
     );
     assert_eq!(rows[0].t_sat, Some((0.1, 0.0)));
     assert!((rows[0].robustness.0 - 0.05).abs() < 1e-15);
@@ -293,7 +294,7 @@ fn polish_continues_fbdl_and_never_loses_robustness() {
         seed: 3,
         ..Settings::default()
     };
-    let first = plan::plan(&p, &s, &sched, &mut |_| {}).unwrap();
+    let first = plan::fbdl::plan(&p, &s, &sched, &mut |_| {}).unwrap();
     let polished =
         plan::central::polish(&p, first.clone(), &plan::central::SqpSettings::default()).unwrap();
     assert!(polished.robustness >= first.robustness);

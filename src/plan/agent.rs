@@ -1,0 +1,154 @@
+//! The agent seam of FBDL: an [`Agent`] owns one vehicle's waypoints and projections and
+//! does its step of Algorithm 1; an [`Exchange`] is how agents publish their waypoints and
+//! read the ones they need.
+//!
+//! Algorithm 1 (line 6 to 8) for agent `d` of the group updated at iteration `r`, given the
+//! gradient `g = ∇_{y_d} ρ̃(y[r-1])` of the smooth robustness with respect to its own
+//! waypoints: `ŷ_d = Π_{Y_d}(y_d + g/α)` (one projection per axis, [`super::qp`]) and
+//! `y_d ← y_d + γ (ŷ_d − y_d)`. Only the waypoints `j ≥ 1` move; `j = 0` is the start.
+//!
+//! The in-process planner drives every agent through [`Shared`], one flat copy of every
+//! agent's waypoints; one process per vehicle needs only another [`Exchange`].
+
+use super::outcome::QpFailures;
+use super::qp::{AxisQp, Outcome};
+use super::{PlanError, Problem};
+
+/// One vehicle of FBDL.
+pub struct Agent {
+    index: usize,
+    n1: usize,
+    qps: Vec<AxisQp>,
+    /// Waypoints, `(N+1) × 3` column-major (`y[axis (N+1) + j]`).
+    y: Vec<f64>,
+    /// The hover point (every waypoint at the start), same layout.
+    hover: Vec<f64>,
+    z: Vec<f64>,
+    out: Vec<f64>,
+    failures: QpFailures,
+}
+
+impl Agent {
+    /// Agent `a` of `p`, hovering at its start.
+    pub fn new(p: &Problem, a: usize) -> Result<Agent, PlanError> {
+        let n1 = p.n1();
+        let mut qps = Vec::with_capacity(3);
+        for l in 0..3 {
+            let qp = AxisQp::new(&p.map, p.starts[a][l], &p.limits[a][l]).map_err(|why| {
+                PlanError::InfeasibleStart {
+                    agent: p.names[a].clone(),
+                    why: format!("on the {} axis, {why}", ["x", "y", "z"][l]),
+                }
+            })?;
+            qps.push(qp);
+        }
+        let mut hover = vec![0.0; 3 * n1];
+        for l in 0..3 {
+            hover[l * n1..(l + 1) * n1].fill(p.starts[a][l]);
+        }
+        Ok(Agent {
+            index: a,
+            n1,
+            qps,
+            y: hover.clone(),
+            hover,
+            z: vec![0.0; n1 - 1],
+            out: vec![0.0; n1 - 1],
+            failures: QpFailures::default(),
+        })
+    }
+
+    /// Its index in the problem.
+    pub fn index(&self) -> usize {
+        self.index
+    }
+
+    /// Its waypoints, `(N+1) × 3` column-major.
+    pub fn waypoints(&self) -> &[f64] {
+        &self.y
+    }
+
+    /// Sets its waypoints (a feasible point, e.g. the best iterate of a run).
+    pub fn set_waypoints(&mut self, y: &[f64]) {
+        self.y.copy_from_slice(y);
+    }
+
+    /// One step of Algorithm 1 with `gradient`, the smooth robustness's gradient with respect
+    /// to its waypoints (same layout), proximal weight `alpha` and step size `gamma`. An axis
+    /// whose projection fails keeps its waypoints (counted in [`Agent::take_failures`]).
+    pub fn step(&mut self, gradient: &[f64], alpha: f64, gamma: f64) {
+        let (n1, n) = (self.n1, self.n1 - 1);
+        for l in 0..3 {
+            let col = l * n1 + 1..(l + 1) * n1;
+            for j in 0..n {
+                self.z[j] = self.y[col.start + j] + gradient[col.start + j] / alpha;
+            }
+            if let Outcome::Failed(status) =
+                self.qps[l].project(&self.z, &self.y[col.clone()], &mut self.out)
+            {
+                self.failures.add(&status);
+            }
+            for (y, yh) in self.y[col].iter_mut().zip(&self.out) {
+                *y += gamma * (yh - *y);
+            }
+        }
+    }
+
+    /// A restart's initial point: the projection of "every waypoint at `target`" (it flies as
+    /// fast as its limits allow towards it); the hover point on an axis whose projection fails.
+    pub fn fly_towards(&mut self, target: [f64; 3]) {
+        let n1 = self.n1;
+        for (l, &goal) in target.iter().enumerate() {
+            let col = l * n1 + 1..(l + 1) * n1;
+            self.z.fill(goal);
+            if let Outcome::Failed(status) =
+                self.qps[l].project(&self.z, &self.hover[col.clone()], &mut self.out)
+            {
+                self.failures.add(&status);
+            }
+            self.y[col].copy_from_slice(&self.out);
+        }
+    }
+
+    /// The failed projections since the last call.
+    pub fn take_failures(&mut self) -> QpFailures {
+        std::mem::take(&mut self.failures)
+    }
+}
+
+/// How agents share their waypoints.
+pub trait Exchange {
+    /// Makes agent `a`'s waypoints (its own, after its step) known to those who need them.
+    fn publish(&mut self, a: usize, waypoints: &[f64]);
+    /// Agent `b`'s waypoints as last published.
+    fn waypoints(&self, b: usize) -> &[f64];
+}
+
+/// The in-process [`Exchange`]: one flat copy of every agent's waypoints, laid out as
+/// [`Problem::hover`].
+pub struct Shared {
+    y: Vec<f64>,
+    per_agent: usize,
+}
+
+impl Shared {
+    /// Every agent at `y0` (laid out as [`Problem::hover`]), `per_agent` values each.
+    pub fn new(y0: Vec<f64>, per_agent: usize) -> Shared {
+        Shared { y: y0, per_agent }
+    }
+
+    /// Every agent's waypoints, laid out as [`Problem::hover`].
+    pub fn all(&self) -> &[f64] {
+        &self.y
+    }
+}
+
+impl Exchange for Shared {
+    fn publish(&mut self, a: usize, waypoints: &[f64]) {
+        self.y[a * self.per_agent..(a + 1) * self.per_agent].copy_from_slice(waypoints);
+    }
+
+    fn waypoints(&self, b: usize) -> &[f64] {
+        &self.y[b * self.per_agent..(b + 1) * self.per_agent]
+    }
+}
