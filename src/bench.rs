@@ -217,7 +217,13 @@ pub struct Run {
 /// The method a run of `solver` uses on `inst` (for FBDL, polished as `polish` says): the
 /// defaults of `stlc plan`, with `seed` (FBDL's restarts) and `threads` (0 for all cores;
 /// the result does not depend on it).
-pub fn method(inst: &Instance, solver: Solver, polish: Polish, seed: u64, threads: usize) -> Method {
+pub fn method(
+    inst: &Instance,
+    solver: Solver,
+    polish: Polish,
+    seed: u64,
+    threads: usize,
+) -> Method {
     let k = crate::ir::DEFAULT_K;
     let sqp = plan::SqpSettings {
         k,

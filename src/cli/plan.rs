@@ -1,7 +1,6 @@
 //! `stlc plan FILE`: trajectories that satisfy the mission, by FBDL (Algorithm 1).
 
 use super::{Color, Exit, SmoothArgs};
-use serde_json::{Value, json};
 use std::fmt::Write;
 use std::io::IsTerminal;
 use std::time::{Duration, Instant};
@@ -171,39 +170,31 @@ fn usage(msg: impl std::fmt::Display) -> Exit {
     Exit::Usage
 }
 
-/// Reads `{"starts": [[x, y, z], ...]}`.
+/// Reads the starts file (`{"starts": [[x, y, z], ...]}`, [`stlc::traj::StartsFile`]).
 fn read_starts(path: &str, agents: usize) -> Result<Vec<nalgebra::Vector3<f64>>, Exit> {
     let src = super::read_source(path)?;
-    let v: Value = serde_json::from_str(&src.text).map_err(|e| {
-        eprintln!("error: {}:{}:{}: {e}", src.name, e.line(), e.column());
+    let file: stlc::traj::StartsFile = serde_json::from_str(&src.text).map_err(|e| {
+        eprintln!(
+            "error: {}:{}:{}: {e} (expected {{\"starts\": [[x, y, z], ...]}})",
+            src.name,
+            e.line(),
+            e.column()
+        );
         Exit::Rejected
     })?;
-    let bad = |m: String| {
-        eprintln!("error: {}: {m}", src.name);
-        Exit::Rejected
-    };
-    let Some(list) = v.get("starts").and_then(Value::as_array) else {
-        return Err(bad("expected an object with a `starts` list".into()));
-    };
-    if list.len() != agents {
-        return Err(bad(format!(
-            "{} starts given, but the mission has {agents} agents",
-            list.len()
-        )));
+    if file.starts.len() != agents {
+        eprintln!(
+            "error: {}: {} starts given, but the mission has {agents} agents",
+            src.name,
+            file.starts.len()
+        );
+        return Err(Exit::Rejected);
     }
-    list.iter()
-        .enumerate()
-        .map(|(i, p)| {
-            let xs: Option<Vec<f64>> = p
-                .as_array()
-                .filter(|a| a.len() == 3)
-                .map(|a| a.iter().filter_map(Value::as_f64).collect());
-            match xs {
-                Some(x) if x.len() == 3 => Ok(nalgebra::Vector3::new(x[0], x[1], x[2])),
-                _ => Err(bad(format!("starts[{i}] is not a point [x, y, z]"))),
-            }
-        })
-        .collect()
+    Ok(file
+        .starts
+        .iter()
+        .map(|p| nalgebra::Vector3::new(p[0], p[1], p[2]))
+        .collect())
 }
 
 /// Runs `stlc plan`.
@@ -358,9 +349,8 @@ pub fn run(args: Args) -> Exit {
         .collect();
     let summary = summary(&src.name, &m, &problem, &method, seed, &result, &peaks);
     let mut text = summary;
-    let doc = (args.out.is_some() || args.plot.is_some() || !exports.is_empty()).then(|| {
-        plan_json(&src.name, seed, &m, &problem, &method, &result)
-    });
+    let doc = (args.out.is_some() || args.plot.is_some() || !exports.is_empty())
+        .then(|| plan::file::plan_file(&src.name, seed, &m, &problem, &method, &result));
     if let (Some(path), Some(doc)) = (&args.out, &doc) {
         let body = serde_json::to_string(doc).expect("JSON of finite numbers") + "\n";
         if let Err(e) = super::write_output(path, &body) {
@@ -370,11 +360,7 @@ pub fn run(args: Args) -> Exit {
         }
         writeln!(text, "wrote {path}").unwrap();
     }
-    let read_back = doc.map(|doc| {
-        serde_json::from_value::<stlc::viz::PlanDoc>(doc)
-            .map_err(|e| eprintln!("error: cannot read back the plan: {e}"))
-            .ok()
-    });
+    let read_back = doc.map(Some);
     if let (Some(path), Some(read_back)) = (&args.plot, &read_back) {
         let drawn = read_back
             .as_ref()
@@ -467,7 +453,9 @@ fn summary(
                 String::new()
             }
         ),
-        Method::Centralized(_) => format!("centralized SQP (L-BFGS memory {})", plan::central::MEMORY),
+        Method::Centralized(_) => {
+            format!("centralized SQP (L-BFGS memory {})", plan::central::MEMORY)
+        }
     };
     writeln!(
         o,
@@ -574,84 +562,4 @@ fn summary(
         .unwrap();
     }
     o
-}
-
-fn points(sig: &stlc::ir::Signals, a: usize, signal: stlc::sema::Signal) -> Value {
-    use stlc::sema::Axis;
-    let c = [Axis::X, Axis::Y, Axis::Z].map(|ax| sig.component(a, signal, ax));
-    Value::Array(
-        (0..sig.samples)
-            .map(|k| json!([c[0][k], c[1][k], c[2][k]]))
-            .collect(),
-    )
-}
-
-use stlc::viz::extended::to_json as ext;
-
-fn plan_json(
-    spec: &str,
-    seed: u64,
-    m: &stlc::sema::Mission,
-    p: &Problem,
-    method: &Method,
-    r: &Plan,
-) -> Value {
-    use stlc::sema::Signal;
-    let agents: Vec<Value> = (0..p.agents())
-        .map(|a| {
-            let st = p.starts[a];
-            json!({
-                "name": p.names[a],
-                "start": [st[0], st[1], st[2]],
-                "waypoints": r.waypoints[a],
-                "p": points(&r.signals, a, Signal::Pos),
-                "v": points(&r.signals, a, Signal::Vel),
-                "a": points(&r.signals, a, Signal::Acc),
-            })
-        })
-        .collect();
-    let history: Vec<Value> = r
-        .history
-        .iter()
-        .map(|h| {
-            json!({
-                "iter": h.iter,
-                "robustness": ext(h.robustness),
-                "smooth_robustness": ext(h.smooth_robustness),
-                "time_s": h.time_s,
-            })
-        })
-        .collect();
-    json!({
-        "spec": spec,
-        "solver": method.name(),
-        "polish": r.polished(),
-        "seed": seed,
-        "satisfied": r.satisfied(),
-        "robustness": ext(r.robustness),
-        "smooth_robustness": ext(r.smooth_robustness),
-        "delta": r.delta,
-        "iterations": r.iterations,
-        "best_iteration": r.best_iter,
-        "t_sat_s": r.t_sat,
-        "t_term_s": r.t_term,
-        "tau": m.planner.tau,
-        "dt": m.planner.dt,
-        "k": method.k(),
-        "alpha": match method {
-            Method::Fbdl { settings, .. } => Some(settings.alpha),
-            Method::Centralized(_) => None,
-        },
-        "stop": r.stop.name(),
-        "phases": r.phases.iter().map(|ph| json!({
-            "solver": ph.solver,
-            "iterations": ph.iterations,
-            "stop": ph.stop.name(),
-            "robustness": ext(ph.robustness),
-            "time_s": ph.time_s,
-        })).collect::<Vec<_>>(),
-        "qp_failures": r.qp_failures.0,
-        "agents": agents,
-        "history": history,
-    })
 }

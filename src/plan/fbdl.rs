@@ -70,8 +70,7 @@ pub fn validate(p: &Problem, s: &Settings, sched: &Schedule) -> Result<(), PlanE
     let mut seen = vec![false; agents];
     let partition = sched.groups.iter().all(|g| {
         !g.is_empty()
-            && g
-                .iter()
+            && g.iter()
                 .all(|&a| a < agents && !std::mem::replace(&mut seen[a], true))
     }) && seen.iter().all(|x| *x);
     if !partition {

@@ -10,6 +10,7 @@
 //! - [`central`]: the centralized baseline (SQP with a limited-memory BFGS Hessian), also the
 //!   polish of FBDL's plans;
 //! - [`outcome`]: the [`Plan`], [`Progress`], [`StopReason`], history;
+//! - [`file`]: a plan as plan.json ([`crate::traj::PlanFile`]);
 //! - `record`: the bookkeeping both solvers share;
 //! - [`Problem`]: everything fixed for one plan — the spline map `L`, the starts, the limits,
 //!   the tape.
@@ -24,6 +25,7 @@
 pub mod agent;
 pub mod central;
 pub mod fbdl;
+pub mod file;
 pub mod outcome;
 pub mod qp;
 mod record;
@@ -317,7 +319,10 @@ impl Settings {
             return bad("k", format!("must be positive, not {}", self.k));
         }
         if !(self.alpha.is_finite() && self.alpha > 0.0) {
-            return bad("alpha", format!("must be a positive number, found {}", self.alpha));
+            return bad(
+                "alpha",
+                format!("must be a positive number, found {}", self.alpha),
+            );
         }
         if let StepRule::Constant(g) = self.step {
             if !(g > 0.0 && g <= 1.0) {

@@ -3,8 +3,8 @@
 //! callback. A solver reports each iterate once ([`Recorder::iterate`]) and ends with
 //! [`Recorder::finish`].
 
-use super::outcome::{HistoryEntry, Phase, Plan, Progress, QpFailures, StopReason, satisfies};
 use super::Problem;
+use super::outcome::{HistoryEntry, Phase, Plan, Progress, QpFailures, StopReason, satisfies};
 use crate::ir::Evaluator;
 use std::time::Instant;
 

@@ -162,7 +162,9 @@ fn mission_by_conjuncts(
     };
     let mut parts = Vec::new();
     let end = 'read: loop {
-        let batch = StlParser::parse(Rule::conjuncts, &rest[off..]).ok()?.next()?;
+        let batch = StlParser::parse(Rule::conjuncts, &rest[off..])
+            .ok()?
+            .next()?;
         lower.base = base + off;
         let mut end = off;
         for p in batch.into_inner() {
@@ -483,7 +485,11 @@ fn syntax_error(
             .into_iter()
             .rev()
             .collect();
-        let set = if set.is_empty() { "SET".to_string() } else { set };
+        let set = if set.is_empty() {
+            "SET".to_string()
+        } else {
+            set
+        };
         return Diagnostic::new(
             Code::Syntax,
             Span::new(near.len(), near.len()),

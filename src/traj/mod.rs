@@ -1,8 +1,10 @@
-//! Trajectories: the min-jerk spline model (waypoints → samples) and trajectory files.
+//! Trajectories: the min-jerk spline model (waypoints → samples), trajectory files and plan.json.
 
 pub mod file;
+pub mod plan_file;
 pub mod poly;
 pub mod spline;
 
 pub use file::{TrajCode, TrajError, parse};
+pub use plan_file::{PlanFile, StartsFile};
 pub use spline::SplineMap;

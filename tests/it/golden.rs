@@ -75,7 +75,11 @@ fn golden_plans_are_bit_identical() {
         now.push(got);
     }
     if bless {
-        let head: String = text.lines().filter(|l| l.starts_with('#')).map(|l| format!("{l}\n")).collect();
+        let head: String = text
+            .lines()
+            .filter(|l| l.starts_with('#'))
+            .map(|l| format!("{l}\n"))
+            .collect();
         std::fs::write(&path, head + &now.join("\n") + "\n").unwrap();
         return;
     }

@@ -12,6 +12,7 @@ mod golden;
 mod hardening;
 mod ir;
 mod plan;
+mod planfile;
 mod properties;
 mod specs;
 mod viz;

@@ -85,4 +85,3 @@ pub fn polish(p: &Problem, first: Plan, s: &SqpSettings) -> Result<Plan, PlanErr
         history,
     })
 }
-

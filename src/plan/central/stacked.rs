@@ -150,4 +150,3 @@ pub(super) fn solve_qp(
     solved(sol)?;
     Ok((0..npos).map(|i| sol.x[pos(i)]).collect())
 }
-
