@@ -6,8 +6,8 @@
 //! plan's own samples; [`crazyswarm_csv`], [`setpoints_csv`] and [`pieces_json`] format them.
 //! The min-jerk segments *are* quintic polynomials, so nothing is fitted or interpolated.
 
+use crate::traj::PlanFile as PlanDoc;
 use crate::traj::poly::{self, Piece};
-use crate::viz::PlanDoc;
 use serde::Serialize;
 use std::fmt::Write;
 

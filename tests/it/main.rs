@@ -11,6 +11,7 @@ mod export;
 mod golden;
 mod hardening;
 mod ir;
+mod layering;
 mod plan;
 mod planfile;
 mod properties;
