@@ -311,26 +311,40 @@ pub struct Settings {
     pub k_steps: usize,
 }
 
+/// `Err(Invalid { setting, rule })`.
+pub(crate) fn invalid(setting: &'static str, rule: impl Into<String>) -> Result<(), PlanError> {
+    Err(PlanError::Invalid {
+        setting,
+        rule: rule.into(),
+    })
+}
+
+/// The smoothing constant `k` must be positive and finite (both solvers).
+pub(crate) fn check_k(k: f64) -> Result<(), PlanError> {
+    if k > 0.0 && k.is_finite() {
+        Ok(())
+    } else {
+        invalid("k", format!("must be positive, not {k}"))
+    }
+}
+
 impl Settings {
     /// Checks every setting against its range.
     pub fn validate(&self) -> Result<(), PlanError> {
-        let bad = |setting: &'static str, rule: String| Err(PlanError::Invalid { setting, rule });
-        if !(self.k > 0.0 && self.k.is_finite()) {
-            return bad("k", format!("must be positive, not {}", self.k));
-        }
+        check_k(self.k)?;
         if !(self.alpha.is_finite() && self.alpha > 0.0) {
-            return bad(
+            return invalid(
                 "alpha",
                 format!("must be a positive number, found {}", self.alpha),
             );
         }
         if let StepRule::Constant(g) = self.step {
             if !(g > 0.0 && g <= 1.0) {
-                return bad("gamma", format!("must be in (0, 1], found {g}"));
+                return invalid("gamma", format!("must be in (0, 1], found {g}"));
             }
         }
         if !(self.threshold.is_finite() && self.threshold >= 0.0) {
-            return bad(
+            return invalid(
                 "threshold",
                 format!("must be a number >= 0, found {}", self.threshold),
             );
@@ -341,11 +355,11 @@ impl Settings {
             ("patience", self.patience),
         ] {
             if v == 0 {
-                return bad(setting, "must be at least 1".into());
+                return invalid(setting, "must be at least 1");
             }
         }
         if self.threads > MAX_THREADS {
-            return bad(
+            return invalid(
                 "threads",
                 format!("must be at most {MAX_THREADS}, not {}", self.threads),
             );

@@ -66,15 +66,12 @@ pub struct SqpSettings {
 impl SqpSettings {
     /// Checks every setting against its range.
     pub fn validate(&self) -> Result<(), PlanError> {
-        let bad = |setting: &'static str, rule: String| Err(PlanError::Invalid { setting, rule });
-        if !(self.k > 0.0 && self.k.is_finite()) {
-            return bad("k", format!("must be positive, not {}", self.k));
-        }
+        super::check_k(self.k)?;
         if self.max_iter == 0 {
-            return bad("max_iter", "must be at least 1".into());
+            return super::invalid("max_iter", "must be at least 1");
         }
         if !(self.tol.is_finite() && self.tol >= 0.0) {
-            return bad("tol", format!("must be a number >= 0, found {}", self.tol));
+            return super::invalid("tol", format!("must be a number >= 0, found {}", self.tol));
         }
         Ok(())
     }
