@@ -33,6 +33,14 @@ macro_rules! codes {
                 match self { $(Code::$variant => concat!("stlc::", $name),)* }
             }
 
+            /// Whether the code is about an input file other than the mission (a trajectory,
+            /// a plan, a starts file) or a request, not about mission source text:
+            /// `traj-*`, `export-*` and `plan-*`.
+            pub fn is_file(self) -> bool {
+                let name = self.as_str().trim_start_matches("stlc::");
+                ["traj-", "export-", "plan-"].iter().any(|p| name.starts_with(p))
+            }
+
             /// The severity a diagnostic of this code has.
             pub fn severity(self) -> Severity {
                 match self { $(Code::$variant => Severity::$sev,)* }
@@ -143,6 +151,38 @@ codes! {
     /// A region the mission asks an agent to be in, lying wholly outside the planner's
     /// workspace: no plan can satisfy that part.
     UnreachableRegion = "unreachable-region", Warning;
+    /// A trajectory or plan file that is not JSON, or not the expected shape.
+    TrajFormat = "traj-format", Error;
+    /// A trajectory sampled at another `dt` than the mission's.
+    TrajDt = "traj-dt", Error;
+    /// A trajectory agent the mission does not have, given twice, or missing.
+    TrajAgent = "traj-agent", Error;
+    /// A point that is not `[x, y, z]`, or sample lists of different lengths.
+    TrajRagged = "traj-ragged", Error;
+    /// NaN or an infinite value in a trajectory.
+    TrajNonFinite = "traj-non-finite", Error;
+    /// Fewer samples than the mission's horizon needs.
+    TrajShort = "traj-short", Error;
+    /// The mission reads velocity or acceleration that the trajectory does not give.
+    TrajMissingSignal = "traj-missing-signal", Error;
+    /// A plan with no waypoints or no `tau` (a trajectory file, not a plan): cannot export.
+    ExportNoWaypoints = "export-no-waypoints", Error;
+    /// The waypoints do not reproduce the plan's samples (an edited or mixed-up file).
+    ExportMismatch = "export-mismatch", Error;
+    /// The plan is marked unsatisfied or incomplete (export it anyway with `--force`).
+    ExportRefused = "export-refused", Error;
+    /// A bad `--rate`, or one that would write too many rows.
+    ExportRate = "export-rate", Error;
+    /// Two agents whose names give the same file name.
+    ExportName = "export-name", Error;
+    /// A planner setting out of range: `--alpha -1`.
+    PlanSetting = "plan-setting", Error;
+    /// A start that cannot be drawn or is infeasible (outside the workspace, ...).
+    PlanStart = "plan-start", Error;
+    /// A starts file with the wrong number of starts.
+    PlanStarts = "plan-starts", Error;
+    /// A plan file that cannot be read or does not fit its mission.
+    PlanFile = "plan-file", Error;
 }
 
 impl fmt::Display for Code {
@@ -243,6 +283,37 @@ impl Diagnostic {
         self.primary
             .as_ref()
             .map_or((0, 0), |l| (l.span.start, l.span.end))
+    }
+}
+
+/// The one-character span at `line` and `column` (both from 1, as serde_json reports them)
+/// of `text`, for errors in JSON inputs; clamped to the text and to character boundaries.
+pub fn span_at(text: &str, line: usize, column: usize) -> Span {
+    let start = text
+        .split_inclusive('\n')
+        .take(line.saturating_sub(1))
+        .map(str::len)
+        .sum::<usize>()
+        .min(text.len());
+    let line_len = text[start..].find('\n').unwrap_or(text.len() - start);
+    let mut at = (start + column.saturating_sub(1)).min(start + line_len);
+    while !text.is_char_boundary(at) {
+        at -= 1;
+    }
+    let end = text[at..].chars().next().map_or(at, |c| at + c.len_utf8());
+    Span::new(at, end)
+}
+
+/// A diagnostic about a JSON input file (`text`): at `position` (line, column) when known.
+pub fn in_file(
+    code: Code,
+    message: impl Into<String>,
+    position: Option<(usize, usize)>,
+    text: &str,
+) -> Diagnostic {
+    match position {
+        Some((l, c)) => Diagnostic::new(code, span_at(text, l, c), message).label("here"),
+        None => Diagnostic::unplaced(code, message),
     }
 }
 

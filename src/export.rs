@@ -6,6 +6,7 @@
 //! plan's own samples; [`crazyswarm_csv`], [`setpoints_csv`] and [`pieces_json`] format them.
 //! The min-jerk segments *are* quintic polynomials, so nothing is fitted or interpolated.
 
+use crate::diag::Code;
 use crate::traj::PlanFile as PlanDoc;
 use crate::traj::poly::{self, Piece};
 use serde::Serialize;
@@ -21,43 +22,26 @@ pub const MAX_SETPOINT_ROWS: usize = 10_000_000;
 /// as edited or inconsistent.
 pub const SAMPLE_TOLERANCE: f64 = 1e-6;
 
-/// The kind of problem, printed as `stlc::export-*`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ExportCode {
-    /// The plan has no waypoints or no `tau` (a trajectory file, not a plan).
-    NoWaypoints,
-    /// The waypoints do not reproduce the plan's samples (an edited or mixed-up file).
-    Mismatch,
-    /// The plan is marked unsatisfied or incomplete (export it anyway with `--force`).
-    Refused,
-    /// A bad `--rate`, or one that would write too many rows.
-    Rate,
-    /// Two agents whose names give the same file name.
-    Name,
-}
-
-impl ExportCode {
-    /// The printed code.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            ExportCode::NoWaypoints => "stlc::export-no-waypoints",
-            ExportCode::Mismatch => "stlc::export-mismatch",
-            ExportCode::Refused => "stlc::export-refused",
-            ExportCode::Rate => "stlc::export-rate",
-            ExportCode::Name => "stlc::export-name",
-        }
-    }
-}
-
 /// Why a plan cannot be exported.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ExportError {
-    /// The kind.
-    pub code: ExportCode,
+    /// The kind (a `stlc::export-*` code).
+    pub code: Code,
     /// What is wrong, naming the agent or the key.
     pub message: String,
     /// What to do about it.
     pub help: Option<String>,
+}
+
+impl ExportError {
+    /// As a diagnostic (about the plan file as a whole).
+    pub fn diagnostic(&self) -> crate::diag::Diagnostic {
+        let d = crate::diag::Diagnostic::unplaced(self.code, &self.message);
+        match &self.help {
+            Some(h) => d.help(h),
+            None => d,
+        }
+    }
 }
 
 impl std::fmt::Display for ExportError {
@@ -66,7 +50,7 @@ impl std::fmt::Display for ExportError {
     }
 }
 
-fn err(code: ExportCode, message: impl Into<String>) -> ExportError {
+fn err(code: Code, message: impl Into<String>) -> ExportError {
     ExportError {
         code,
         message: message.into(),
@@ -159,7 +143,7 @@ pub fn file_stem(name: &str) -> String {
 pub fn refusal(doc: &PlanDoc) -> Option<ExportError> {
     if doc.complete == Some(false) {
         return Some(ExportError {
-            code: ExportCode::Refused,
+            code: Code::ExportRefused,
             message:
                 "the plan is marked incomplete (`\"complete\": false`): planning was cut short"
                     .into(),
@@ -173,7 +157,7 @@ pub fn refusal(doc: &PlanDoc) -> Option<ExportError> {
             .map(|r| format!(" (robustness {r})"))
             .unwrap_or_default();
         return Some(ExportError {
-            code: ExportCode::Refused,
+            code: Code::ExportRefused,
             message: format!("the plan does not satisfy its mission{rho}"),
             help: Some(
                 "a plan that violates its mission may collide or leave the workspace; plan again \
@@ -194,7 +178,7 @@ impl Fleet {
             return Err(ExportError {
                 help: Some("export a plan written by `stlc plan --out`".into()),
                 ..err(
-                    ExportCode::NoWaypoints,
+                    Code::ExportNoWaypoints,
                     "the plan has no positive `tau` (segment length)",
                 )
             });
@@ -205,7 +189,7 @@ impl Fleet {
                 return Err(ExportError {
                     help: Some("export a plan written by `stlc plan --out`".into()),
                     ..err(
-                        ExportCode::NoWaypoints,
+                        Code::ExportNoWaypoints,
                         format!(
                             "agents[{i}] (`{}`) has {} waypoint{}; a trajectory needs at least 2",
                             track.name,
@@ -222,7 +206,7 @@ impl Fleet {
                 || expected.round() as usize + 1 != track.p.len()
             {
                 return Err(err(
-                    ExportCode::Mismatch,
+                    Code::ExportMismatch,
                     format!(
                         "agents[{i}] (`{}`): {segments} segments of {tau} s sampled every {} s give {} samples, but `p` has {}",
                         track.name,
@@ -250,7 +234,7 @@ impl Fleet {
                                     .into(),
                             ),
                             ..err(
-                                ExportCode::Mismatch,
+                                Code::ExportMismatch,
                                 format!(
                                     "agents[{i}].{key}[{k}] is {off:e} away from the trajectory through the waypoints"
                                 ),
@@ -262,7 +246,7 @@ impl Fleet {
             let file_stem = file_stem(&track.name);
             if let Some(o) = vehicles.iter().find(|v| v.file_stem == file_stem) {
                 return Err(err(
-                    ExportCode::Name,
+                    Code::ExportName,
                     format!(
                         "agents `{}` and `{}` would both be written to `{file_stem}`",
                         o.name, track.name
@@ -314,7 +298,7 @@ pub fn crazyswarm_csv(pieces: &[Piece]) -> String {
 pub fn setpoint_rows(duration: f64, rate: f64) -> Result<usize, ExportError> {
     if !(rate.is_finite() && rate > 0.0) {
         return Err(err(
-            ExportCode::Rate,
+            Code::ExportRate,
             format!("the rate must be a positive number of Hz, found {rate}"),
         ));
     }
@@ -323,7 +307,7 @@ pub fn setpoint_rows(duration: f64, rate: f64) -> Result<usize, ExportError> {
         return Err(ExportError {
             help: Some("choose a lower --rate".into()),
             ..err(
-                ExportCode::Rate,
+                Code::ExportRate,
                 format!(
                     "{rate} Hz over {duration} s is more than {MAX_SETPOINT_ROWS} setpoints per agent"
                 ),
@@ -430,7 +414,7 @@ mod tests {
         assert_eq!(setpoint_rows(8.0, 3.0).unwrap(), 25);
         assert_eq!(setpoint_rows(1.0, 0.5).unwrap(), 1);
         for bad in [0.0, -1.0, f64::NAN, f64::INFINITY, 1e12] {
-            assert_eq!(setpoint_rows(8.0, bad).unwrap_err().code, ExportCode::Rate);
+            assert_eq!(setpoint_rows(8.0, bad).unwrap_err().code, Code::ExportRate);
         }
     }
 }

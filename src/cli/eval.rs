@@ -63,23 +63,8 @@ pub fn run(args: Args) -> Exit {
     let signals = match stlc::traj::parse(&traj.text, &m, &tape) {
         Ok(s) => s,
         Err(errors) => {
-            for e in &errors {
-                match e.position {
-                    Some((l, c)) => eprintln!(
-                        "error[{}]: {}:{l}:{c}: {}",
-                        e.code.as_str(),
-                        traj.name,
-                        e.message
-                    ),
-                    None => eprintln!("error[{}]: {}: {}", e.code.as_str(), traj.name, e.message),
-                }
-            }
-            eprintln!(
-                "{}: {} error{}",
-                traj.name,
-                errors.len(),
-                if errors.len() == 1 { "" } else { "s" }
-            );
+            let diags: Vec<_> = errors.iter().map(|e| e.diagnostic(&traj.text)).collect();
+            super::report(&diags, &traj, args.color);
             return Exit::Rejected;
         }
     };

@@ -140,10 +140,11 @@ impl Target {
 }
 
 fn rejected(plan: &str, e: &ExportError) -> Exit {
-    eprintln!("error: {plan}: {e}");
-    if let Some(h) = &e.help {
-        eprintln!("  help: {h}");
-    }
+    let src = super::Source {
+        name: plan.to_string(),
+        text: String::new(),
+    };
+    super::report(&[e.diagnostic()], &src, super::Color::Auto);
     Exit::Rejected
 }
 
@@ -263,7 +264,7 @@ pub fn run(args: Args) -> Exit {
         return Exit::Usage;
     }
     if let Err(e) = export::setpoint_rows(0.0, target.rate) {
-        eprintln!("error: --rate: {}", e.message);
+        super::report_plain(&[e.diagnostic()], super::Color::Auto);
         return Exit::Usage;
     }
     let src = match super::read_source(&args.plan) {
@@ -273,7 +274,7 @@ pub fn run(args: Args) -> Exit {
     let doc = match PlanDoc::parse(&src.text) {
         Ok(d) => d,
         Err(e) => {
-            eprintln!("error: {}: {e}", src.name);
+            super::report(&[e.diagnostic(&src.text)], &src, super::Color::Auto);
             return Exit::Rejected;
         }
     };

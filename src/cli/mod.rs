@@ -202,6 +202,17 @@ fn io_reason(e: &std::io::Error) -> String {
 }
 
 /// Prints diagnostics to stderr.
+/// Renders diagnostics that point at no file (a bad setting, an infeasible request) through
+/// the one renderer, without a summary line.
+pub fn report_plain(diags: &[stlc::diag::Diagnostic], color: Color) {
+    let style = stlc::diag::RenderStyle {
+        color: color.enabled(),
+        width: if color.enabled() { 100 } else { 80 },
+    };
+    eprint!("{}", stlc::diag::render(diags, "", "", style));
+}
+
+/// Renders diagnostics against `src` and prints the summary line (`file: 2 errors`).
 pub fn report(diags: &[stlc::diag::Diagnostic], src: &Source, color: Color) {
     if diags.is_empty() {
         return;

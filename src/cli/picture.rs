@@ -54,7 +54,7 @@ pub struct ViewArgs {
 fn load(plan: &str, spec: Option<&str>, color: Color) -> Result<(PlanDoc, Mission), Exit> {
     let src = super::read_source(plan)?;
     let doc = PlanDoc::parse(&src.text).map_err(|e| {
-        eprintln!("error: {}: {e}", src.name);
+        super::report(&[e.diagnostic(&src.text)], &src, color);
         Exit::Rejected
     })?;
     let spec = match (spec, &doc.spec) {

@@ -155,14 +155,18 @@ impl clap::ValueEnum for SolverArg {
     }
 }
 
-/// A setting the library refused, said with its command-line flag.
-pub fn setting_error(e: plan::PlanError) -> Exit {
-    match e {
-        plan::PlanError::Invalid { setting, rule } => {
-            usage(format!("`--{}` {rule}", setting.replace('_', "-")))
-        }
-        e => usage(e),
-    }
+/// What the planner refused (a setting, said with its command-line flag; a start; ...),
+/// rendered as a diagnostic; exit 2.
+pub fn plan_error(e: plan::PlanError, color: Color) -> Exit {
+    let d = match &e {
+        plan::PlanError::Invalid { setting, rule } => stlc::diag::Diagnostic::unplaced(
+            e.code(),
+            format!("`--{}` {rule}", setting.replace('_', "-")),
+        ),
+        _ => e.diagnostic(),
+    };
+    super::report_plain(&[d], color);
+    Exit::Usage
 }
 
 fn usage(msg: impl std::fmt::Display) -> Exit {
@@ -171,23 +175,30 @@ fn usage(msg: impl std::fmt::Display) -> Exit {
 }
 
 /// Reads the starts file (`{"starts": [[x, y, z], ...]}`, [`stlc::traj::StartsFile`]).
-fn read_starts(path: &str, agents: usize) -> Result<Vec<nalgebra::Vector3<f64>>, Exit> {
+fn read_starts(
+    path: &str,
+    agents: usize,
+    color: Color,
+) -> Result<Vec<nalgebra::Vector3<f64>>, Exit> {
+    use stlc::diag::{Code, in_file};
     let src = super::read_source(path)?;
     let file: stlc::traj::StartsFile = serde_json::from_str(&src.text).map_err(|e| {
-        eprintln!(
-            "error: {}:{}:{}: {e} (expected {{\"starts\": [[x, y, z], ...]}})",
-            src.name,
-            e.line(),
-            e.column()
-        );
+        let d = in_file(Code::PlanStarts, e.to_string(), Some((e.line(), e.column())), &src.text)
+            .help("a starts file is {\"starts\": [[x, y, z], ...]}, one point per agent in the mission's order");
+        super::report(&[d], &src, color);
         Exit::Rejected
     })?;
     if file.starts.len() != agents {
-        eprintln!(
-            "error: {}: {} starts given, but the mission has {agents} agents",
-            src.name,
-            file.starts.len()
+        let d = in_file(
+            Code::PlanStarts,
+            format!(
+                "{} starts given, but the mission has {agents} agents",
+                file.starts.len()
+            ),
+            None,
+            &src.text,
         );
+        super::report(&[d], &src, color);
         return Err(Exit::Rejected);
     }
     Ok(file
@@ -227,7 +238,7 @@ pub fn run(args: Args) -> Exit {
         ..Default::default()
     };
     if let Err(e) = settings.validate().and_then(|()| sqp.validate()) {
-        return setting_error(e);
+        return plan_error(e, args.color);
     }
     if args.block == 0 {
         return usage("`--block` must be at least 1");
@@ -247,7 +258,8 @@ pub fn run(args: Args) -> Exit {
         .any(|t| t.format == super::export::Format::Setpoints)
     {
         if let Err(e) = stlc::export::setpoint_rows(0.0, args.export_rate) {
-            return usage(e.message);
+            super::report_plain(&[e.diagnostic()], args.color);
+            return Exit::Usage;
         }
     }
     for t in &exports {
@@ -285,18 +297,18 @@ pub fn run(args: Args) -> Exit {
     };
     let seed = args.seed.or(m.planner.seed).unwrap_or(1);
     let starts = match &args.starts {
-        Some(path) => match read_starts(path, agents) {
+        Some(path) => match read_starts(path, agents, args.color) {
             Ok(s) => s,
             Err(e) => return e,
         },
         None => match plan::starts::resolve(&m, seed) {
             Ok(s) => s,
-            Err(e) => return usage(e),
+            Err(e) => return plan_error(e, args.color),
         },
     };
     let problem = match Problem::new(&m, &tape, starts) {
         Ok(p) => p,
-        Err(e) => return usage(e),
+        Err(e) => return plan_error(e, args.color),
     };
     settings.k = k;
     settings.seed = seed;
@@ -339,7 +351,7 @@ pub fn run(args: Args) -> Exit {
     bar.finish_and_clear();
     let result = match result {
         Ok(r) => r,
-        Err(e) => return setting_error(e),
+        Err(e) => return plan_error(e, args.color),
     };
 
     let peaks: Vec<plan::Peaks> = result

@@ -223,6 +223,23 @@ impl std::fmt::Display for PlanError {
 
 impl std::error::Error for PlanError {}
 
+impl PlanError {
+    /// Its code: `stlc::plan-setting`, `stlc::plan-start` or `stlc::plan-starts`.
+    pub fn code(&self) -> crate::diag::Code {
+        use crate::diag::Code;
+        match self {
+            PlanError::NoStart { .. } | PlanError::InfeasibleStart { .. } => Code::PlanStart,
+            PlanError::Invalid { .. } | PlanError::Setting(_) => Code::PlanSetting,
+            PlanError::Starts(_) => Code::PlanStarts,
+        }
+    }
+
+    /// As a diagnostic (about the request as a whole).
+    pub fn diagnostic(&self) -> crate::diag::Diagnostic {
+        crate::diag::Diagnostic::unplaced(self.code(), self.to_string())
+    }
+}
+
 /// Step-size rule of Algorithm 1, line 8.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum StepRule {

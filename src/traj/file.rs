@@ -4,54 +4,27 @@
 //! Pure: takes the JSON text, returns the signals or every problem found. Extra keys are
 //! ignored, so a `plan.json` written by `stlc plan` is a trajectory file too.
 
+use crate::diag::Code;
 use crate::ir::{Signals, Tape};
 use crate::sema::{Axis, Mission, Signal};
 use serde_json::Value;
 
-/// Kinds of trajectory problems, each with a stable code.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum TrajCode {
-    /// Not JSON, or not the expected shape (`stlc::traj-format`).
-    Format,
-    /// `dt` differs from the mission's (`stlc::traj-dt`).
-    Dt,
-    /// An agent that the mission does not have, given twice, or missing (`stlc::traj-agent`).
-    Agent,
-    /// Points that are not `[x, y, z]`, or lists of different lengths (`stlc::traj-ragged`).
-    Ragged,
-    /// NaN or an infinite value (`stlc::traj-non-finite`).
-    NonFinite,
-    /// Fewer samples than the mission's horizon needs (`stlc::traj-short`).
-    Short,
-    /// The mission reads velocity or acceleration that the file does not give
-    /// (`stlc::traj-missing-signal`).
-    MissingSignal,
-}
-
-impl TrajCode {
-    /// The printed code.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            TrajCode::Format => "stlc::traj-format",
-            TrajCode::Dt => "stlc::traj-dt",
-            TrajCode::Agent => "stlc::traj-agent",
-            TrajCode::Ragged => "stlc::traj-ragged",
-            TrajCode::NonFinite => "stlc::traj-non-finite",
-            TrajCode::Short => "stlc::traj-short",
-            TrajCode::MissingSignal => "stlc::traj-missing-signal",
-        }
-    }
-}
-
 /// One problem with a trajectory file.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TrajError {
-    /// The kind.
-    pub code: TrajCode,
+    /// The kind (a `stlc::traj-*` code).
+    pub code: Code,
     /// What is wrong, naming the place in the file (a JSON path such as `agents[1].p[17]`).
     pub message: String,
     /// Line and column (from 1) where the JSON could not be read.
     pub position: Option<(usize, usize)>,
+}
+
+impl TrajError {
+    /// As a diagnostic against the file's `text`.
+    pub fn diagnostic(&self, text: &str) -> crate::diag::Diagnostic {
+        crate::diag::in_file(self.code, &self.message, self.position, text)
+    }
 }
 
 impl std::fmt::Display for TrajError {
@@ -60,7 +33,7 @@ impl std::fmt::Display for TrajError {
     }
 }
 
-fn err(code: TrajCode, message: impl Into<String>) -> TrajError {
+fn err(code: Code, message: impl Into<String>) -> TrajError {
     TrajError {
         code,
         message: message.into(),
@@ -93,20 +66,20 @@ fn json_error(json: &str, e: &serde_json::Error) -> TrajError {
     let msg = e.to_string();
     if msg.starts_with("number out of range") {
         return TrajError {
-            code: TrajCode::NonFinite,
+            code: Code::TrajNonFinite,
             message: "a number too large for a 64-bit float".into(),
             position,
         };
     }
     if ["NaN", "nan", "Infinity", "inf", "infinity", "Inf"].contains(&word.as_str()) {
         return TrajError {
-            code: TrajCode::NonFinite,
+            code: Code::TrajNonFinite,
             message: format!("`{sign}{word}` is not a finite number (and not valid JSON)"),
             position,
         };
     }
     TrajError {
-        code: TrajCode::Format,
+        code: Code::TrajFormat,
         message: format!("not valid JSON: {e}"),
         position,
     }
@@ -118,26 +91,26 @@ pub fn parse(json: &str, mission: &Mission, tape: &Tape) -> Result<Signals, Vec<
     let mut errors = Vec::new();
     let Some(obj) = root.as_object() else {
         return Err(vec![err(
-            TrajCode::Format,
+            Code::TrajFormat,
             "the top level must be an object with `dt` and `agents`",
         )]);
     };
     let dt = obj.get("dt").and_then(Value::as_f64);
     match dt {
         None if obj.contains_key("dt") => errors.push(err(
-            TrajCode::Format,
+            Code::TrajFormat,
             format!("`dt` must be a number of seconds, found {}", obj["dt"]),
         )),
-        None => errors.push(err(TrajCode::Format, "missing `dt` (the sampling time, s)")),
+        None => errors.push(err(Code::TrajFormat, "missing `dt` (the sampling time, s)")),
         Some(dt) if (dt - tape.dt).abs() > 1e-9 * tape.dt.max(1.0) => errors.push(err(
-            TrajCode::Dt,
+            Code::TrajDt,
             format!("`dt` is {dt} s but the mission samples every {} s", tape.dt),
         )),
         _ => {}
     }
     let Some(agents) = obj.get("agents").and_then(Value::as_array) else {
         errors.push(err(
-            TrajCode::Format,
+            Code::TrajFormat,
             "missing `agents` (a list of {\"name\", \"p\", \"v\", \"a\"})",
         ));
         return Err(errors);
@@ -150,17 +123,17 @@ pub fn parse(json: &str, mission: &Mission, tape: &Tape) -> Result<Signals, Vec<
     for (i, a) in agents.iter().enumerate() {
         let at = format!("agents[{i}]");
         let Some(a) = a.as_object() else {
-            errors.push(err(TrajCode::Format, format!("{at} must be an object")));
+            errors.push(err(Code::TrajFormat, format!("{at} must be an object")));
             continue;
         };
         let Some(name) = a.get("name").and_then(Value::as_str) else {
-            errors.push(err(TrajCode::Format, format!("{at} has no `name`")));
+            errors.push(err(Code::TrajFormat, format!("{at} has no `name`")));
             continue;
         };
         let Some(id) = mission.agents.iter().position(|x| x.name == name) else {
             let names: Vec<&str> = mission.agents.iter().map(|x| x.name.as_str()).collect();
             errors.push(err(
-                TrajCode::Agent,
+                Code::TrajAgent,
                 format!(
                     "{at}: the mission has no agent `{name}` (its agents: {})",
                     names.join(", ")
@@ -170,7 +143,7 @@ pub fn parse(json: &str, mission: &Mission, tape: &Tape) -> Result<Signals, Vec<
         };
         if let Some(first) = seen[id] {
             errors.push(err(
-                TrajCode::Agent,
+                Code::TrajAgent,
                 format!("{at}: agent `{name}` is given twice (first in agents[{first}])"),
             ));
             continue;
@@ -181,12 +154,12 @@ pub fn parse(json: &str, mission: &Mission, tape: &Tape) -> Result<Signals, Vec<
             let Some(v) = a.get(key) else {
                 if signal == Signal::Pos {
                     errors.push(err(
-                        TrajCode::Format,
+                        Code::TrajFormat,
                         format!("{at} (`{name}`) has no positions `p`"),
                     ));
                 } else if used {
                     errors.push(err(
-                        TrajCode::MissingSignal,
+                        Code::TrajMissingSignal,
                         format!(
                             "the mission uses `{name}.{}`, but {at} gives no `{key}`",
                             signal.name()
@@ -198,7 +171,7 @@ pub fn parse(json: &str, mission: &Mission, tape: &Tape) -> Result<Signals, Vec<
             let path = format!("{at}.{key}");
             let Some(points) = v.as_array() else {
                 errors.push(err(
-                    TrajCode::Format,
+                    Code::TrajFormat,
                     format!("{path} must be a list of [x, y, z]"),
                 ));
                 continue;
@@ -207,7 +180,7 @@ pub fn parse(json: &str, mission: &Mission, tape: &Tape) -> Result<Signals, Vec<
                 None => length = Some((points.len(), path.clone())),
                 Some((n, first)) if *n != points.len() => {
                     errors.push(err(
-                        TrajCode::Ragged,
+                        Code::TrajRagged,
                         format!("{path} has {} samples but {first} has {n}", points.len()),
                     ));
                     continue;
@@ -225,7 +198,7 @@ pub fn parse(json: &str, mission: &Mission, tape: &Tape) -> Result<Signals, Vec<
                         .as_array()
                         .map_or("not a list".to_string(), |c| format!("{} values", c.len()));
                     errors.push(err(
-                        TrajCode::Ragged,
+                        Code::TrajRagged,
                         format!("{path}[{k}] must be [x, y, z], found {got}"),
                     ));
                     break;
@@ -235,12 +208,12 @@ pub fn parse(json: &str, mission: &Mission, tape: &Tape) -> Result<Signals, Vec<
                         Some(x) if x.is_finite() => out.component_mut(id, signal, ax)[k] = x,
                         Some(_) => {
                             errors.push(err(
-                                TrajCode::NonFinite,
+                                Code::TrajNonFinite,
                                 format!("{path}[{k}] is not finite"),
                             ));
                         }
                         None => errors.push(err(
-                            TrajCode::Format,
+                            Code::TrajFormat,
                             format!("{path}[{k}] must hold numbers"),
                         )),
                     }
@@ -251,7 +224,7 @@ pub fn parse(json: &str, mission: &Mission, tape: &Tape) -> Result<Signals, Vec<
     for (id, s) in seen.iter().enumerate() {
         if s.is_none() {
             errors.push(err(
-                TrajCode::Agent,
+                Code::TrajAgent,
                 format!(
                     "agent `{}` of the mission is missing from the file",
                     mission.agents[id].name
@@ -263,7 +236,7 @@ pub fn parse(json: &str, mission: &Mission, tape: &Tape) -> Result<Signals, Vec<
         if *n < samples {
             let dt = tape.dt;
             errors.push(err(
-                TrajCode::Short,
+                Code::TrajShort,
                 format!(
                     "{path} has {n} samples (t = 0 .. {} s), but the mission's horizon needs {samples} (t = 0 .. {} s)",
                     crate::sema::print::num(n.saturating_sub(1) as f64 * dt),

@@ -15,6 +15,18 @@ pub struct PlanFileError {
     pub position: Option<(usize, usize)>,
 }
 
+impl PlanFileError {
+    /// As a diagnostic (`stlc::plan-file`) against the file's `text`.
+    pub fn diagnostic(&self, text: &str) -> crate::diag::Diagnostic {
+        crate::diag::in_file(
+            crate::diag::Code::PlanFile,
+            &self.message,
+            self.position,
+            text,
+        )
+    }
+}
+
 impl std::fmt::Display for PlanFileError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self.position {

@@ -78,8 +78,11 @@ fn every_fixture_reports_its_codes() {
 #[test]
 fn every_code_has_a_fixture() {
     let all: Vec<String> = fixtures().into_iter().flat_map(|f| f.expect).collect();
+    // File codes (`traj-*`, `export-*`, `plan-*`) are about other inputs: see
+    // `every_file_code_is_produced`.
     let missing: Vec<&str> = Code::ALL
         .iter()
+        .filter(|c| !c.is_file())
         .map(|c| c.as_str())
         .filter(|c| !all.iter().any(|a| a == c))
         .collect();
@@ -143,14 +146,249 @@ fn errors_inside_macros_point_into_the_body_and_at_the_use() {
 
 #[test]
 fn every_code_is_documented() {
-    let doc = std::fs::read_to_string(crate::common::root("docs/language.md")).unwrap();
+    // Mission codes in docs/language.md, file codes in docs/cli.md.
+    let language = std::fs::read_to_string(crate::common::root("docs/language.md")).unwrap();
+    let cli = std::fs::read_to_string(crate::common::root("docs/cli.md")).unwrap();
     let missing: Vec<&str> = Code::ALL
         .iter()
+        .filter(|c| {
+            !if c.is_file() { &cli } else { &language }.contains(&format!("`{}`", c.as_str()))
+        })
         .map(|c| c.as_str())
-        .filter(|c| !doc.contains(&format!("`{c}`")))
         .collect();
     assert!(
         missing.is_empty(),
-        "codes missing from docs/language.md: {missing:?}"
+        "codes missing from docs/language.md (mission) or docs/cli.md (files): {missing:?}"
+    );
+}
+
+/// Every file code (`traj-*`, `export-*`, `plan-*`) is produced by the command line, rendered
+/// like a compiler diagnostic (`stlc::CODE` then `× message`), with a non-zero exit.
+#[test]
+fn every_file_code_is_produced() {
+    use crate::common::{stlc_cli, tmpdir};
+    let d = tmpdir("file-codes");
+    let w = |name: &str, text: &str| {
+        let p = d.join(name);
+        std::fs::write(&p, text).unwrap();
+        p.to_str().unwrap().to_string()
+    };
+    let spec = w(
+        "s.stl",
+        "region arena = box([-2, -2, 0], [2, 2, 2]);\nplanner { workspace = arena; }\n\
+         agent a { start = [0, 0, 1]; }\nmission always[0, 1] (a.vel.x <= 1);\n",
+    );
+    let twins = w(
+        "twins.stl",
+        "fleet uav[1] { start = [0, 0, 1]; }\nagent uav_1 { start = [1, 1, 1]; }\nmission true;\n",
+    );
+    let pts = |n: usize, p: &str| vec![p; n].join(",");
+    let traj = |dt: &str, name: &str, p: &str, n: usize, v: bool| {
+        let v = if v {
+            format!(", \"v\": [{}]", pts(n, "[0,0,0]"))
+        } else {
+            String::new()
+        };
+        format!(
+            "{{\"dt\": {dt}, \"agents\": [{{\"name\": \"{name}\", \"p\": [{}]{v}}}]}}",
+            pts(n, p)
+        )
+    };
+    // A real plan, and copies edited to be refused.
+    let plan = d.join("plan.json");
+    let plan = plan.to_str().unwrap();
+    let o = stlc_cli(&[
+        "plan",
+        &spec,
+        "--no-progress",
+        "--out",
+        plan,
+        "--max-iter",
+        "5",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = std::fs::read_to_string(plan).unwrap();
+    let unsat = w(
+        "unsat.json",
+        &text.replace("\"satisfied\":true", "\"satisfied\":false"),
+    );
+    let moved = {
+        let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+        v["agents"][0]["p"][3][0] = serde_json::json!(0.5);
+        w("moved.json", &v.to_string())
+    };
+    let twin_plan = d.join("twins.json");
+    let twin_plan = twin_plan.to_str().unwrap();
+    assert!(
+        stlc_cli(&["plan", &twins, "--no-progress", "--out", twin_plan])
+            .status
+            .success()
+    );
+    let out_dir = d.join("out");
+    let out_dir = out_dir.to_str().unwrap();
+    let cases: Vec<(&str, Vec<String>)> = vec![
+        (
+            "traj-format",
+            vec!["eval".into(), spec.clone(), w("f.json", "{")],
+        ),
+        (
+            "traj-dt",
+            vec![
+                "eval".into(),
+                spec.clone(),
+                w("dt.json", &traj("0.1", "a", "[0,0,1]", 21, true)),
+            ],
+        ),
+        (
+            "traj-agent",
+            vec![
+                "eval".into(),
+                spec.clone(),
+                w("ag.json", &traj("0.05", "zz", "[0,0,1]", 21, true)),
+            ],
+        ),
+        (
+            "traj-ragged",
+            vec![
+                "eval".into(),
+                spec.clone(),
+                w("rg.json", &traj("0.05", "a", "[0,0]", 21, true)),
+            ],
+        ),
+        (
+            "traj-non-finite",
+            vec![
+                "eval".into(),
+                spec.clone(),
+                w("nf.json", &traj("0.05", "a", "[0,0,1e999]", 21, true)),
+            ],
+        ),
+        (
+            "traj-short",
+            vec![
+                "eval".into(),
+                spec.clone(),
+                w("sh.json", &traj("0.05", "a", "[0,0,1]", 3, true)),
+            ],
+        ),
+        (
+            "traj-missing-signal",
+            vec![
+                "eval".into(),
+                spec.clone(),
+                w("ms.json", &traj("0.05", "a", "[0,0,1]", 21, false)),
+            ],
+        ),
+        (
+            "export-no-waypoints",
+            vec![
+                "export".into(),
+                w("nw.json", &traj("0.05", "a", "[0,0,1]", 21, true)),
+                "--format".into(),
+                "json".into(),
+                "--out".into(),
+                "-".into(),
+            ],
+        ),
+        (
+            "export-mismatch",
+            vec![
+                "export".into(),
+                moved,
+                "--format".into(),
+                "json".into(),
+                "--out".into(),
+                "-".into(),
+            ],
+        ),
+        (
+            "export-refused",
+            vec![
+                "export".into(),
+                unsat,
+                "--format".into(),
+                "json".into(),
+                "--out".into(),
+                "-".into(),
+            ],
+        ),
+        (
+            "export-rate",
+            vec![
+                "export".into(),
+                plan.into(),
+                "--format".into(),
+                "setpoints".into(),
+                "--rate".into(),
+                "0".into(),
+                "--out".into(),
+                out_dir.into(),
+            ],
+        ),
+        (
+            "export-name",
+            vec![
+                "export".into(),
+                twin_plan.into(),
+                "--format".into(),
+                "crazyswarm".into(),
+                "--out".into(),
+                out_dir.into(),
+            ],
+        ),
+        (
+            "plan-setting",
+            vec!["plan".into(), spec.clone(), "--alpha".into(), "-1".into()],
+        ),
+        (
+            "plan-start",
+            vec![
+                "plan".into(),
+                spec.clone(),
+                "--starts".into(),
+                w("out.json", "{\"starts\": [[9, 9, 9]]}"),
+            ],
+        ),
+        (
+            "plan-starts",
+            vec![
+                "plan".into(),
+                spec.clone(),
+                "--starts".into(),
+                w("two.json", "{\"starts\": [[0, 0, 1], [1, 1, 1]]}"),
+            ],
+        ),
+        (
+            "plan-file",
+            vec![
+                "plot".into(),
+                w("bad.json", "{\"dt\": 0.05, \"agents\": []}"),
+                "--spec".into(),
+                spec.clone(),
+                "--out".into(),
+                "/dev/null".into(),
+            ],
+        ),
+    ];
+    let mut seen: Vec<&str> = Vec::new();
+    for (code, args) in &cases {
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let o = stlc_cli(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            !o.status.success() && err.contains(&format!("stlc::{code}\n")) && err.contains('×'),
+            "{code}: {:?}\n{err}",
+            o.status.code()
+        );
+        seen.push(code);
+    }
+    let file_codes: Vec<&str> = Code::ALL
+        .iter()
+        .filter(|c| c.is_file())
+        .map(|c| c.as_str().trim_start_matches("stlc::"))
+        .collect();
+    assert_eq!(
+        seen, file_codes,
+        "every file code has a case, in table order"
     );
 }

@@ -2,7 +2,7 @@
 
 use crate::common::root;
 use std::process::Command;
-use stlc::traj::TrajCode;
+use stlc::diag::Code;
 
 /// A trajectory file text: each agent hovers at `p` for `n` samples at `dt`.
 fn hover(agents: &[(&str, [f64; 3])], n: usize, dt: f64, with_va: bool) -> String {
@@ -32,7 +32,7 @@ fn mission(src: &str) -> (stlc::sema::Mission, stlc::ir::Tape) {
 
 const SPEC: &str = "region G = box([0, 0, 0], [1, 1, 1]);\nagent a { start = [0.5, 0.5, 0.5]; }\nagent b { start = [3, 3, 3]; }\nmission G[0, 1] (a in G) && G[0, 1] a.vel.x <= 1;\n";
 
-fn codes(json: &str) -> Vec<TrajCode> {
+fn codes(json: &str) -> Vec<Code> {
     let (m, t) = mission(SPEC);
     match stlc::traj::parse(json, &m, &t) {
         Ok(_) => vec![],
@@ -49,20 +49,20 @@ fn trajectory_problems_have_codes() {
         true,
     );
     assert_eq!(codes(&good), vec![]);
-    let cases: Vec<(String, TrajCode)> = vec![
+    let cases: Vec<(String, Code)> = vec![
         (
             hover(&[("a", [0.5; 3]), ("b", [3.0; 3])], 20, 0.05, true),
-            TrajCode::Short,
+            Code::TrajShort,
         ),
         (
             hover(&[("a", [0.5; 3]), ("b", [3.0; 3])], 21, 0.1, true),
-            TrajCode::Dt,
+            Code::TrajDt,
         ),
         (
             hover(&[("a", [0.5; 3]), ("c", [3.0; 3])], 21, 0.05, true),
-            TrajCode::Agent,
+            Code::TrajAgent,
         ),
-        (hover(&[("a", [0.5; 3])], 21, 0.05, true), TrajCode::Agent),
+        (hover(&[("a", [0.5; 3])], 21, 0.05, true), Code::TrajAgent),
         (
             hover(
                 &[("a", [0.5; 3]), ("a", [0.5; 3]), ("b", [3.0; 3])],
@@ -70,22 +70,22 @@ fn trajectory_problems_have_codes() {
                 0.05,
                 true,
             ),
-            TrajCode::Agent,
+            Code::TrajAgent,
         ),
         (
             hover(&[("a", [0.5; 3]), ("b", [3.0; 3])], 21, 0.05, false),
-            TrajCode::MissingSignal,
+            Code::TrajMissingSignal,
         ),
         (
             good.replacen("[0.5, 0.5, 0.5]", "[0.5, 0.5]", 1),
-            TrajCode::Ragged,
+            Code::TrajRagged,
         ),
-        (good.replacen("[0.5, 0.5, 0.5], ", "", 1), TrajCode::Ragged),
-        (good.replacen("0.5", "NaN", 1), TrajCode::NonFinite),
-        (good.replacen("0.5", "1e999", 1), TrajCode::NonFinite),
-        (good.replacen("0.5", "\"x\"", 1), TrajCode::Format),
-        (good[..good.len() - 3].to_string(), TrajCode::Format),
-        ("[1, 2]".to_string(), TrajCode::Format),
+        (good.replacen("[0.5, 0.5, 0.5], ", "", 1), Code::TrajRagged),
+        (good.replacen("0.5", "NaN", 1), Code::TrajNonFinite),
+        (good.replacen("0.5", "1e999", 1), Code::TrajNonFinite),
+        (good.replacen("0.5", "\"x\"", 1), Code::TrajFormat),
+        (good[..good.len() - 3].to_string(), Code::TrajFormat),
+        ("[1, 2]".to_string(), Code::TrajFormat),
     ];
     for (json, want) in cases {
         let got = codes(&json);
@@ -102,7 +102,7 @@ fn json_errors_carry_positions() {
     let (m, t) = mission(SPEC);
     let errs = stlc::traj::parse("{\"dt\": 0.05,\n \"agents\": [NaN]}", &m, &t).unwrap_err();
     assert_eq!(errs[0].position, Some((2, 13)));
-    assert_eq!(errs[0].code, TrajCode::NonFinite);
+    assert_eq!(errs[0].code, Code::TrajNonFinite);
 }
 
 fn run(args: &[&str]) -> std::process::Output {
@@ -170,7 +170,7 @@ fn eval_cli_exit_codes_and_json() {
     assert_eq!(out.status.code(), Some(1));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
-        err.contains("error[stlc::traj-short]") && err.contains("short.json"),
+        err.contains("stlc::traj-short") && err.contains("short.json"),
         "{err}"
     );
     // A missing trajectory file: exit 2 naming it.

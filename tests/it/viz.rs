@@ -232,7 +232,10 @@ fn plot_and_view_errors() {
     .unwrap();
     let (code, err) = run(&["plot", bad.to_str().unwrap(), "--out", out]);
     assert_eq!(code, Some(1));
-    assert!(err.contains("bad.json: 2:"), "{err}");
+    assert!(
+        err.contains("stlc::plan-file") && err.contains("bad.json:2:35"),
+        "{err}"
+    );
 
     let text = std::fs::read_to_string(plan).unwrap();
     let moved = d.join("moved.json");
