@@ -47,9 +47,9 @@ pub struct Args {
     /// When FBDL's plans are polished by the centralized solver (as `stlc plan --polish`):
     /// `never` (the default here: FBDL alone), `unsatisfied` (`stlc plan`'s default; reported
     /// as `fbdl+rescue`) or `always` (`fbdl+polish`). `--polish` alone is `always`.
-    #[arg(long, value_enum, value_name = "WHEN", default_value_t = super::plan::PolishArg(Polish::Never),
+    #[arg(long, value_enum, value_name = "WHEN", default_value_t = super::values::PolishArg(Polish::Never),
           num_args = 0..=1, default_missing_value = "always")]
-    polish: super::plan::PolishArg,
+    polish: super::values::PolishArg,
     /// Write every run (seed, starts, figures) and the summary as JSON.
     #[arg(long, short, value_name = "FILE")]
     out: Option<String>,

@@ -18,6 +18,8 @@ mod eval;
 mod export;
 mod picture;
 mod plan;
+mod plan_summary;
+mod values;
 
 /// Exit statuses, decided here only.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

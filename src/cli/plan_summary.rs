@@ -1,0 +1,204 @@
+//! What `stlc plan` prints: the summary of a plan, and how it reads a starts file.
+
+use super::{Color, Exit};
+use std::fmt::Write;
+use stlc::plan::{self, Method, Plan, Problem};
+use stlc::sema::print::num;
+
+/// Reads the starts file (`{"starts": [[x, y, z], ...]}`, [`stlc::traj::StartsFile`]).
+pub fn read_starts(
+    path: &str,
+    agents: usize,
+    color: Color,
+) -> Result<Vec<nalgebra::Vector3<f64>>, Exit> {
+    use stlc::diag::{Code, in_file};
+    let src = super::read_source(path)?;
+    let file: stlc::traj::StartsFile = serde_json::from_str(&src.text).map_err(|e| {
+        let d = in_file(Code::PlanStarts, e.to_string(), Some((e.line(), e.column())), &src.text)
+            .help("a starts file is {\"starts\": [[x, y, z], ...]}, one point per agent in the mission's order");
+        super::report(&[d], &src, color);
+        Exit::Rejected
+    })?;
+    if file.starts.len() != agents {
+        let d = in_file(
+            Code::PlanStarts,
+            format!(
+                "{} starts given, but the mission has {agents} agents",
+                file.starts.len()
+            ),
+            None,
+            &src.text,
+        );
+        super::report(&[d], &src, color);
+        return Err(Exit::Rejected);
+    }
+    Ok(file
+        .starts
+        .iter()
+        .map(|p| nalgebra::Vector3::new(p[0], p[1], p[2]))
+        .collect())
+}
+
+/// Why a phase stopped, in words.
+fn stop_reason(stop: plan::StopReason, method: &Method) -> String {
+    match stop {
+        plan::StopReason::MaxIter => "iteration limit".to_string(),
+        plan::StopReason::Budget => "iteration budget used up".to_string(),
+        plan::StopReason::Stalled => match method {
+            Method::Fbdl { settings: s, .. } => format!(
+                "best robustness gained < {} in {} iterations",
+                s.threshold, s.patience
+            ),
+            Method::Centralized(_) => "best robustness stalled".to_string(),
+        },
+        plan::StopReason::Converged => format!(
+            "local optimum: predicted ascent < {}",
+            plan::central::DEFAULT_TOL
+        ),
+        plan::StopReason::LineSearch => {
+            "local optimum: no ascent along the QP step, even after a restart".to_string()
+        }
+        plan::StopReason::SolverFailed => "the QP solver failed".to_string(),
+    }
+}
+
+pub fn summary(
+    name: &str,
+    m: &stlc::sema::Mission,
+    p: &Problem,
+    method: &Method,
+    seed: u64,
+    r: &Plan,
+    peaks: &[plan::Peaks],
+) -> String {
+    let mut o = String::new();
+    let sat = r.satisfied();
+    let polish = r.polished();
+    let k = method.k();
+    let method_text = match method {
+        Method::Fbdl {
+            settings: s,
+            schedule: sched,
+            ..
+        } => format!(
+            "fbdl{}, alpha = {}, {} group{}{}",
+            if polish { " + centralized polish" } else { "" },
+            s.alpha,
+            sched.groups.len(),
+            if sched.groups.len() == 1 { "" } else { "s" },
+            if sched.block > 1 {
+                format!(" (block-cyclic, {} iterations each)", sched.block)
+            } else {
+                String::new()
+            }
+        ),
+        Method::Centralized(_) => {
+            format!("centralized SQP (L-BFGS memory {})", plan::central::MEMORY)
+        }
+    };
+    writeln!(
+        o,
+        "plan: {name}: {} agent{}, seed {seed}, k = {}, {method_text}",
+        p.agents(),
+        if p.agents() == 1 { "" } else { "s" },
+        num(k),
+    )
+    .unwrap();
+    writeln!(
+        o,
+        "result             {}",
+        if sat { "satisfied" } else { "NOT satisfied" }
+    )
+    .unwrap();
+    writeln!(o, "robustness         {}  (exact)", num(r.robustness)).unwrap();
+    writeln!(
+        o,
+        "smooth robustness  {}  (delta = {})",
+        num(r.smooth_robustness),
+        num(r.delta)
+    )
+    .unwrap();
+    let why = if polish {
+        r.phases
+            .iter()
+            .map(|ph| format!("{}: {}", ph.solver, stop_reason(ph.stop, method)))
+            .collect::<Vec<_>>()
+            .join("; then ")
+    } else {
+        stop_reason(r.stop, method)
+    };
+    writeln!(
+        o,
+        "iterations         {} (best at {}; stopped: {why})",
+        r.iterations, r.best_iter
+    )
+    .unwrap();
+    match (r.t_sat, r.sat_iter) {
+        (Some(t), Some(i)) => writeln!(o, "T_sat              {t:.4} s (iteration {i})").unwrap(),
+        _ => writeln!(o, "T_sat              - (never satisfied)").unwrap(),
+    }
+    writeln!(
+        o,
+        "T_term             {:.4} s (wall clock, gradients included; {:.1} ms/iteration: {:.0}% subproblems, {:.0}% robustness and gradient)",
+        r.t_term,
+        1e3 * r.t_term / r.iterations.max(1) as f64,
+        100.0 * r.qp_s / r.t_term.max(1e-12),
+        100.0 * r.tape_s / r.t_term.max(1e-12)
+    )
+    .unwrap();
+    if r.qp_failures.total() > 0 {
+        let by: Vec<String> = r
+            .qp_failures
+            .0
+            .iter()
+            .map(|(status, n)| format!("{status} {n}"))
+            .collect();
+        writeln!(
+            o,
+            "warning            {} subproblem(s) failed to solve ({}); those agents kept their waypoints",
+            r.qp_failures.total(),
+            by.join(", ")
+        )
+        .unwrap();
+    }
+    let w = p
+        .names
+        .iter()
+        .map(|n| n.len())
+        .filter(|n| *n <= stlc::sema::print::MAX_ALIGN)
+        .max()
+        .unwrap_or(5)
+        .max(5);
+    writeln!(
+        o,
+        "{:<w$}  {:<26}  {:>17}  {:>17}  {:>8}  {:>8}",
+        "agent", "start", "peak |v_axis|/max", "peak |a_axis|/max", "peak |v|", "peak |a|"
+    )
+    .unwrap();
+    for (i, a) in m.agents.iter().enumerate() {
+        let st = p.starts[i];
+        let pk = &peaks[i];
+        let vmax = a.vel.hi.max(-a.vel.lo);
+        let amax = a.acc.hi.max(-a.acc.lo);
+        writeln!(
+            o,
+            "{:<w$}  {:<26}  {:>17}  {:>17}  {:>8.3}  {:>8.3}",
+            a.name,
+            format!("[{:.3}, {:.3}, {:.3}]", st[0], st[1], st[2]),
+            format!(
+                "{:.3} / {}",
+                pk.vel.iter().fold(0.0f64, |x, y| x.max(*y)),
+                num(vmax)
+            ),
+            format!(
+                "{:.3} / {}",
+                pk.acc.iter().fold(0.0f64, |x, y| x.max(*y)),
+                num(amax)
+            ),
+            pk.speed,
+            pk.accel
+        )
+        .unwrap();
+    }
+    o
+}

@@ -1,0 +1,68 @@
+//! Command-line values that name library types (`--solver`, `--polish`), and how the
+//! planner's refusals are shown: shared by `stlc plan` and `stlc bench`.
+
+use super::{Color, Exit};
+use stlc::plan::{self, Polish, Solver};
+
+/// `--polish` values: the library's [`Polish`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PolishArg(pub Polish);
+
+impl clap::ValueEnum for PolishArg {
+    fn value_variants<'a>() -> &'a [Self] {
+        &[
+            PolishArg(Polish::Never),
+            PolishArg(Polish::Unsatisfied),
+            PolishArg(Polish::Always),
+        ]
+    }
+
+    fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
+        use clap::builder::PossibleValue;
+        Some(match self.0 {
+            Polish::Never => PossibleValue::new("never").help("Never: FBDL's plan as it is"),
+            Polish::Unsatisfied => PossibleValue::new("unsatisfied").help(
+                "Only when FBDL's plan does not satisfy the mission (a last attempt before giving up)",
+            ),
+            Polish::Always => PossibleValue::new("always").help("Always (for robustness)"),
+        })
+    }
+}
+
+/// `--solver` values: the library's [`Solver`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SolverArg(pub Solver);
+
+impl clap::ValueEnum for SolverArg {
+    fn value_variants<'a>() -> &'a [Self] {
+        &[SolverArg(Solver::Fbdl), SolverArg(Solver::Centralized)]
+    }
+
+    fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
+        use clap::builder::PossibleValue;
+        let help = match self.0 {
+            Solver::Fbdl => {
+                "Fly-by-Distributed-Logic: Algorithm 1, one convex subproblem per agent of a group"
+            }
+            Solver::Centralized => {
+                "Centralized: SQP over every agent's waypoints at once (L-BFGS Hessian, clarabel \
+                 QPs, Armijo line search), run to a local optimum"
+            }
+        };
+        Some(PossibleValue::new(self.0.name()).help(help))
+    }
+}
+
+/// What the planner refused (a setting, said with its command-line flag; a start; ...),
+/// rendered as a diagnostic; exit 2.
+pub fn plan_error(e: plan::PlanError, color: Color) -> Exit {
+    let d = match &e {
+        plan::PlanError::Invalid { setting, rule } => stlc::diag::Diagnostic::unplaced(
+            e.code(),
+            format!("`--{}` {rule}", setting.replace('_', "-")),
+        ),
+        _ => e.diagnostic(),
+    };
+    super::report_plain(&[d], color);
+    Exit::Usage
+}
