@@ -109,13 +109,13 @@ pub fn run(args: Args) -> Exit {
         .unwrap();
         // The conjunct with the lowest robustness, and when it is attained.
         let worst = tape
-            .conjuncts
+            .conjuncts()
             .iter()
             .map(|c| (c, ev.value(c.slot, 0)))
             .min_by(|a, b| a.1.total_cmp(&b.1));
         if let Some((c, v)) = worst {
             let (_, k_at) = stlc::ir::eval::critical_sample(&ev, c.slot, 0);
-            let label = if tape.conjuncts.len() > 1 {
+            let label = if tape.conjuncts().len() > 1 {
                 "lowest conjunct"
             } else {
                 "mission"
@@ -125,7 +125,7 @@ pub fn run(args: Args) -> Exit {
                 "{label:<18} {}  = {} at t = {} s",
                 c.text,
                 num(v),
-                num(k_at as f64 * tape.dt)
+                num(k_at as f64 * tape.dt())
             )
             .unwrap();
         }

@@ -91,7 +91,12 @@ impl<'t> Evaluator<'t> {
                     pad = pad.max(i.len() + 2 * w);
                 }
                 Op::Until { b, .. } | Op::Release { b, .. } => until = until.max(b + 2),
-                _ => {}
+                Op::Load { .. }
+                | Op::Const(_)
+                | Op::Affine { .. }
+                | Op::Norm(_)
+                | Op::Min(..)
+                | Op::Max(..) => {}
             }
         }
         Evaluator {
@@ -771,7 +776,13 @@ pub fn critical_sample(ev: &Evaluator, mut s: SlotId, mut k: usize) -> (SlotId, 
             Op::WinMin { x, a, b, .. } | Op::WinMax { x, a, b, .. } => {
                 pick(Box::new((k + a..=k + b).map(|j| (*x, j))))
             }
-            _ => None,
+            // Atoms, and operations not followed further (the value is theirs).
+            Op::Load { .. }
+            | Op::Const(_)
+            | Op::Affine { .. }
+            | Op::Norm(_)
+            | Op::Until { .. }
+            | Op::Release { .. } => None,
         };
         match next {
             Some((c, j)) => {

@@ -118,7 +118,17 @@ pub fn lower(m: &Mission, smoothing: Smoothing) -> Result<Tape, LowerError> {
     // Top-level conjuncts are lowered one by one so that an evaluation can be explained.
     let parts: Vec<&Formula> = match &m.formula.kind {
         F::And(xs) => xs.iter().collect(),
-        _ => vec![&m.formula],
+        F::True
+        | F::False
+        | F::Pred { .. }
+        | F::In { .. }
+        | F::Not(_)
+        | F::Or(_)
+        | F::Implies(..)
+        | F::Iff(..)
+        | F::Always { .. }
+        | F::Eventually { .. }
+        | F::Until { .. } => vec![&m.formula],
     };
     let mut vals = Vec::with_capacity(parts.len());
     for p in &parts {

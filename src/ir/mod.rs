@@ -6,6 +6,10 @@
 //!   Gilpin–Kurtz–Lin variant), and the adjoint gradient with respect to every sampled signal.
 //! - [`print::dump`]: the `stlc dump-ir` listing.
 
+// No `_ =>` arm over an enum in this module (tape operations above all): a new operator must
+// not compile until every pass handles it.
+#![deny(clippy::wildcard_enum_match_arm)]
+
 pub mod eval;
 pub mod lower;
 pub mod print;

@@ -126,7 +126,12 @@ impl Op {
         match self {
             Op::WinMin { a, b, .. } | Op::WinMax { a, b, .. } => (lo + a, hi - 1 + b + 1),
             Op::Until { b, .. } | Op::Release { b, .. } => (lo, hi - 1 + b + 1),
-            _ => (lo, hi),
+            Op::Load { .. }
+            | Op::Const(_)
+            | Op::Affine { .. }
+            | Op::Norm(_)
+            | Op::Min(..)
+            | Op::Max(..) => (lo, hi),
         }
     }
 }
@@ -172,25 +177,26 @@ pub struct Conjunct {
     pub span: Span,
 }
 
-/// The lowered mission.
+/// The lowered mission. Its fields are private to `ir` (the lowering builds it, the
+/// evaluator reads it); everyone else reads it through the accessors.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Tape {
     /// The instructions; operands always come first.
-    pub instrs: Vec<Instr>,
+    pub(super) instrs: Vec<Instr>,
     /// The mission's robustness is this slot's value at sample 0.
-    pub root: SlotId,
+    pub(super) root: SlotId,
     /// Samples per signal (`t_k = k dt`, k = 0 .. samples-1).
-    pub samples: usize,
+    pub(super) samples: usize,
     /// Sampling time, s.
-    pub dt: f64,
+    pub(super) dt: f64,
     /// Number of agents (the signal buffer's first dimension).
-    pub agents: usize,
+    pub(super) agents: usize,
     /// Agent names, for printing.
-    pub agent_names: Vec<String>,
+    pub(super) agent_names: Vec<String>,
     /// The mission's top-level conjuncts.
-    pub conjuncts: Vec<Conjunct>,
+    pub(super) conjuncts: Vec<Conjunct>,
     /// How the tape is smoothed.
-    pub smoothing: Smoothing,
+    pub(super) smoothing: Smoothing,
 }
 
 /// Which smooth semantics the tape was lowered for.
@@ -230,6 +236,46 @@ pub enum TapeError {
 }
 
 impl Tape {
+    /// The instructions; operands always come first.
+    pub fn instrs(&self) -> &[Instr] {
+        &self.instrs
+    }
+
+    /// The slot whose value at sample 0 is the mission's robustness.
+    pub fn root(&self) -> SlotId {
+        self.root
+    }
+
+    /// Samples per signal (`t_k = k dt`, k = 0 .. samples-1).
+    pub fn samples(&self) -> usize {
+        self.samples
+    }
+
+    /// Sampling time, s.
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// Number of agents (the signal buffer's first dimension).
+    pub fn agents(&self) -> usize {
+        self.agents
+    }
+
+    /// Agent names, for printing.
+    pub fn agent_names(&self) -> &[String] {
+        &self.agent_names
+    }
+
+    /// The mission's top-level conjuncts.
+    pub fn conjuncts(&self) -> &[Conjunct] {
+        &self.conjuncts
+    }
+
+    /// How the tape is smoothed.
+    pub fn smoothing(&self) -> Smoothing {
+        self.smoothing
+    }
+
     /// An empty tape for `agents` agents and `samples` samples at `dt`.
     pub fn new(agent_names: Vec<String>, samples: usize, dt: f64, smoothing: Smoothing) -> Self {
         Tape {
@@ -295,7 +341,15 @@ impl Tape {
             .iter()
             .filter_map(|i| match i.op {
                 Op::Load { agent, signal, .. } => Some((agent, signal)),
-                _ => None,
+                Op::Const(_)
+                | Op::Affine { .. }
+                | Op::Norm(_)
+                | Op::Min(..)
+                | Op::Max(..)
+                | Op::WinMin { .. }
+                | Op::WinMax { .. }
+                | Op::Until { .. }
+                | Op::Release { .. } => None,
             })
             .collect();
         out.sort();

@@ -452,7 +452,7 @@ impl<'t> Problem<'t> {
             )));
         }
         let map = SplineMap::new(m.segments, m.planner.tau, m.planner.dt);
-        debug_assert_eq!(map.samples, tape.samples);
+        debug_assert_eq!(map.samples, tape.samples());
         let ws = m.planner.workspace;
         let mut limits = Vec::with_capacity(m.agents.len());
         for (a, p) in m.agents.iter().zip(&starts) {

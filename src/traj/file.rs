@@ -102,9 +102,12 @@ pub fn parse(json: &str, mission: &Mission, tape: &Tape) -> Result<Signals, Vec<
             format!("`dt` must be a number of seconds, found {}", obj["dt"]),
         )),
         None => errors.push(err(Code::TrajFormat, "missing `dt` (the sampling time, s)")),
-        Some(dt) if (dt - tape.dt).abs() > 1e-9 * tape.dt.max(1.0) => errors.push(err(
+        Some(dt) if (dt - tape.dt()).abs() > 1e-9 * tape.dt().max(1.0) => errors.push(err(
             Code::TrajDt,
-            format!("`dt` is {dt} s but the mission samples every {} s", tape.dt),
+            format!(
+                "`dt` is {dt} s but the mission samples every {} s",
+                tape.dt()
+            ),
         )),
         _ => {}
     }
@@ -116,7 +119,7 @@ pub fn parse(json: &str, mission: &Mission, tape: &Tape) -> Result<Signals, Vec<
         return Err(errors);
     };
     let needed = tape.signals_used();
-    let samples = tape.samples;
+    let samples = tape.samples();
     let mut out = Signals::zeros(mission.agents.len(), samples);
     let mut seen: Vec<Option<usize>> = vec![None; mission.agents.len()];
     let mut length: Option<(usize, String)> = None;
@@ -234,7 +237,7 @@ pub fn parse(json: &str, mission: &Mission, tape: &Tape) -> Result<Signals, Vec<
     }
     if let Some((n, path)) = &length {
         if *n < samples {
-            let dt = tape.dt;
+            let dt = tape.dt();
             errors.push(err(
                 Code::TrajShort,
                 format!(
