@@ -47,9 +47,7 @@ pub fn run(args: Args) -> Exit {
         Err(e) => return e,
     };
     // A plan made with `--agents N` has N agents: the mission is checked at that size.
-    let fit = serde_json::from_str::<serde_json::Value>(&traj.text)
-        .ok()
-        .and_then(|v| v.get("agents").and_then(|a| a.as_array()).map(Vec::len));
+    let fit = stlc::traj::agent_count(&traj.text);
     let super::Loaded {
         mission: m,
         tape,
@@ -65,7 +63,7 @@ pub fn run(args: Args) -> Exit {
         Err(errors) => {
             let diags: Vec<_> = errors.iter().map(|e| e.diagnostic(&traj.text)).collect();
             super::report(&diags, &traj, args.color);
-            return Exit::Rejected;
+            return super::exit_for(&diags);
         }
     };
     let mut ev = stlc::ir::Evaluator::new(&tape);

@@ -144,8 +144,9 @@ fn rejected(plan: &str, e: &ExportError) -> Exit {
         name: plan.to_string(),
         text: String::new(),
     };
-    super::report(&[e.diagnostic()], &src, super::Color::Auto);
-    Exit::Rejected
+    let d = [e.diagnostic()];
+    super::report(&d, &src, super::Color::Auto);
+    super::exit_for(&d)
 }
 
 /// Writes `doc` to `target`; on success returns what was written (one line for the summary).
@@ -264,8 +265,9 @@ pub fn run(args: Args) -> Exit {
         return Exit::Usage;
     }
     if let Err(e) = export::setpoint_rows(0.0, target.rate) {
-        super::report_plain(&[e.diagnostic()], super::Color::Auto);
-        return Exit::Usage;
+        let d = [e.diagnostic()];
+        super::report_plain(&d, super::Color::Auto);
+        return super::exit_for(&d);
     }
     let src = match super::read_source(&args.plan) {
         Ok(s) => s,
@@ -274,8 +276,9 @@ pub fn run(args: Args) -> Exit {
     let doc = match PlanDoc::parse(&src.text) {
         Ok(d) => d,
         Err(e) => {
-            super::report(&[e.diagnostic(&src.text)], &src, super::Color::Auto);
-            return Exit::Rejected;
+            let d = [e.diagnostic(&src.text)];
+            super::report(&d, &src, super::Color::Auto);
+            return super::exit_for(&d);
         }
     };
     match write(&doc, &src.name, &target, args.force) {

@@ -298,7 +298,7 @@ pub fn load_mission_fit(
         }
     }
     report(&out.diagnostics, &src, color);
-    if is_usage(&out.diagnostics) {
+    if exit_for(&out.diagnostics) == Exit::Usage {
         return Err(Exit::Usage);
     }
     match out.mission {
@@ -407,13 +407,28 @@ impl SmoothArgs {
     }
 }
 
-/// Whether any diagnostic is about the command line rather than the file.
-pub fn is_usage(diags: &[stlc::diag::Diagnostic]) -> bool {
+/// The exit status for reported diagnostics, decided here only: 2 when one is about the
+/// command line or the request rather than a file (`--agents` against the file, a planner
+/// setting, an infeasible start, a bad `--rate`), else 1 when one is an error, else 0.
+pub fn exit_for(diags: &[stlc::diag::Diagnostic]) -> Exit {
     use stlc::diag::Code;
-    diags.iter().any(|d| {
-        matches!(d.code, Code::AgentsWithoutFleet | Code::AgentsAmbiguous)
-            || (d.code == Code::FleetSize && d.primary.is_none())
-    })
+    let usage = diags.iter().any(|d| {
+        matches!(
+            d.code,
+            Code::AgentsWithoutFleet
+                | Code::AgentsAmbiguous
+                | Code::PlanSetting
+                | Code::PlanStart
+                | Code::ExportRate
+        ) || (d.code == Code::FleetSize && d.primary.is_none())
+    });
+    if usage {
+        Exit::Usage
+    } else if stlc::diag::has_errors(diags) {
+        Exit::Rejected
+    } else {
+        Exit::Ok
+    }
 }
 
 /// The file that writing to `path` changes: the target of a symlink (followed to the end,

@@ -54,8 +54,9 @@ pub struct ViewArgs {
 fn load(plan: &str, spec: Option<&str>, color: Color) -> Result<(PlanDoc, Mission), Exit> {
     let src = super::read_source(plan)?;
     let doc = PlanDoc::parse(&src.text).map_err(|e| {
-        super::report(&[e.diagnostic(&src.text)], &src, color);
-        Exit::Rejected
+        let d = [e.diagnostic(&src.text)];
+        super::report(&d, &src, color);
+        super::exit_for(&d)
     })?;
     let spec = match (spec, &doc.spec) {
         (Some(s), _) => s.to_string(),

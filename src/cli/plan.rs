@@ -163,8 +163,9 @@ pub fn run(args: Args) -> Exit {
         .any(|t| t.format == super::export::Format::Setpoints)
     {
         if let Err(e) = stlc::export::setpoint_rows(0.0, args.export_rate) {
-            super::report_plain(&[e.diagnostic()], args.color);
-            return Exit::Usage;
+            let d = [e.diagnostic()];
+            super::report_plain(&d, args.color);
+            return super::exit_for(&d);
         }
     }
     for t in &exports {

@@ -16,8 +16,9 @@ pub fn read_starts(
     let file: stlc::traj::StartsFile = serde_json::from_str(&src.text).map_err(|e| {
         let d = in_file(Code::PlanStarts, e.to_string(), Some((e.line(), e.column())), &src.text)
             .help("a starts file is {\"starts\": [[x, y, z], ...]}, one point per agent in the mission's order");
-        super::report(&[d], &src, color);
-        Exit::Rejected
+        let d = [d];
+        super::report(&d, &src, color);
+        super::exit_for(&d)
     })?;
     if file.starts.len() != agents {
         let d = in_file(
@@ -29,8 +30,9 @@ pub fn read_starts(
             None,
             &src.text,
         );
-        super::report(&[d], &src, color);
-        return Err(Exit::Rejected);
+        let d = [d];
+        super::report(&d, &src, color);
+        return Err(super::exit_for(&d));
     }
     Ok(file
         .starts

@@ -63,6 +63,6 @@ pub fn plan_error(e: plan::PlanError, color: Color) -> Exit {
         ),
         _ => e.diagnostic(),
     };
-    super::report_plain(&[d], color);
-    Exit::Usage
+    super::report_plain(std::slice::from_ref(&d), color);
+    super::exit_for(&[d])
 }

@@ -66,6 +66,43 @@ fn k4(tau: f64) -> f64 {
     5.0 / (3f64.sqrt() * tau * tau)
 }
 
+/// Which QP clarabel is set up for ([`clarabel_settings`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum QpKind {
+    /// FBDL's per-agent, per-axis projection ([`AxisQp`]).
+    Projection,
+    /// The centralized solver's stacked QP over every agent.
+    Stacked,
+}
+
+/// The clarabel settings of every QP stlc solves, in one place. Both: quiet, one thread (the
+/// agents run in parallel instead, and one thread keeps results independent of the machine),
+/// at most 200 interior-point iterations, no iterative refinement (the KKT systems are banded
+/// and well conditioned). The projections also turn off presolve and zero-dropping (the
+/// matrices are built once and only `q` changes) and stop at 1e-7 gaps and feasibility: the
+/// answer is pulled back onto the polytope exactly afterwards ([`AxisQp::pull_back`]). The
+/// stacked QP keeps clarabel's default tolerances (1e-8).
+pub fn clarabel_settings(kind: QpKind) -> DefaultSettings<f64> {
+    let both = DefaultSettings {
+        verbose: false,
+        max_threads: 1,
+        max_iter: 200,
+        iterative_refinement_enable: false,
+        ..DefaultSettings::default()
+    };
+    match kind {
+        QpKind::Projection => DefaultSettings {
+            presolve_enable: false,
+            input_sparse_dropzeros: false,
+            tol_gap_abs: 1e-7,
+            tol_gap_rel: 1e-7,
+            tol_feas: 1e-7,
+            ..both
+        },
+        QpKind::Stacked => both,
+    }
+}
+
 /// What a projection did.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Outcome {
@@ -140,19 +177,7 @@ impl AxisQp {
                 b[i] = a_hover[i];
             }
         }
-        let settings = DefaultSettings {
-            verbose: false,
-            presolve_enable: false,
-            input_sparse_dropzeros: false,
-            max_threads: 1,
-            max_iter: 200,
-            // The answer is pulled back onto the polytope exactly, so 1e-7 is plenty.
-            tol_gap_abs: 1e-7,
-            tol_gap_rel: 1e-7,
-            tol_feas: 1e-7,
-            iterative_refinement_enable: false,
-            ..DefaultSettings::default()
-        };
+        let settings = clarabel_settings(QpKind::Projection);
         let build = |all_samples: bool| {
             let (p, amat, cones, bl) = lifted(map, p0, lim, all_samples);
             DefaultSolver::new(&p, &vec![0.0; 2 * n], &amat, &bl, &cones, settings.clone())

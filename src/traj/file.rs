@@ -20,6 +20,18 @@ pub struct TrajError {
     pub position: Option<(usize, usize)>,
 }
 
+/// How many agents a trajectory (or plan) file lists, when it is JSON with an `agents` list;
+/// read without the rest of the checks, to size the mission's fleet before reading it.
+pub fn agent_count(json: &str) -> Option<usize> {
+    #[derive(serde::Deserialize)]
+    struct Agents {
+        agents: Vec<serde::de::IgnoredAny>,
+    }
+    serde_json::from_str::<Agents>(json)
+        .ok()
+        .map(|a| a.agents.len())
+}
+
 impl TrajError {
     /// As a diagnostic against the file's `text`.
     pub fn diagnostic(&self, text: &str) -> crate::diag::Diagnostic {

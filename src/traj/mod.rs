@@ -5,6 +5,6 @@ pub mod plan_file;
 pub mod poly;
 pub mod spline;
 
-pub use file::{TrajError, parse};
+pub use file::{TrajError, agent_count, parse};
 pub use plan_file::{PlanFile, StartsFile};
 pub use spline::SplineMap;

@@ -375,8 +375,16 @@ fn every_file_code_is_produced() {
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
         let o = stlc_cli(&args);
         let err = String::from_utf8_lossy(&o.stderr);
+        // A bad request is a usage error (2); a bad file is rejected (1).
+        let want = if matches!(*code, "plan-setting" | "plan-start" | "export-rate") {
+            2
+        } else {
+            1
+        };
         assert!(
-            !o.status.success() && err.contains(&format!("stlc::{code}\n")) && err.contains('×'),
+            o.status.code() == Some(want)
+                && err.contains(&format!("stlc::{code}\n"))
+                && err.contains('×'),
             "{code}: {:?}\n{err}",
             o.status.code()
         );

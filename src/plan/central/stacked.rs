@@ -3,12 +3,10 @@
 //! doc of [`super`]).
 
 use super::super::Problem;
-use super::super::qp::{lifted, solved};
+use super::super::qp::{QpKind, clarabel_settings, lifted, solved};
 use super::metric::Metric;
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SupportedConeT, ZeroConeT,
-};
+use clarabel::solver::{DefaultSolver, IPSolver, NonnegativeConeT, SupportedConeT, ZeroConeT};
 
 /// One (agent, axis) block of the polytope in clarabel's lifted form.
 pub(super) struct Block {
@@ -136,13 +134,7 @@ pub(super) fn solve_qp(
     for i in 0..npos {
         q[pos(i)] = -c[i];
     }
-    let settings = DefaultSettings {
-        verbose: false,
-        max_threads: 1,
-        max_iter: 200,
-        iterative_refinement_enable: false,
-        ..DefaultSettings::default()
-    };
+    let settings = clarabel_settings(QpKind::Stacked);
     let mut solver = DefaultSolver::new(&pmat, &q, &amat, &rhs, &cones, settings)
         .map_err(|_| "SetupRejected".to_string())?;
     solver.solve();
