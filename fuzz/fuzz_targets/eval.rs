@@ -12,7 +12,7 @@
 use arbitrary::{Result, Unstructured};
 use libfuzzer_sys::fuzz_target;
 use stlc::ir::{Evaluator, Signals, Smoothing};
-use stlc::sema::{Axis, Signal};
+use stlc::sema::{AgentId, Axis, Signal};
 
 struct Gen<'u, 'd> {
     u: &'u mut Unstructured<'d>,
@@ -58,7 +58,12 @@ impl Gen<'_, '_> {
         Ok(match self.u.int_in_range(0..=9)? {
             0 => format!("{a}.{axis}"),
             1 => format!("{a}.{sig}.{axis}"),
-            2 => format!("norm({a}.pos - [{}, {}, {}])", self.num(-2, 2)?, self.num(-2, 2)?, self.num(0, 2)?),
+            2 => format!(
+                "norm({a}.pos - [{}, {}, {}])",
+                self.num(-2, 2)?,
+                self.num(-2, 2)?,
+                self.num(0, 2)?
+            ),
             3 => format!("dist({a}, {})", self.agent_ref(bound)?),
             4 => format!("dist_inf({a}, {})", self.agent_ref(bound)?),
             5 => format!("abs({a}.{axis})"),
@@ -93,11 +98,7 @@ impl Gen<'_, '_> {
                 self.num(-3, 3)?
             ),
             4 => ["true", "false"][self.u.choose_index(2)?].to_string(),
-            _ => format!(
-                "({} >= {})",
-                self.term(bound, 0)?,
-                self.term(bound, 0)?
-            ),
+            _ => format!("({} >= {})", self.term(bound, 0)?, self.term(bound, 0)?),
         })
     }
 
@@ -162,7 +163,12 @@ fn mission(u: &mut Unstructured) -> Result<(String, f64)> {
         let (x, y, z) = (g.num(-2, 1)?, g.num(-2, 1)?, g.num(0, 1)?);
         let (w, h, d) = (g.num(1, 2)?, g.num(1, 2)?, g.num(1, 2)?);
         if g.u.arbitrary::<bool>()? {
-            src += &format!("region R{r} = box([{x}, {y}, {z}], [{}, {}, {}]);\n", x + w, y + h, z + d);
+            src += &format!(
+                "region R{r} = box([{x}, {y}, {z}], [{}, {}, {}]);\n",
+                x + w,
+                y + h,
+                z + d
+            );
         } else {
             src += &format!("region R{r} = ball([{x}, {y}, {z}], {w});\n");
         }
@@ -187,7 +193,10 @@ fuzz_target!(|data: &[u8]| {
     };
     let out = stlc::compile(&src, &Default::default());
     let Some(m) = out.mission else {
-        panic!("the generator wrote a mission that does not check:\n{src}\n{:?}", out.diagnostics);
+        panic!(
+            "the generator wrote a mission that does not check:\n{src}\n{:?}",
+            out.diagnostics
+        );
     };
     for smoothing in [Smoothing::Lse, Smoothing::Under] {
         let tape = stlc::ir::lower(&m, smoothing).expect("a checked mission lowers");
@@ -195,7 +204,7 @@ fuzz_target!(|data: &[u8]| {
         for a in 0..m.agents.len() {
             for s in [Signal::Pos, Signal::Vel, Signal::Acc] {
                 for ax in [Axis::X, Axis::Y, Axis::Z] {
-                    for x in sig.component_mut(a, s, ax) {
+                    for x in sig.component_mut(AgentId(a), s, ax) {
                         *x = match u.int_in_range(-1000i32..=1000) {
                             Ok(v) => f64::from(v) / 250.0,
                             Err(_) => 0.0,
@@ -217,7 +226,10 @@ fuzz_target!(|data: &[u8]| {
                 "smooth {smooth} outside [{exact} - {down}, {exact} + {up}]:\n{src}"
             );
             if smoothing == Smoothing::Under {
-                assert!(smooth <= exact + tol, "under-approximation {smooth} > exact {exact}:\n{src}");
+                assert!(
+                    smooth <= exact + tol,
+                    "under-approximation {smooth} > exact {exact}:\n{src}"
+                );
             }
         }
         let mut grad = Signals::zeros(m.agents.len(), m.samples);
@@ -231,7 +243,9 @@ fuzz_target!(|data: &[u8]| {
                 for s in [Signal::Pos, Signal::Vel, Signal::Acc] {
                     for ax in [Axis::X, Axis::Y, Axis::Z] {
                         assert!(
-                            grad.component(a, s, ax).iter().all(|x| x.is_finite()),
+                            grad.component(AgentId(a), s, ax)
+                                .iter()
+                                .all(|x| x.is_finite()),
                             "non-finite gradient:\n{src}"
                         );
                     }

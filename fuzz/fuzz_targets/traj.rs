@@ -29,7 +29,10 @@ fuzz_target!(|data: &[u8]| {
         let exact = ev.exact(&sig);
         assert!(!exact.is_nan(), "accepted trajectory gives NaN");
         let smooth = ev.smooth(&sig, 50.0);
-        assert!(smooth.is_finite(), "accepted trajectory gives smooth {smooth}");
+        assert!(
+            smooth.is_finite(),
+            "accepted trajectory gives smooth {smooth}"
+        );
     }
     if let Ok(doc) = stlc::viz::PlanDoc::parse(text) {
         let _ = stlc::export::refusal(&doc);

@@ -808,7 +808,7 @@ pub fn signals_from_positions(p: &[Vec<[f64; 3]>], samples: usize) -> Signals {
     let mut s = Signals::zeros(p.len(), samples);
     for (a, pts) in p.iter().enumerate() {
         for ax in Axis::ALL {
-            let c = s.component_mut(a, Signal::Pos, ax);
+            let c = s.component_mut(crate::sema::AgentId(a), Signal::Pos, ax);
             for (k, pt) in pts.iter().enumerate().take(samples) {
                 c[k] = pt[ax as usize];
             }

@@ -9,6 +9,7 @@
 //! - The static smoothing error bound of every slot is computed on the way (fbl-notes §1.1).
 
 use super::tape::*;
+use crate::sema::AgentId;
 use crate::sema::{
     Axis, Cmp, Formula, FormulaKind as F, Mission, Shape, Signal, Term, TermKind as T,
 };
@@ -176,7 +177,7 @@ fn key(op: &Op, lo: usize, hi: usize) -> Vec<u64> {
             agent,
             signal,
             axis,
-        } => k.extend([0, *agent as u64, *signal as u64, *axis as u64]),
+        } => k.extend([0, agent.0 as u64, *signal as u64, *axis as u64]),
         Op::Const(c) => k.extend([1, c.to_bits()]),
         Op::Affine { c, terms } => {
             k.extend([2, c.to_bits()]);
@@ -451,7 +452,7 @@ impl Lower<'_> {
         V::Slot(out)
     }
 
-    fn load(&mut self, agent: usize, signal: Signal, axis: Axis, span: Span) -> SlotId {
+    fn load(&mut self, agent: AgentId, signal: Signal, axis: Axis, span: Span) -> SlotId {
         let samples = self.tape.samples;
         self.emit(
             Op::Load {

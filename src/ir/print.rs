@@ -27,7 +27,7 @@ pub fn op(tape: &Tape, op: &Op) -> String {
             axis,
         } => format!(
             "load {}.{}.{}",
-            tape.agent_names[*agent],
+            tape.agent_names[agent.0],
             signal.name(),
             axis.name()
         ),

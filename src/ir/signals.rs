@@ -25,7 +25,7 @@ impl Signals {
     }
 
     fn base(&self, agent: AgentId, signal: Signal, axis: Axis) -> usize {
-        ((agent * 3 + signal as usize) * 3 + axis as usize) * self.samples
+        ((agent.0 * 3 + signal as usize) * 3 + axis as usize) * self.samples
     }
 
     /// One component over all samples.

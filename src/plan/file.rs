@@ -2,7 +2,7 @@
 //! every reader reads.
 
 use super::{Method, Plan, Problem};
-use crate::sema::{Axis, Mission, Signal};
+use crate::sema::{AgentId, Axis, Mission, Signal};
 use crate::traj::plan_file::{Iterate, PhaseRecord, PlanFile, Track};
 
 /// The plan file of `plan`, made for `m` (read from `spec`) with `seed` and `method`.
@@ -15,7 +15,8 @@ pub fn plan_file(
     plan: &Plan,
 ) -> PlanFile {
     let points = |a: usize, signal: Signal| -> Vec<[f64; 3]> {
-        let c = [Axis::X, Axis::Y, Axis::Z].map(|ax| plan.signals.component(a, signal, ax));
+        let c =
+            [Axis::X, Axis::Y, Axis::Z].map(|ax| plan.signals.component(AgentId(a), signal, ax));
         (0..plan.signals.samples)
             .map(|k| [c[0][k], c[1][k], c[2][k]])
             .collect()

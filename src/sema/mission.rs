@@ -6,10 +6,41 @@
 use crate::span::Span;
 use nalgebra::Vector3;
 
-/// Index of an agent in [`Mission::agents`].
-pub type AgentId = usize;
+/// Index of an agent in [`Mission::agents`] (and in the signal buffer).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct AgentId(pub usize);
+
 /// Index of a region in [`Mission::regions`].
-pub type RegionId = usize;
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct RegionId(pub usize);
+
+impl AgentId {
+    /// The index.
+    pub fn index(self) -> usize {
+        self.0
+    }
+}
+
+impl RegionId {
+    /// The index.
+    pub fn index(self) -> usize {
+        self.0
+    }
+}
+
+impl std::ops::Index<AgentId> for Vec<Agent> {
+    type Output = Agent;
+    fn index(&self, a: AgentId) -> &Agent {
+        &self[a.0]
+    }
+}
+
+impl std::ops::Index<RegionId> for Vec<Region> {
+    type Output = Region;
+    fn index(&self, r: RegionId) -> &Region {
+        &self[r.0]
+    }
+}
 
 /// A checked mission file.
 #[derive(Clone, Debug, PartialEq)]
@@ -40,7 +71,7 @@ pub struct Fleet {
     /// The number of members.
     pub size: usize,
     /// The first member's index in [`Mission::agents`]; members are contiguous.
-    pub first: AgentId,
+    pub first: usize,
     /// The fleet's item in the source.
     pub span: Span,
 }

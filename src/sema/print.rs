@@ -36,9 +36,9 @@ pub fn shape(s: &Shape) -> String {
 
 /// A region's name in a list of regions, or its shape for an inline one.
 pub fn region_name_of(regions: &[Region], r: RegionId) -> String {
-    match &regions[r].name {
+    match &regions[r.0].name {
         Some(n) => n.clone(),
-        None => shape(&regions[r].shape),
+        None => shape(&regions[r.0].shape),
     }
 }
 

@@ -51,9 +51,9 @@ fn walk(f: &Formula, positive: bool, pos: &mut [bool], neg: &mut [bool]) {
         In { region, .. } => {
             let r: RegionId = *region;
             if positive {
-                pos[r] = true;
+                pos[r.0] = true;
             } else {
-                neg[r] = true;
+                neg[r.0] = true;
             }
         }
         Not(a) => walk(a, !positive, pos, neg),

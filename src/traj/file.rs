@@ -6,7 +6,7 @@
 
 use crate::diag::Code;
 use crate::ir::{Signals, Tape};
-use crate::sema::{Axis, Mission, Signal};
+use crate::sema::{AgentId, Axis, Mission, Signal};
 use serde_json::Value;
 
 /// One problem with a trajectory file.
@@ -165,7 +165,7 @@ pub fn parse(json: &str, mission: &Mission, tape: &Tape) -> Result<Signals, Vec<
         }
         seen[id] = Some(i);
         for (key, signal) in [("p", Signal::Pos), ("v", Signal::Vel), ("a", Signal::Acc)] {
-            let used = needed.contains(&(id, signal));
+            let used = needed.contains(&(AgentId(id), signal));
             let Some(v) = a.get(key) else {
                 if signal == Signal::Pos {
                     errors.push(err(
@@ -220,7 +220,9 @@ pub fn parse(json: &str, mission: &Mission, tape: &Tape) -> Result<Signals, Vec<
                 };
                 for ax in Axis::ALL {
                     match xyz[ax as usize].as_f64() {
-                        Some(x) if x.is_finite() => out.component_mut(id, signal, ax)[k] = x,
+                        Some(x) if x.is_finite() => {
+                            out.component_mut(AgentId(id), signal, ax)[k] = x
+                        }
                         Some(_) => {
                             errors.push(err(
                                 Code::TrajNonFinite,

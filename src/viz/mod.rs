@@ -27,7 +27,7 @@ pub fn region_name(m: &Mission, r: RegionId) -> String {
     m.regions[r]
         .name
         .clone()
-        .unwrap_or_else(|| format!("region #{}", r + 1))
+        .unwrap_or_else(|| format!("region #{}", r.0 + 1))
 }
 
 /// Whether region `r` is the planner's workspace box.

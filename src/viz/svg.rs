@@ -6,7 +6,7 @@
 //! laid out by the viewer.
 
 use super::{PALETTE, PlanDoc, Role, VizError, err, is_workspace, region_name, region_roles};
-use crate::sema::{Mission, Shape};
+use crate::sema::{Mission, RegionId, Shape};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -195,6 +195,7 @@ fn map_view(
             .map_err(fail)?;
         if regions_legend {
             let name = (0..m.regions.len())
+                .map(RegionId)
                 .find(|&r| is_workspace(m, r))
                 .map_or("workspace".to_string(), |r| {
                     format!("{} (workspace)", region_name(m, r))
@@ -205,7 +206,7 @@ fn map_view(
         }
     }
     let roles = region_roles(m);
-    let starts: Vec<usize> = m
+    let starts: Vec<RegionId> = m
         .agents
         .iter()
         .filter_map(|a| match a.start {
@@ -213,11 +214,12 @@ fn map_view(
             crate::sema::Start::Fixed(_) => None,
         })
         .collect();
-    for (r, region) in m.regions.iter().enumerate() {
+    for (i, region) in m.regions.iter().enumerate() {
+        let r = RegionId(i);
         if is_workspace(m, r) {
             continue;
         }
-        let role = roles[r];
+        let role = roles[i];
         let color = rgb(super::role_color(role));
         let label = if role == Role::Unused && starts.contains(&r) {
             format!("{} (start region)", region_name(m, r))

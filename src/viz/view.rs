@@ -4,7 +4,7 @@
 //! own perspective camera.
 
 use super::{PALETTE, PlanDoc, Role, VizError, is_workspace, region_name, region_roles};
-use crate::sema::{Mission, Shape};
+use crate::sema::{Mission, RegionId, Shape};
 use serde_json::{Value, json};
 
 const TEMPLATE: &str = include_str!("view.html");
@@ -38,9 +38,10 @@ pub fn scene(doc: &PlanDoc, m: &Mission) -> Result<Value, VizError> {
         .regions
         .iter()
         .enumerate()
-        .filter(|(r, _)| !is_workspace(m, *r))
-        .map(|(r, region)| {
-            let role = roles[r];
+        .filter(|(i, _)| !is_workspace(m, RegionId(*i)))
+        .map(|(i, region)| {
+            let r = RegionId(i);
+            let role = roles[i];
             let c = super::role_color(role);
             let alpha = if role == Role::Unused { 0.08 } else { 0.22 };
             let mut v = json!({

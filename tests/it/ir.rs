@@ -3,7 +3,9 @@
 
 use proptest::prelude::*;
 use stlc::ir::{Evaluator, Signals, Smoothing};
-use stlc::sema::{Axis, Cmp, Formula, FormulaKind as F, Mission, Signal, Term, TermKind as T};
+use stlc::sema::{
+    AgentId, Axis, Cmp, Formula, FormulaKind as F, Mission, Signal, Term, TermKind as T,
+};
 
 /// Compiles `mission` after a prelude of two agents `a`, `b` and regions `G` (box), `H` (ball).
 fn compile(mission: &str, dt: &str) -> Mission {
@@ -20,7 +22,7 @@ fn compile(mission: &str, dt: &str) -> Mission {
 fn signals(m: &Mission, comps: &[(usize, Signal, Axis, &[f64])]) -> Signals {
     let mut s = Signals::zeros(m.agents.len(), m.samples);
     for (agent, sig, ax, vals) in comps {
-        let c = s.component_mut(*agent, *sig, *ax);
+        let c = s.component_mut(AgentId(*agent), *sig, *ax);
         for (k, x) in c.iter_mut().enumerate() {
             *x = vals[k.min(vals.len() - 1)];
         }

@@ -4,7 +4,7 @@ use super::common::{stlc_cli, tmpdir};
 use nalgebra::Vector3;
 use stlc::ir::{Evaluator, Signals, Smoothing, Tape};
 use stlc::plan::{self, Problem, Schedule, Settings};
-use stlc::sema::{Axis, Mission, Signal};
+use stlc::sema::{AgentId, Axis, Mission, Signal};
 
 fn mission_of(src: &str, agents: Option<usize>) -> (Mission, Tape) {
     let out = stlc::compile(src, &stlc::sema::Options { agents });
@@ -44,7 +44,7 @@ pub fn assert_flyable(m: &Mission, p: &Problem, plan: &plan::Plan) {
                 let axis = [Axis::X, Axis::Y, Axis::Z][l];
                 for (k, x) in plan
                     .signals
-                    .component(i, Signal::Pos, axis)
+                    .component(AgentId(i), Signal::Pos, axis)
                     .iter()
                     .enumerate()
                 {
@@ -90,9 +90,9 @@ fn spline_samples_match_the_waypoints_map() {
             let axis = [Axis::X, Axis::Y, Axis::Z][l];
             for k in 0..p.map.samples {
                 let (pp, vv, aa) = p.map.eval(w, k as f64 * m.planner.dt);
-                assert!((sig.component(a, Signal::Pos, axis)[k] - pp).abs() < 1e-12);
-                assert!((sig.component(a, Signal::Vel, axis)[k] - vv).abs() < 1e-12);
-                assert!((sig.component(a, Signal::Acc, axis)[k] - aa).abs() < 1e-12);
+                assert!((sig.component(AgentId(a), Signal::Pos, axis)[k] - pp).abs() < 1e-12);
+                assert!((sig.component(AgentId(a), Signal::Vel, axis)[k] - vv).abs() < 1e-12);
+                assert!((sig.component(AgentId(a), Signal::Acc, axis)[k] - aa).abs() < 1e-12);
             }
         }
     }

@@ -23,7 +23,7 @@ impl<'a> Checker<'a> {
                     kind_error(self, id.span, Self::binding_kind(b), None);
                     None
                 }
-                Some(Err(Global::Agent(a))) if a != usize::MAX => Some(a),
+                Some(Err(Global::Agent(a))) if a != AgentId(usize::MAX) => Some(a),
                 Some(Err(Global::Agent(_))) => None,
                 Some(Err(Global::Fleet(_))) => {
                     let help = format!(
@@ -82,7 +82,7 @@ impl<'a> Checker<'a> {
                     );
                     return None;
                 }
-                Some(fleet.first + i.round() as usize - 1)
+                Some(AgentId(fleet.first + i.round() as usize - 1))
             }
             _ => {
                 kind_error(self, e.span, "a term", None);
@@ -93,11 +93,11 @@ impl<'a> Checker<'a> {
 
     pub(super) fn set(&mut self, s: &'a ast::SetExpr, env: &Env) -> Option<Vec<AgentId>> {
         match s {
-            ast::SetExpr::All(_) => Some((0..self.agents.len()).collect()),
+            ast::SetExpr::All(_) => Some((0..self.agents.len()).map(AgentId).collect()),
             ast::SetExpr::Fleet(id) => match self.lookup(&id.name, env) {
                 Some(Err(Global::Fleet(f))) if f != usize::MAX => {
                     let fl = &self.fleets[f];
-                    Some((fl.first..fl.first + fl.size).collect())
+                    Some((fl.first..fl.first + fl.size).map(AgentId).collect())
                 }
                 Some(Err(Global::Fleet(_))) | Some(Ok(Binding::Poison)) => None,
                 Some(Ok(b)) => {

@@ -56,7 +56,7 @@ impl<'a> Checker<'a> {
                         .get(name.name.as_str())
                         .is_some_and(|(_, s)| *s == name.span)
                     {
-                        self.set_global(&name.name, Global::Agent(id));
+                        self.set_global(&name.name, Global::Agent(AgentId(id)));
                     }
                 }
                 ast::ItemKind::Fleet { name, size, fields } => {
@@ -404,7 +404,7 @@ impl<'a> Checker<'a> {
                         m.regions[r].span,
                         format!(
                             "region `{}` lies outside the planner's workspace",
-                            super::print::region_name_of(&m.regions, r)
+                            super::print::region_name_of(&m.regions, RegionId(r))
                         ),
                     )
                     .label("no point of this region is in the workspace")

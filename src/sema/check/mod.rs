@@ -290,9 +290,11 @@ impl<'a> Checker<'a> {
                         },
                         span: item.span,
                     });
-                    self.define(name, Global::Region(id));
+                    self.define(name, Global::Region(RegionId(id)));
                 }
-                ast::ItemKind::Agent { name, .. } => self.define(name, Global::Agent(usize::MAX)),
+                ast::ItemKind::Agent { name, .. } => {
+                    self.define(name, Global::Agent(AgentId(usize::MAX)))
+                }
                 ast::ItemKind::Fleet { name, .. } => self.define(name, Global::Fleet(usize::MAX)),
                 ast::ItemKind::Let { name, params, body } => {
                     let id = self.lets.len();
@@ -334,7 +336,7 @@ impl<'a> Checker<'a> {
             if let ast::ItemKind::Region { shape, .. } = &item.kind {
                 match self.shape(shape, &Vec::new()) {
                     Some(s) => self.regions[region_id].shape = s,
-                    None => self.bad_regions.push(region_id),
+                    None => self.bad_regions.push(RegionId(region_id)),
                 }
                 region_id += 1;
             }

@@ -61,14 +61,14 @@ impl<'a> Checker<'a> {
             .iter()
             .position(|x| x.name.is_none() && x.shape == shape)
         {
-            return Some(i);
+            return Some(RegionId(i));
         }
         self.regions.push(Region {
             name: None,
             shape,
             span: e.span,
         });
-        Some(self.regions.len() - 1)
+        Some(RegionId(self.regions.len() - 1))
     }
 
     pub(super) fn region(&mut self, r: &'a ast::RegionRef, env: &Env) -> Option<RegionId> {
