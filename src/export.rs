@@ -150,7 +150,7 @@ pub fn refusal(doc: &PlanDoc) -> Option<ExportError> {
             help: Some("plan again, or pass --force to export it anyway".into()),
         });
     }
-    let satisfied = doc.satisfied.or(doc.robustness.map(|r| r > 0.0));
+    let satisfied = doc.satisfied.or(doc.robustness.map(crate::ir::satisfies));
     if satisfied == Some(false) {
         let rho = doc
             .robustness

@@ -71,7 +71,7 @@ pub fn run(args: Args) -> Exit {
     let exact = ev.exact(&signals);
     let (down, up) = tape.error_bound(k);
     let delta = down.max(up);
-    let satisfied = exact > 0.0;
+    let satisfied = stlc::ir::satisfies(exact);
     let mut o = String::new();
     if args.json {
         writeln!(

@@ -26,3 +26,9 @@ pub use tape::{Instr, Op, SlotId, Smoothing, Soft, Tape};
 /// (`cost_reach_avoid_Ndrones_varvel.m`, `AATC.h`). At k = 50 the smooth robustness of the
 /// paper's reach-avoid mission is within about 0.1–0.18 of the exact one.
 pub const DEFAULT_K: f64 = 50.0;
+
+/// Whether an exact robustness `r` satisfies the mission: `r > 0` (the one place that says
+/// so; `r = 0` is on the boundary and does not).
+pub fn satisfies(r: f64) -> bool {
+    r > 0.0
+}

@@ -154,8 +154,4 @@ impl Plan {
     }
 }
 
-/// Whether an exact robustness `r` satisfies the mission (`r > 0`; the one place that says
-/// so).
-pub fn satisfies(r: f64) -> bool {
-    r > 0.0
-}
+pub use crate::ir::satisfies;

@@ -318,7 +318,7 @@ impl PlanFile {
     pub fn first_satisfied(&self) -> Option<usize> {
         self.history
             .iter()
-            .find(|h| h.robustness > 0.0)
+            .find(|h| crate::ir::satisfies(h.robustness))
             .map(|h| h.iter)
     }
 

@@ -19,7 +19,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
         &["span", "diag", "sema", "ir", "traj", "plan", "compile"],
     ),
     ("viz", &["span", "diag", "sema", "traj"]),
-    ("export", &["span", "diag", "sema", "traj"]),
+    ("export", &["span", "diag", "sema", "ir", "traj"]),
 ];
 
 /// I/O the library must not do (it returns values and errors; the CLI prints and writes).
