@@ -1,9 +1,11 @@
 //! Trajectory files (`stlc eval`): `{"dt": 0.05, "agents": [{"name": "uav[1]", "p": [[x, y, z], ...],
 //! "v": [...], "a": [...]}, ...]}` → [`Signals`] for a mission's tape.
 //!
-//! Pure: takes the JSON text, returns the signals or every problem found. Extra keys are
-//! ignored, so a `plan.json` written by `stlc plan` is a trajectory file too.
+//! Pure: takes the JSON text, returns the signals or every problem found. A trajectory file is
+//! read as a [`PlanFile`] (the one type of plan.json) whose optional keys are absent, so a
+//! `plan.json` written by `stlc plan` is a trajectory file too.
 
+use super::plan_file::PlanFile;
 use crate::diag::Code;
 use crate::ir::{Signals, Tape};
 use crate::sema::{AgentId, Axis, Mission, Signal};
@@ -98,7 +100,44 @@ fn json_error(json: &str, e: &serde_json::Error) -> TrajError {
 }
 
 /// Reads `json` as the trajectory of `mission`'s agents, sampled for `tape`.
+///
+/// The data is read through the one plan-file type, [`PlanFile`] (a trajectory file is a
+/// plan file whose optional keys are absent). First the file is checked element by element
+/// ([`check`]), so that every problem is reported with its place (`agents[1].p[17]`) and its
+/// code; a file that passes is then deserialized as a [`PlanFile`] and its samples copied.
 pub fn parse(json: &str, mission: &Mission, tape: &Tape) -> Result<Signals, Vec<TrajError>> {
+    check(json, mission, tape)?;
+    let file = PlanFile::parse(json).map_err(|e| {
+        vec![TrajError {
+            code: Code::TrajFormat,
+            message: e.message,
+            position: e.position,
+        }]
+    })?;
+    let mut out = Signals::zeros(mission.agents.len(), tape.samples());
+    for track in &file.agents {
+        let Some(id) = mission.agents.iter().position(|x| x.name == track.name) else {
+            continue; // `check` refused unknown names
+        };
+        for (list, signal) in [
+            (&track.p, Signal::Pos),
+            (&track.v, Signal::Vel),
+            (&track.a, Signal::Acc),
+        ] {
+            for ax in Axis::ALL {
+                let c = out.component_mut(AgentId(id), signal, ax);
+                for (k, pt) in list.iter().enumerate().take(c.len()) {
+                    c[k] = pt[ax as usize];
+                }
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Every problem of `json` as a trajectory of `mission` for `tape`, each with its place and
+/// code (the JSON is walked element by element so that all are found, not the first).
+fn check(json: &str, mission: &Mission, tape: &Tape) -> Result<(), Vec<TrajError>> {
     let root: Value = serde_json::from_str(json).map_err(|e| vec![json_error(json, &e)])?;
     let mut errors = Vec::new();
     let Some(obj) = root.as_object() else {
@@ -132,7 +171,6 @@ pub fn parse(json: &str, mission: &Mission, tape: &Tape) -> Result<Signals, Vec<
     };
     let needed = tape.signals_used();
     let samples = tape.samples();
-    let mut out = Signals::zeros(mission.agents.len(), samples);
     let mut seen: Vec<Option<usize>> = vec![None; mission.agents.len()];
     let mut length: Option<(usize, String)> = None;
     for (i, a) in agents.iter().enumerate() {
@@ -220,9 +258,7 @@ pub fn parse(json: &str, mission: &Mission, tape: &Tape) -> Result<Signals, Vec<
                 };
                 for ax in Axis::ALL {
                     match xyz[ax as usize].as_f64() {
-                        Some(x) if x.is_finite() => {
-                            out.component_mut(AgentId(id), signal, ax)[k] = x
-                        }
+                        Some(x) if x.is_finite() => {}
                         Some(_) => {
                             errors.push(err(
                                 Code::TrajNonFinite,
@@ -263,7 +299,7 @@ pub fn parse(json: &str, mission: &Mission, tape: &Tape) -> Result<Signals, Vec<
         }
     }
     if errors.is_empty() {
-        Ok(out)
+        Ok(())
     } else {
         Err(errors)
     }
