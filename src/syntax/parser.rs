@@ -91,7 +91,9 @@ fn parse_with(src: &str, by_conjuncts: bool) -> Parsed {
     if let Some(d) = limit.diag {
         out.diagnostics.push(d);
     }
-    pest::set_error_detail(true);
+    // pest's error detail is a process-wide switch; parses take turns so that flipping it
+    // (fast parse without it, detailed parse of a failing item) is never seen by another.
+    let _turn = PARSE_TURN.lock().unwrap_or_else(|e| e.into_inner());
     let mut pos = 0;
     while pos <= src.len() {
         let rest = &src[pos..];
@@ -103,7 +105,7 @@ fn parse_with(src: &str, by_conjuncts: bool) -> Parsed {
             pos += end;
             continue;
         }
-        match StlParser::parse(Rule::next_item, rest) {
+        match parse_rule(Rule::next_item, rest) {
             Ok(mut pairs) => {
                 let top = pairs.next().expect("next_item always yields its pair");
                 let Some(inner) = top.into_inner().next() else {
@@ -139,6 +141,32 @@ fn parse_with(src: &str, by_conjuncts: bool) -> Parsed {
     out
 }
 
+/// Held for the whole of [`parse_with`] (see there).
+static PARSE_TURN: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// `rule` at the start of `text`, without pest's error detail (which allocates for every
+/// token tried and makes a successful parse about 3 times slower). Only under [`PARSE_TURN`].
+fn fast_parse(
+    rule: Rule,
+    text: &str,
+) -> Result<pest::iterators::Pairs<'_, Rule>, Box<pest::error::Error<Rule>>> {
+    pest::set_error_detail(false);
+    StlParser::parse(rule, text).map_err(Box::new)
+}
+
+/// `rule` at the start of `text`: fast, and when that fails once more with pest's error
+/// detail, whose expected tokens the diagnostic names. Only under [`PARSE_TURN`].
+fn parse_rule(
+    rule: Rule,
+    text: &str,
+) -> Result<pest::iterators::Pairs<'_, Rule>, pest::error::Error<Rule>> {
+    if let Ok(pairs) = fast_parse(rule, text) {
+        return Ok(pairs);
+    }
+    pest::set_error_detail(true);
+    StlParser::parse(rule, text)
+}
+
 /// Reads a `mission` item whose formula is a conjunction of two or more parts 64 conjuncts at
 /// a time (see `mission_open` in the grammar), so that pest's token queue holds those, not the
 /// file. Returns the item and its end in `rest`, or `None` (nothing consumed, nothing
@@ -149,7 +177,7 @@ fn mission_by_conjuncts(
     base: usize,
     diags: &mut Vec<Diagnostic>,
 ) -> Option<(Item, usize)> {
-    let open = StlParser::parse(Rule::mission_open, rest).ok()?.next()?;
+    let open = fast_parse(Rule::mission_open, rest).ok()?.next()?;
     let kw = open.into_inner().next()?;
     let (kw_start, mut off) = (kw.as_span().start(), kw.as_span().end());
     let mut local = Vec::new();
@@ -162,9 +190,7 @@ fn mission_by_conjuncts(
     };
     let mut parts = Vec::new();
     let end = 'read: loop {
-        let batch = StlParser::parse(Rule::conjuncts, &rest[off..])
-            .ok()?
-            .next()?;
+        let batch = fast_parse(Rule::conjuncts, &rest[off..]).ok()?.next()?;
         lower.base = base + off;
         let mut end = off;
         for p in batch.into_inner() {
@@ -1230,7 +1256,9 @@ mod tests {
         for m in missions {
             same_both_ways(&format!("{head}{m}\n"));
         }
-        // The conjunct reading is taken where it applies, and only there.
+        // The conjunct reading is taken where it applies, and only there (called directly,
+        // so under the parse turn `parse_with` takes).
+        let turn = PARSE_TURN.lock().unwrap_or_else(|e| e.into_inner());
         let mut d = Vec::new();
         assert!(mission_by_conjuncts(" mission a in G && a.x > 0 ;", 0, &mut d).is_some());
         assert!(mission_by_conjuncts("mission a in G;", 0, &mut d).is_none());
@@ -1244,6 +1272,7 @@ mod tests {
             matches!(item.kind, ItemKind::Mission { body: Formula { kind: FormulaKind::And(ref v), .. }, .. } if v.len() == 200)
         );
         assert!(d.is_empty());
+        drop(turn);
         // Long chains: batches of 64 conjuncts, a broken conjunct or an `||` in any batch.
         for n in [63, 64, 65, 127, 128, 129, 200] {
             let chain: Vec<String> = (0..n).map(|i| format!("a.x <= {i}")).collect();
