@@ -315,6 +315,7 @@ impl<'a> Checker<'a> {
                     (from..to).map(move |j| (i, j))
                 });
                 let mut parts = Vec::new();
+                let errors_before = self.diags.iter().filter(|d| d.is_error()).count();
                 for (idx, (i, j)) in tuples.enumerate() {
                     let before = self.nodes;
                     env.push((vars[0].name.clone(), Binding::Agent(members[i])));
@@ -333,6 +334,11 @@ impl<'a> Checker<'a> {
                         let rest = per.saturating_mul(count - 1);
                         if self.nodes.saturating_add(rest) > MAX_FORMULA_NODES {
                             self.grow(rest, body.span);
+                            return bad;
+                        }
+                        // A body with errors has them in every instance (the bindings are
+                        // all agents): report them once, and do not expand the rest.
+                        if self.diags.iter().filter(|d| d.is_error()).count() > errors_before {
                             return bad;
                         }
                         parts.reserve_exact(count - 1);
