@@ -54,21 +54,7 @@ pub fn compile(src: &str, opts: &sema::Options) -> Compiled {
     diagnostics.extend(parsed.diagnostics);
     if let Some(m) = &mission {
         if let Err(e) = ir::lower(m, ir::Smoothing::Lse) {
-            let d = match e {
-                ir::LowerError::TooLarge { .. } => diag::Diagnostic::new(
-                    diag::Code::FormulaTooLarge,
-                    m.formula.span,
-                    e.to_string(),
-                )
-                .label("lowering this mission")
-                .help("shorten the intervals, sample more coarsely (a larger `dt`), or use fewer agents"),
-                ir::LowerError::NonFinite { span } => {
-                    diag::Diagnostic::new(diag::Code::NonFinite, span, e.to_string())
-                        .label("an infinite or NaN coefficient")
-                        .help("use smaller numbers: every constant and coefficient must be finite")
-                }
-            };
-            diagnostics.push(d);
+            diagnostics.push(e.diagnostic(m));
             mission = None;
         }
     }

@@ -314,14 +314,17 @@ pub fn load_mission_fit(
     }
 }
 
-/// Lowers a mission to a tape, printing the reason when it cannot be.
+/// Lowers a mission to a tape; when it cannot be, reports why against `src`.
 pub fn lower(
     m: &stlc::sema::Mission,
     smoothing: stlc::ir::Smoothing,
+    src: &Source,
+    color: Color,
 ) -> Result<stlc::ir::Tape, Exit> {
     stlc::ir::lower(m, smoothing).map_err(|e| {
-        eprintln!("error: {e}");
-        Exit::Rejected
+        let d = [e.diagnostic(m)];
+        report(&d, src, color);
+        exit_for(&d)
     })
 }
 
@@ -360,7 +363,7 @@ pub fn load_tape_fit(
 ) -> Result<Loaded, Exit> {
     let (src, mission) = load_mission_fit(file, agents, fit, color, false)?;
     let (smoothing, k) = smooth.resolve(&mission)?;
-    let tape = lower(&mission, smoothing)?;
+    let tape = lower(&mission, smoothing, &src, color)?;
     Ok(Loaded {
         src,
         mission,

@@ -49,6 +49,30 @@ impl std::fmt::Display for LowerError {
     }
 }
 
+impl LowerError {
+    /// As a diagnostic of `m` (`stlc::formula-too-large` at the mission, `stlc::non-finite` at
+    /// the term).
+    pub fn diagnostic(&self, m: &Mission) -> crate::diag::Diagnostic {
+        use crate::diag::{Code, Diagnostic};
+        match self {
+            LowerError::TooLarge { .. } => Diagnostic::new(
+                Code::FormulaTooLarge,
+                m.formula.span,
+                self.to_string(),
+            )
+            .label("lowering this mission")
+            .help(
+                "shorten the intervals, sample more coarsely (a larger `dt`), or use fewer agents",
+            ),
+            LowerError::NonFinite { span } => {
+                Diagnostic::new(Code::NonFinite, *span, self.to_string())
+                    .label("an infinite or NaN coefficient")
+                    .help("use smaller numbers: every constant and coefficient must be finite")
+            }
+        }
+    }
+}
+
 /// A value during lowering: a constant (folded) or a slot.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum V {
