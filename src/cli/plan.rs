@@ -1,7 +1,7 @@
 //! `stlc plan FILE`: trajectories that satisfy the mission, by FBDL (Algorithm 1).
 
 use super::plan_summary::{read_starts, summary};
-use super::values::{PolishArg, SolverArg, plan_error};
+use super::values::{PolishArg, ProjectionArg, SolverArg, plan_error};
 use super::{Color, Exit, SmoothArgs};
 use std::fmt::Write;
 use std::io::IsTerminal;
@@ -85,6 +85,11 @@ pub struct Args {
     /// FBDL: iterations of all runs together (continuation and restarts included).
     #[arg(long, value_name = "R", default_value_t = plan::DEFAULT_BUDGET)]
     budget: usize,
+    /// FBDL: how each agent's projection onto its polytope is solved. Both give the exact
+    /// projection (clarabel to about 1e-8, then pulled back); plans differ only by rounding.
+    #[arg(long, value_enum, value_name = "HOW",
+          default_value_t = ProjectionArg(plan::qp::Projector::ActiveSet))]
+    projection: ProjectionArg,
     /// Constant step size gamma in (0, 1] instead of the paper's 0.99^r + 0.001.
     #[arg(long, value_name = "G")]
     gamma: Option<f64>,
@@ -132,6 +137,7 @@ pub fn run(args: Args) -> Exit {
         restarts: args.restarts,
         budget: args.budget,
         k_steps: args.k_steps,
+        projector: args.projection.0,
         ..Settings::default()
     };
     let mut sqp = plan::SqpSettings {

@@ -2,6 +2,7 @@
 //! planner's refusals are shown: shared by `stlc plan` and `stlc bench`.
 
 use super::{Color, Exit};
+use stlc::plan::qp::Projector;
 use stlc::plan::{self, Polish, Solver};
 
 /// `--polish` values: the library's [`Polish`].
@@ -48,6 +49,31 @@ impl clap::ValueEnum for SolverArg {
                 "Centralized: SQP over every agent's waypoints at once (L-BFGS Hessian, clarabel \
                  QPs, Armijo line search), run to a local optimum"
             }
+        };
+        Some(PossibleValue::new(self.0.name()).help(help))
+    }
+}
+
+/// `--projection` values: the library's [`Projector`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ProjectionArg(pub Projector);
+
+impl clap::ValueEnum for ProjectionArg {
+    fn value_variants<'a>() -> &'a [Self] {
+        &[
+            ProjectionArg(Projector::ActiveSet),
+            ProjectionArg(Projector::Clarabel),
+        ]
+    }
+
+    fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
+        use clap::builder::PossibleValue;
+        let help = match self.0 {
+            Projector::ActiveSet => {
+                "Exact dual active-set method, warm-started from the last active set (clarabel \
+                 only if it fails)"
+            }
+            Projector::Clarabel => "Clarabel's interior-point method every time (the reference)",
         };
         Some(PossibleValue::new(self.0.name()).help(help))
     }

@@ -10,8 +10,8 @@
 //! The in-process planner drives every agent through [`Shared`], one flat copy of every
 //! agent's waypoints; one process per vehicle needs only another [`Exchange`].
 
-use super::outcome::QpFailures;
-use super::qp::{AxisQp, Outcome};
+use super::outcome::{Projections, QpFailures};
+use super::qp::{AxisQp, Outcome, Projector};
 use super::{PlanError, Problem};
 
 /// One vehicle of FBDL.
@@ -26,20 +26,22 @@ pub struct Agent {
     z: Vec<f64>,
     out: Vec<f64>,
     failures: QpFailures,
+    projections: Projections,
 }
 
 impl Agent {
     /// Agent `a` of `p`, hovering at its start.
-    pub fn new(p: &Problem, a: usize) -> Result<Agent, PlanError> {
+    pub fn new(p: &Problem, a: usize, projector: Projector) -> Result<Agent, PlanError> {
         let n1 = p.n1();
         let mut qps = Vec::with_capacity(3);
         for l in 0..3 {
-            let qp = AxisQp::new(&p.map, p.starts[a][l], &p.limits[a][l]).map_err(|why| {
-                PlanError::InfeasibleStart {
-                    agent: p.names[a].clone(),
-                    why: format!("on the {} axis, {why}", ["x", "y", "z"][l]),
-                }
-            })?;
+            let qp =
+                AxisQp::new(&p.map, p.starts[a][l], &p.limits[a][l], projector).map_err(|why| {
+                    PlanError::InfeasibleStart {
+                        agent: p.names[a].clone(),
+                        why: format!("on the {} axis, {why}", ["x", "y", "z"][l]),
+                    }
+                })?;
             qps.push(qp);
         }
         let mut hover = vec![0.0; 3 * n1];
@@ -55,6 +57,7 @@ impl Agent {
             z: vec![0.0; n1 - 1],
             out: vec![0.0; n1 - 1],
             failures: QpFailures::default(),
+            projections: Projections::default(),
         })
     }
 
@@ -83,10 +86,9 @@ impl Agent {
             for j in 0..n {
                 self.z[j] = self.y[col.start + j] + gradient[col.start + j] / alpha;
             }
-            if let Outcome::Failed(status) =
-                self.qps[l].project(&self.z, &self.y[col.clone()], &mut self.out)
-            {
-                self.failures.add(&status);
+            match self.qps[l].project(&self.z, &self.y[col.clone()], &mut self.out) {
+                Outcome::Solved(how) => self.projections.add(how),
+                Outcome::Failed(status) => self.failures.add(&status),
             }
             for (y, yh) in self.y[col].iter_mut().zip(&self.out) {
                 *y += gamma * (yh - *y);
@@ -101,10 +103,9 @@ impl Agent {
         for (l, &goal) in target.iter().enumerate() {
             let col = l * n1 + 1..(l + 1) * n1;
             self.z.fill(goal);
-            if let Outcome::Failed(status) =
-                self.qps[l].project(&self.z, &self.hover[col.clone()], &mut self.out)
-            {
-                self.failures.add(&status);
+            match self.qps[l].project(&self.z, &self.hover[col.clone()], &mut self.out) {
+                Outcome::Solved(how) => self.projections.add(how),
+                Outcome::Failed(status) => self.failures.add(&status),
             }
             self.y[col].copy_from_slice(&self.out);
         }
@@ -113,6 +114,11 @@ impl Agent {
     /// The failed projections since the last call.
     pub fn take_failures(&mut self) -> QpFailures {
         std::mem::take(&mut self.failures)
+    }
+
+    /// How its projections were solved since the last call.
+    pub fn take_projections(&mut self) -> Projections {
+        std::mem::take(&mut self.projections)
     }
 }
 

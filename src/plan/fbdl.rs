@@ -98,7 +98,7 @@ pub fn plan(
     let n1 = p.n1();
     let hover = p.hover();
     let mut fleet: Vec<Agent> = (0..agents)
-        .map(|a| Agent::new(p, a))
+        .map(|a| Agent::new(p, a, s.projector))
         .collect::<Result<_, _>>()?;
     let mut ex = Shared::new(hover.clone(), 3 * n1);
     let mut grads = vec![vec![0.0; 3 * n1]; agents];
@@ -215,6 +215,7 @@ pub fn plan(
     }
     for agent in &mut fleet {
         rec.failures.merge(&agent.take_failures());
+        rec.projections.merge(&agent.take_projections());
     }
     Ok(rec.finish(p, &mut ev, s.k, "fbdl", stop))
 }

@@ -68,6 +68,15 @@ pub fn plan_file(
             })
             .collect(),
         polish: Some(plan.polished()),
+        projections: match method {
+            Method::Fbdl { .. } => Some(crate::traj::ProjectionCounts {
+                active_set: plan.projections.active_set,
+                clarabel: plan.projections.clarabel,
+                fallbacks: plan.projections.fallbacks.clone(),
+                inside: plan.projections.inside,
+            }),
+            Method::Centralized(_) => None,
+        },
         qp_failures: plan.qp_failures.0.clone(),
         robustness: Some(plan.robustness),
         satisfied: Some(plan.satisfied()),

@@ -4,7 +4,8 @@
 //! The front door is [`solve`]: a [`Problem`] and a [`Method`] in, a [`Plan`] out.
 //!
 //! - [`starts`]: start positions (fixed, or drawn from the seed);
-//! - [`qp`]: the per-agent, per-axis projection QPs (clarabel);
+//! - [`qp`]: the per-agent, per-axis projection QPs, and [`active_set`], the exact
+//!   projection method that solves them (clarabel as its fallback and reference);
 //! - [`agent`]: one vehicle's step of Algorithm 1, and the [`Exchange`] agents talk through;
 //! - [`fbdl`]: Algorithm 1 itself;
 //! - [`central`]: the centralized baseline (SQP with a limited-memory BFGS Hessian), also the
@@ -22,6 +23,7 @@
 //! progress callback to a [`Plan`], reporting through the recorder) and one [`Method`]
 //! variant that [`solve`] dispatches on.
 
+pub mod active_set;
 pub mod agent;
 pub mod central;
 pub mod fbdl;
@@ -38,7 +40,9 @@ use nalgebra::Vector3;
 
 pub use agent::{Agent, Exchange, Shared};
 pub use central::{Polish, SqpSettings};
-pub use outcome::{HistoryEntry, Phase, Plan, Progress, QpFailures, StopReason, satisfies};
+pub use outcome::{
+    HistoryEntry, Phase, Plan, Progress, Projections, QpFailures, StopReason, satisfies,
+};
 
 /// Which solver: the one enum that names them.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -326,6 +330,8 @@ pub struct Settings {
     /// Continuation on `k`: when a run ends unsatisfied, continue it from its best iterate
     /// with `k × 4`, up to this many times, before any restart. 0 is the paper's algorithm.
     pub k_steps: usize,
+    /// How the per-agent projections are solved.
+    pub projector: qp::Projector,
 }
 
 /// `Err(Invalid { setting, rule })`.
@@ -399,6 +405,7 @@ impl Default for Settings {
             restarts: DEFAULT_RESTARTS,
             seed: 1,
             k_steps: DEFAULT_K_STEPS,
+            projector: qp::Projector::ActiveSet,
         }
     }
 }

@@ -89,6 +89,48 @@ impl QpFailures {
     }
 }
 
+/// How FBDL's projections were solved ([`super::qp::AxisQp`]): the `projections` of plan.json.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Projections {
+    /// The point was inside the polytope: no solve.
+    pub inside: usize,
+    /// Solved by the active-set method.
+    pub active_set: usize,
+    /// Solved by clarabel (the `clarabel` projector).
+    pub clarabel: usize,
+    /// Active-set failures that clarabel then solved, by failure
+    /// (`ActiveSetStepLimit`, `ActiveSetInfeasible`, `ActiveSetNonFinite`).
+    pub fallbacks: BTreeMap<String, usize>,
+}
+
+impl Projections {
+    /// Counts one projection solved `how`.
+    pub fn add(&mut self, how: super::qp::Solved) {
+        use super::qp::Solved;
+        match how {
+            Solved::Inside => self.inside += 1,
+            Solved::ActiveSet => self.active_set += 1,
+            Solved::Clarabel => self.clarabel += 1,
+            Solved::Fallback(f) => *self.fallbacks.entry(f.name().to_string()).or_insert(0) += 1,
+        }
+    }
+
+    /// Adds every count of `other`.
+    pub fn merge(&mut self, other: &Projections) {
+        self.inside += other.inside;
+        self.active_set += other.active_set;
+        self.clarabel += other.clarabel;
+        for (s, n) in &other.fallbacks {
+            *self.fallbacks.entry(s.clone()).or_insert(0) += n;
+        }
+    }
+
+    /// Every projection counted (fallbacks included).
+    pub fn total(&self) -> usize {
+        self.inside + self.active_set + self.clarabel + self.fallbacks.values().sum::<usize>()
+    }
+}
+
 /// One phase of a solve: FBDL's Algorithm 1 (with its continuation and restarts), or the
 /// centralized solver (alone, or polishing FBDL's plan).
 #[derive(Clone, Debug, PartialEq)]
@@ -134,6 +176,8 @@ pub struct Plan {
     pub phases: Vec<Phase>,
     /// Subproblems the solver failed on, by status.
     pub qp_failures: QpFailures,
+    /// How FBDL's projections were solved (all zero for the centralized solver).
+    pub projections: Projections,
     /// Time in the subproblems (gradient pull-back and QPs), s.
     pub qp_s: f64,
     /// Time in the tape (signals, smooth gradient, exact robustness), s.

@@ -1,10 +1,10 @@
 //! The per-agent subproblem of Algorithm 1, line 6: a Euclidean projection onto the agent's
-//! polytope, one small QP per axis, solved with clarabel.
+//! polytope, one small QP per axis.
 //!
 //! With `f_d(y) = -∇ᵀ(y - y₀) + α/2 ‖y - y₀‖²` (FBDL eq. 3) the minimiser over `Y_d` is the
 //! projection of `z = y₀ + ∇/α` onto `Y_d`, and `Y_d = Y_x × Y_y × Y_z`, so each axis is a QP
-//! `min ½‖x‖² - zᵀx  s.t.  A x ≤ b` in the waypoints `p¹ .. p^N` of that axis (`p⁰` is the
-//! fixed start). The rows are:
+//! `min ½‖x − z‖²  s.t.  A x ≤ b` in the waypoints `p¹ .. p^N` of that axis (`p⁰` is the
+//! fixed start). The rows ([`Rows`]) are:
 //!
 //! - velocity: `v^{j+1} ∈ [v_min, v_max]` for `j = 0 .. N-1` — with `v⁰ = 0` this is FBDL eq. 8's
 //!   velocity interval on `Δ_j = p^{j+1} - p^j`, since the speed on a segment moves
@@ -13,12 +13,24 @@
 //!   (eq. 8 with the `t' = argmax K4` typo fixed);
 //! - workspace: every sampled position after the first, `L_p[k]·p ∈ [lo, hi]`.
 //!
-//! The solver is built once per agent and axis; an iteration only changes `q = -z`. An
-//! interior-point answer is feasible to about 1e-8, so every answer is pulled back towards the
-//! hover point (all waypoints at the start, strictly feasible for the kinematic rows) until
-//! it satisfies every row exactly; the kinematic rows are tightened by 1e-9 relative so the
-//! bounds hold in continuous time after rounding.
+//! The kinematic rows are tightened by 1e-9 relative so the bounds hold in continuous time
+//! after rounding. The polytope is fixed; an iteration only changes `z`.
+//!
+//! [`AxisQp`] solves it with the [`Projector`] chosen:
+//!
+//! - `ActiveSet` (the default): the dense dual active-set method of [`super::active_set`],
+//!   warm-started from the previous call's active set; a `z` inside the polytope is returned
+//!   as it is. If the method fails (counted by failure in plan.json's `projections`), the
+//!   same QP goes to clarabel, dense, built on first use.
+//! - `Clarabel`: clarabel's interior-point method on the banded form ([`lifted`]), as before
+//!   the active-set method existed; kept as the reference and for comparisons.
+//!
+//! Either answer is then pulled back towards the hover point (all waypoints at the start,
+//! strictly feasible for the kinematic rows) until it satisfies every row exactly
+//! ([`Rows::pull_back`]): a no-op or a 1e-12-sized shrink for the active-set answer, about
+//! 1e-8 for clarabel's.
 
+use super::active_set::{ActiveSet, Failure, Polytope};
 use crate::traj::SplineMap;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
@@ -34,21 +46,18 @@ pub struct Limits {
     pub workspace: Option<(f64, f64)>,
 }
 
-/// One agent's projection on one axis.
-pub struct AxisQp {
+/// The dense rows `A x ≤ b` of one agent's polytope on one axis, over its waypoints
+/// `x = [p¹ .. p^N]`: what every answer is checked and pulled back against.
+#[derive(Clone, Debug)]
+pub struct Rows {
     n: usize,
-    /// Dense rows `A` (`m × n`, row-major) and right-hand sides `b` of `A x ≤ b`.
+    /// `A` (`m × n`, row-major): each two-sided row as its upper side, then its negation.
     a: Vec<f64>,
     b: Vec<f64>,
     /// The start: the hover point is `x = p⁰` everywhere.
     p0: f64,
     /// `A` times the hover point.
     a_hover: Vec<f64>,
-    q: Vec<f64>,
-    /// The polytope with the workspace imposed at the waypoints only (segment ends).
-    solver: DefaultSolver<f64>,
-    /// With the workspace at every sample: solved only when the first answer leaves it.
-    full: Option<DefaultSolver<f64>>,
 }
 
 /// How far (m) the relaxed answer may leave the workspace at a sample before the full QP is
@@ -80,7 +89,7 @@ pub enum QpKind {
 /// at most 200 interior-point iterations, no iterative refinement (the KKT systems are banded
 /// and well conditioned). The projections also turn off presolve and zero-dropping (the
 /// matrices are built once and only `q` changes) and stop at 1e-7 gaps and feasibility: the
-/// answer is pulled back onto the polytope exactly afterwards ([`AxisQp::pull_back`]). The
+/// answer is pulled back onto the polytope exactly afterwards ([`Rows::pull_back`]). The
 /// stacked QP keeps clarabel's default tolerances (1e-8).
 pub fn clarabel_settings(kind: QpKind) -> DefaultSettings<f64> {
     let both = DefaultSettings {
@@ -103,19 +112,10 @@ pub fn clarabel_settings(kind: QpKind) -> DefaultSettings<f64> {
     }
 }
 
-/// What a projection did.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub enum Outcome {
-    /// Solved (possibly pulled back onto the polytope by rounding).
-    Solved,
-    /// The solver failed, with this status (see [`super::QpFailures`]); the answer is the
-    /// current point, unchanged.
-    Failed(String),
-}
-
-impl AxisQp {
-    /// The QP for start coordinate `p0` on one axis.
-    pub fn new(map: &SplineMap, p0: f64, lim: &Limits) -> Result<AxisQp, String> {
+impl Rows {
+    /// The rows for start coordinate `p0` on one axis; an error when the hover point violates
+    /// one by more than rounding.
+    pub fn new(map: &SplineMap, p0: f64, lim: &Limits) -> Result<Rows, String> {
         let n = map.segments;
         let n1 = n + 1;
         let tau = map.tau;
@@ -177,70 +177,106 @@ impl AxisQp {
                 b[i] = a_hover[i];
             }
         }
-        let settings = clarabel_settings(QpKind::Projection);
-        let build = |all_samples: bool| {
-            let (p, amat, cones, bl) = lifted(map, p0, lim, all_samples);
-            DefaultSolver::new(&p, &vec![0.0; 2 * n], &amat, &bl, &cones, settings.clone())
-                .map_err(|e| format!("clarabel rejected the subproblem: {e}"))
-        };
-        let solver = build(false)?;
-        let full = if lim.workspace.is_some() {
-            Some(build(true)?)
-        } else {
-            None
-        };
-        let q = vec![0.0; 2 * n];
-        Ok(AxisQp {
+        Ok(Rows {
             n,
             a,
             b,
             p0,
             a_hover,
-            q,
-            solver,
-            full,
         })
     }
 
-    /// Projects `z` onto the polytope, writing the answer to `out`; `current` (a feasible
-    /// point) is the answer when the solver fails.
-    pub fn project(&mut self, z: &[f64], current: &[f64], out: &mut [f64]) -> Outcome {
-        for (q, z) in self.q.iter_mut().zip(z) {
-            *q = -z;
+    /// The number of waypoints per axis (the variables).
+    pub fn dim(&self) -> usize {
+        self.n
+    }
+
+    /// The hover point: every waypoint at the start (feasible).
+    pub fn hover(&self) -> Vec<f64> {
+        vec![self.p0; self.n]
+    }
+
+    /// The polytope as the active-set method takes it: each pair of sides as one two-sided
+    /// row.
+    pub fn polytope(&self) -> Polytope {
+        let n = self.n;
+        let pairs = self.b.len() / 2;
+        let mut rows = Vec::with_capacity(pairs * n);
+        let (mut lo, mut hi) = (Vec::with_capacity(pairs), Vec::with_capacity(pairs));
+        for i in 0..pairs {
+            rows.extend_from_slice(&self.a[2 * i * n..(2 * i + 1) * n]);
+            hi.push(self.b[2 * i]);
+            lo.push(-self.b[2 * i + 1]);
         }
-        // (the velocity variables have no linear cost: q[n..] stays 0)
-        // The relaxation first: when its answer is inside the workspace at every sample it
-        // is the projection onto the full polytope too.
-        if let Err(status) = solve(&mut self.solver, &self.q, out) {
-            out.copy_from_slice(current);
-            return Outcome::Failed(status);
-        }
-        let outside = self.full.is_some() && self.workspace_violation(out) > WORKSPACE_SLACK;
-        if let Some(full) = self.full.as_mut().filter(|_| outside) {
-            if let Err(status) = solve(full, &self.q, out) {
-                out.copy_from_slice(current);
-                return Outcome::Failed(status);
+        Polytope::new(n, &rows, &lo, &hi)
+    }
+
+    /// The projection as one dense clarabel QP: `min ½‖x‖² − zᵀx` s.t. `A x ≤ b`.
+    pub fn dense_clarabel(
+        &self,
+        settings: DefaultSettings<f64>,
+    ) -> Result<DefaultSolver<f64>, String> {
+        let n = self.n;
+        let m = self.b.len();
+        let (mut ti, mut tj, mut tv) = (Vec::new(), Vec::new(), Vec::new());
+        for i in 0..m {
+            for c in 0..n {
+                let v = self.a[i * n + c];
+                if v != 0.0 {
+                    ti.push(i);
+                    tj.push(c);
+                    tv.push(v);
+                }
             }
         }
-        self.pull_back(out);
-        Outcome::Solved
+        let amat = CscMatrix::new_from_triplets(m, n, ti, tj, tv);
+        let p = CscMatrix::new(n, n, (0..=n).collect(), (0..n).collect(), vec![1.0; n]);
+        DefaultSolver::new(
+            &p,
+            &vec![0.0; n],
+            &amat,
+            &self.b,
+            &[NonnegativeConeT(m)],
+            settings,
+        )
+        .map_err(|e| format!("clarabel rejected the subproblem: {e}"))
     }
 
     /// Moves `x` towards the hover point until `A x ≤ b` holds row by row.
     pub fn pull_back(&self, x: &mut [f64]) {
         let n = self.n;
         let mut theta: f64 = 1.0;
+        let mut violated = false;
         for (i, (&b, &h)) in self.b.iter().zip(&self.a_hover).enumerate() {
             let r: f64 = (0..n).map(|c| self.a[i * n + c] * x[c]).sum();
             if r > b {
                 // h <= b by construction; r(θ) = h + θ (r - h).
                 theta = theta.min(((b - h) / (r - h)).max(0.0));
+                violated = true;
             }
         }
-        if theta < 1.0 {
-            for x in x.iter_mut() {
-                *x = self.p0 + theta * (*x - self.p0);
+        if !violated {
+            return;
+        }
+        // (a violation of an ulp gives θ = 1 after rounding)
+        theta = theta.min(1.0 - f64::EPSILON);
+        // The shrunk point can still miss a row by rounding: shrink a little more until no
+        // row is violated as computed (the hover point itself, θ = 0, satisfies them all).
+        let orig = x.to_vec();
+        let mut margin = 1e-15;
+        loop {
+            for (x, o) in x.iter_mut().zip(&orig) {
+                *x = self.p0 + theta * (o - self.p0);
             }
+            if theta == 0.0 || self.violation(x) <= 0.0 {
+                return;
+            }
+            theta = if margin < 1e-3 {
+                theta * (1.0 - margin)
+            } else {
+                0.0
+            };
+            margin *= 16.0;
         }
     }
 
@@ -261,6 +297,172 @@ impl AxisQp {
             .enumerate()
             .map(|(i, b)| (0..n).map(|c| self.a[i * n + c] * x[c]).sum::<f64>() - b)
             .fold(f64::NEG_INFINITY, f64::max)
+    }
+
+    /// `½‖x − z‖²`.
+    pub fn objective(x: &[f64], z: &[f64]) -> f64 {
+        0.5 * x.iter().zip(z).map(|(x, z)| (x - z) * (x - z)).sum::<f64>()
+    }
+}
+
+/// How FBDL's projections are solved.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Projector {
+    /// The dense active-set method of [`super::active_set`], warm-started; clarabel only when
+    /// it fails.
+    #[default]
+    ActiveSet,
+    /// Clarabel's interior-point method on the banded (lifted) form, every time.
+    Clarabel,
+}
+
+impl Projector {
+    /// The name used by `--projection` and in plan.json.
+    pub fn name(self) -> &'static str {
+        match self {
+            Projector::ActiveSet => "active-set",
+            Projector::Clarabel => "clarabel",
+        }
+    }
+}
+
+/// How a projection was solved.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Solved {
+    /// The point was inside the polytope already: no solve.
+    Inside,
+    /// By the active-set method.
+    ActiveSet,
+    /// By clarabel (the `clarabel` projector).
+    Clarabel,
+    /// By clarabel after the active-set method failed this way.
+    Fallback(Failure),
+}
+
+/// What a projection did.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Outcome {
+    /// Solved, and pulled back onto the polytope exactly.
+    Solved(Solved),
+    /// Every solver failed, the last with this status (see [`super::QpFailures`]); the answer
+    /// is the current point, unchanged.
+    Failed(String),
+}
+
+/// The clarabel solvers of the `clarabel` projector: the workspace at the segment ends only,
+/// and at every sample (solved only when the first answer leaves it).
+struct Lifted {
+    relaxed: DefaultSolver<f64>,
+    full: Option<DefaultSolver<f64>>,
+}
+
+/// One agent's projection on one axis.
+pub struct AxisQp {
+    rows: Rows,
+    active: Option<ActiveSet>,
+    lifted: Option<Lifted>,
+    /// The dense clarabel QP the active-set method falls back to, built on first use.
+    fallback: Option<DefaultSolver<f64>>,
+    q: Vec<f64>,
+}
+
+impl AxisQp {
+    /// The projection for start coordinate `p0` on one axis, solved by `projector`.
+    pub fn new(
+        map: &SplineMap,
+        p0: f64,
+        lim: &Limits,
+        projector: Projector,
+    ) -> Result<AxisQp, String> {
+        let rows = Rows::new(map, p0, lim)?;
+        let n = rows.n;
+        let (active, lifted, q) = match projector {
+            Projector::ActiveSet => (Some(ActiveSet::new(rows.polytope())), None, vec![0.0; n]),
+            Projector::Clarabel => {
+                let settings = clarabel_settings(QpKind::Projection);
+                let build = |all_samples: bool| {
+                    let (p, amat, cones, bl) = lifted(map, p0, lim, all_samples);
+                    DefaultSolver::new(&p, &vec![0.0; 2 * n], &amat, &bl, &cones, settings.clone())
+                        .map_err(|e| format!("clarabel rejected the subproblem: {e}"))
+                };
+                let relaxed = build(false)?;
+                let full = if lim.workspace.is_some() {
+                    Some(build(true)?)
+                } else {
+                    None
+                };
+                (None, Some(Lifted { relaxed, full }), vec![0.0; 2 * n])
+            }
+        };
+        Ok(AxisQp {
+            rows,
+            active,
+            lifted,
+            fallback: None,
+            q,
+        })
+    }
+
+    /// Its rows.
+    pub fn rows(&self) -> &Rows {
+        &self.rows
+    }
+
+    /// Projects `z` onto the polytope, writing the answer to `out`; `current` (a feasible
+    /// point) is the answer when every solver fails.
+    pub fn project(&mut self, z: &[f64], current: &[f64], out: &mut [f64]) -> Outcome {
+        let how = if let Some(active) = self.active.as_mut() {
+            match active.project(z, out) {
+                Ok(stats) if stats.inside => Solved::Inside,
+                Ok(_) => Solved::ActiveSet,
+                Err(failure) => {
+                    if let Err(status) = self.solve_fallback(z, out) {
+                        out.copy_from_slice(current);
+                        return Outcome::Failed(status);
+                    }
+                    Solved::Fallback(failure)
+                }
+            }
+        } else {
+            if let Err(status) = self.solve_lifted(z, out) {
+                out.copy_from_slice(current);
+                return Outcome::Failed(status);
+            }
+            Solved::Clarabel
+        };
+        self.rows.pull_back(out);
+        Outcome::Solved(how)
+    }
+
+    fn solve_fallback(&mut self, z: &[f64], out: &mut [f64]) -> Result<(), String> {
+        if self.fallback.is_none() {
+            self.fallback = Some(
+                self.rows
+                    .dense_clarabel(clarabel_settings(QpKind::Projection))?,
+            );
+        }
+        let solver = self.fallback.as_mut().expect("built above");
+        for (q, z) in self.q.iter_mut().zip(z) {
+            *q = -z;
+        }
+        solve(solver, &self.q, out)
+    }
+
+    fn solve_lifted(&mut self, z: &[f64], out: &mut [f64]) -> Result<(), String> {
+        let lifted = self.lifted.as_mut().expect("the clarabel projector");
+        for (q, z) in self.q.iter_mut().zip(z) {
+            *q = -z;
+        }
+        // (the velocity variables have no linear cost: q[n..] stays 0)
+        // The relaxation first: when its answer is inside the workspace at every sample it
+        // is the projection onto the full polytope too.
+        solve(&mut lifted.relaxed, &self.q, out)?;
+        if let Some(full) = lifted.full.as_mut()
+            && self.rows.workspace_violation(out) > WORKSPACE_SLACK
+        {
+            solve(full, &self.q, out)?;
+        }
+        Ok(())
     }
 }
 
@@ -300,7 +502,7 @@ fn solve(solver: &mut DefaultSolver<f64>, q: &Vec<f64>, out: &mut [f64]) -> Resu
 /// Workspace rows that the velocity limit already implies (`|p(t) - p⁰| ≤ v_max t` cannot
 /// reach the bound by time `t`) are left out; the dense check in [`AxisQp::pull_back`] keeps
 /// all of them.
-pub(super) fn lifted(
+pub fn lifted(
     map: &SplineMap,
     p0: f64,
     lim: &Limits,

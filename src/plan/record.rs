@@ -4,7 +4,9 @@
 //! [`Recorder::finish`].
 
 use super::Problem;
-use super::outcome::{HistoryEntry, Phase, Plan, Progress, QpFailures, StopReason, satisfies};
+use super::outcome::{
+    HistoryEntry, Phase, Plan, Progress, Projections, QpFailures, StopReason, satisfies,
+};
 use crate::ir::Evaluator;
 use std::time::Instant;
 
@@ -27,6 +29,8 @@ pub(crate) struct Recorder<'f> {
     pub tape_s: f64,
     /// Failed subproblems.
     pub failures: QpFailures,
+    /// How the projections were solved.
+    pub projections: Projections,
 }
 
 impl<'f> Recorder<'f> {
@@ -46,6 +50,7 @@ impl<'f> Recorder<'f> {
             qp_s: 0.0,
             tape_s: 0.0,
             failures: QpFailures::default(),
+            projections: Projections::default(),
         }
     }
 
@@ -148,6 +153,7 @@ impl<'f> Recorder<'f> {
                 time_s: t_term,
             }],
             qp_failures: self.failures,
+            projections: self.projections,
             qp_s: self.qp_s,
             tape_s: self.tape_s,
             history: self.history,

@@ -6,5 +6,5 @@ pub mod poly;
 pub mod spline;
 
 pub use file::{TrajError, agent_count, parse};
-pub use plan_file::{PlanFile, StartsFile};
+pub use plan_file::{PlanFile, ProjectionCounts, StartsFile};
 pub use spline::SplineMap;

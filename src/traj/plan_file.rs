@@ -158,6 +158,19 @@ pub struct PhaseRecord {
     pub time_s: f64,
 }
 
+/// How FBDL's projections were solved (see [`crate::plan::Projections`]).
+#[derive(Clone, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
+pub struct ProjectionCounts {
+    /// By the active-set method.
+    pub active_set: usize,
+    /// By clarabel (`--projection clarabel`).
+    pub clarabel: usize,
+    /// Active-set failures that clarabel then solved, by failure.
+    pub fallbacks: std::collections::BTreeMap<String, usize>,
+    /// Inside the polytope already: no solve.
+    pub inside: usize,
+}
+
 /// plan.json: what `stlc plan --out` writes, and what `eval`, `plot`, `view`, `export` and
 /// the starts reader read. Any trajectory file with `dt` and `agents` reads as one (the
 /// other keys are optional). Fields are in alphabetical order, the order they are written in.
@@ -198,6 +211,9 @@ pub struct PlanFile {
     /// Whether the centralized solver polished an FBDL plan.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub polish: Option<bool>,
+    /// How FBDL's projections were solved.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub projections: Option<ProjectionCounts>,
     /// Subproblems that failed, by solver status.
     #[serde(default)]
     pub qp_failures: std::collections::BTreeMap<String, usize>,

@@ -14,6 +14,7 @@ mod ir;
 mod layering;
 mod plan;
 mod planfile;
+mod projection;
 mod properties;
 mod specs;
 mod viz;

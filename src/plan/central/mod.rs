@@ -35,7 +35,7 @@ mod stacked;
 pub use polish::{Polish, polish};
 
 use super::outcome::{Plan, Progress, StopReason};
-use super::qp::AxisQp;
+use super::qp::Rows;
 use super::record::Recorder;
 use super::{PlanError, Problem};
 use crate::ir::{Evaluator, Signals};
@@ -116,7 +116,7 @@ pub fn plan_from(
     for a in 0..agents {
         for l in 0..3 {
             exact_rows.push(
-                AxisQp::new(&p.map, p.starts[a][l], &p.limits[a][l]).map_err(|why| {
+                Rows::new(&p.map, p.starts[a][l], &p.limits[a][l]).map_err(|why| {
                     PlanError::InfeasibleStart {
                         agent: p.names[a].clone(),
                         why: format!("on the {} axis, {why}", ["x", "y", "z"][l]),

@@ -80,6 +80,11 @@ pub fn polish(p: &Problem, first: Plan, s: &SqpSettings) -> Result<Plan, PlanErr
             f.merge(&second.qp_failures);
             f
         },
+        projections: {
+            let mut p = first.projections;
+            p.merge(&second.projections);
+            p
+        },
         qp_s: first.qp_s + second.qp_s,
         tape_s: first.tape_s + second.tape_s,
         history,
