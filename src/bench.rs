@@ -8,7 +8,7 @@
 
 use crate::ir::{Smoothing, Tape};
 use crate::plan::{self, Method, Plan, Polish, Problem, Schedule, Settings, Solver};
-use crate::sema::{Mission, Options};
+use crate::sema::Mission;
 use nalgebra::Vector3;
 use serde::Serialize;
 
@@ -148,7 +148,7 @@ pub fn instance(study: &Study, seed: u64) -> Result<Instance, String> {
     let (path, src) = SPECS[study.spec];
     let out = crate::compile(
         src,
-        &Options {
+        &crate::sema::Options {
             agents: study.agents,
         },
     );
@@ -208,22 +208,46 @@ pub struct Run {
     pub t_term_s: f64,
     /// Iterations.
     pub iterations: usize,
+    /// Time in the subproblems (gradient pull-back and projections or QPs), s.
+    pub subproblems_s: f64,
+    /// Time in the tape (signals, smooth gradient, exact robustness), s.
+    pub evaluation_s: f64,
     /// Why it stopped.
     pub stop: String,
     /// The command that repeats this run alone.
     pub replay: String,
 }
 
-/// The method a run of `solver` uses on `inst` (for FBDL, polished as `polish` says): the
-/// defaults of `stlc plan`, with `seed` (FBDL's restarts) and `threads` (0 for all cores;
-/// the result does not depend on it).
-pub fn method(
-    inst: &Instance,
-    solver: Solver,
-    polish: Polish,
-    seed: u64,
-    threads: usize,
-) -> Method {
+/// How the runs of a benchmark are made, beyond the solver: the FBDL options `stlc bench`
+/// takes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Options {
+    /// When FBDL's plans are polished by the centralized solver.
+    pub polish: Polish,
+    /// FBDL's threads (0 for all cores; the result does not depend on it).
+    pub threads: usize,
+    /// How FBDL's projections are solved.
+    pub projector: crate::plan::qp::Projector,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            polish: Polish::Never,
+            threads: 0,
+            projector: crate::plan::qp::Projector::ActiveSet,
+        }
+    }
+}
+
+/// The method a run of `solver` uses on `inst`: the defaults of `stlc plan`, with `seed`
+/// (FBDL's restarts) and the FBDL options of `opts`.
+pub fn method(inst: &Instance, solver: Solver, seed: u64, opts: &Options) -> Method {
+    let Options {
+        polish,
+        threads,
+        projector,
+    } = *opts;
     let k = crate::ir::DEFAULT_K;
     let sqp = plan::SqpSettings {
         k,
@@ -235,6 +259,7 @@ pub fn method(
                 k,
                 threads,
                 seed,
+                projector,
                 ..Settings::default()
             },
             schedule: Schedule::default_for(&inst.mission),
@@ -253,15 +278,9 @@ pub fn solve(inst: &Instance, method: &Method) -> Result<Plan, String> {
 }
 
 /// Runs `study` with `seed` on `solver` (for FBDL, polished as `polish` says).
-pub fn run(
-    study: &Study,
-    seed: u64,
-    solver: Solver,
-    polish: Polish,
-    threads: usize,
-) -> Result<Run, String> {
+pub fn run(study: &Study, seed: u64, solver: Solver, opts: &Options) -> Result<Run, String> {
     let inst = instance(study, seed)?;
-    let m = method(&inst, solver, polish, seed, threads);
+    let m = method(&inst, solver, seed, opts);
     let r = solve(&inst, &m)?;
     let suite = match study.agents {
         Some(d) => format!("{}:{d}", study.name),
@@ -278,6 +297,12 @@ pub fn run(
         } => " --polish unsatisfied",
         _ => "",
     };
+    let projection_flag = match &m {
+        Method::Fbdl { settings, .. } if settings.projector != Default::default() => {
+            format!(" --projection {}", settings.projector.name())
+        }
+        _ => String::new(),
+    };
     Ok(Run {
         study: study.name.to_string(),
         spec: study.spec_path().to_string(),
@@ -291,9 +316,11 @@ pub fn run(
         t_sat_s: r.t_sat,
         t_term_s: r.t_term,
         iterations: r.iterations,
+        subproblems_s: r.qp_s,
+        evaluation_s: r.tape_s,
         stop: r.stop.name().to_string(),
         replay: format!(
-            "stlc bench {suite} --seed {seed} --runs 1 --solver {}{polish_flag}",
+            "stlc bench {suite} --seed {seed} --runs 1 --solver {}{polish_flag}{projection_flag}",
             m.name()
         ),
     })
@@ -358,6 +385,10 @@ pub struct Row {
     pub robustness: (f64, f64),
     /// Iterations (mean).
     pub iterations: f64,
+    /// Time per iteration (all runs' T_term over all their iterations), ms.
+    pub ms_per_iteration: f64,
+    /// Shares of the total time in the subproblems and in the tape; the rest is bookkeeping.
+    pub shares: (f64, f64),
 }
 
 /// Groups runs by (study, agents, solver), in first-seen order.
@@ -385,6 +416,18 @@ pub fn summarize(runs: &[Run]) -> Vec<Row> {
                 t_term: mean_std(&col(&|r| Some(r.t_term_s))).unwrap_or_default(),
                 robustness: mean_std(&col(&|r| Some(r.robustness))).unwrap_or_default(),
                 iterations: mean_std(&col(&|r| Some(r.iterations as f64))).map_or(0.0, |x| x.0),
+                ms_per_iteration: {
+                    let t: f64 = rs.iter().map(|r| r.t_term_s).sum();
+                    let it: usize = rs.iter().map(|r| r.iterations.max(1)).sum();
+                    1e3 * t / it as f64
+                },
+                shares: {
+                    let t: f64 = rs.iter().map(|r| r.t_term_s).sum::<f64>().max(1e-300);
+                    (
+                        rs.iter().map(|r| r.subproblems_s).sum::<f64>() / t,
+                        rs.iter().map(|r| r.evaluation_s).sum::<f64>() / t,
+                    )
+                },
                 study,
                 agents,
                 solver,
@@ -401,8 +444,8 @@ fn pm((m, s): (f64, f64), digits: usize) -> String {
 /// ratio to it next to each mean where the paper has one.
 pub fn table(rows: &[Row]) -> String {
     let mut o = String::new();
-    o.push_str("| study | D | solver | T_sat (s) | paper | T_term (s) | paper | robustness | paper | iterations | success |\n");
-    o.push_str("|---|---|---|---|---|---|---|---|---|---|---|\n");
+    o.push_str("| study | D | solver | T_sat (s) | paper | T_term (s) | paper | robustness | paper | iterations | ms/iteration (subproblems, evaluation) | success |\n");
+    o.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for r in rows {
         let p = paper(&r.study, r.agents, &r.solver);
         let cmp = |ours: Option<f64>, theirs: Option<f64>, digits: usize| match (ours, theirs) {
@@ -416,7 +459,7 @@ pub fn table(rows: &[Row]) -> String {
             None => "–".into(),
         };
         o.push_str(&format!(
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.0} | {}/{} |\n",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.0} | {:.3} ({:.0}%, {:.0}%) | {}/{} |\n",
             r.study,
             r.agents,
             r.solver,
@@ -427,6 +470,9 @@ pub fn table(rows: &[Row]) -> String {
             pm(r.robustness, 3),
             cmp(Some(r.robustness.0), p.map(|x| x.2), 3),
             r.iterations,
+            r.ms_per_iteration,
+            100.0 * r.shares.0,
+            100.0 * r.shares.1,
             r.satisfied,
             r.runs
         ));

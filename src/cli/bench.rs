@@ -50,6 +50,10 @@ pub struct Args {
     #[arg(long, value_enum, value_name = "WHEN", default_value_t = super::values::PolishArg(Polish::Never),
           num_args = 0..=1, default_missing_value = "always")]
     polish: super::values::PolishArg,
+    /// How FBDL's projections are solved (as `stlc plan --projection`).
+    #[arg(long, value_enum, value_name = "HOW",
+          default_value_t = super::values::ProjectionArg(stlc::plan::qp::Projector::ActiveSet))]
+    projection: super::values::ProjectionArg,
     /// Write every run (seed, starts, figures) and the summary as JSON.
     #[arg(long, short, value_name = "FILE")]
     out: Option<String>,
@@ -140,6 +144,11 @@ pub fn run(args: Args) -> Exit {
         indicatif::ProgressBar::hidden()
     };
     let threads = args.threads.unwrap_or(0);
+    let opts = bench::Options {
+        polish,
+        threads,
+        projector: args.projection.0,
+    };
     let mut runs = Vec::new();
     for study in &studies {
         for i in 0..args.runs.unwrap_or(study.runs) {
@@ -151,7 +160,7 @@ pub fn run(args: Args) -> Exit {
                     study.agents.map_or("-".to_string(), |d| d.to_string()),
                     solver.name()
                 ));
-                match bench::run(study, seed, solver, polish, threads) {
+                match bench::run(study, seed, solver, &opts) {
                     Ok(r) => runs.push(r),
                     Err(e) => {
                         bar.finish_and_clear();

@@ -173,6 +173,8 @@ struct Side {
 pub struct ActiveSet {
     poly: Polytope,
     work: Vec<Side>,
+    /// Steps allowed per call (`None`: the method's own bound, see [`ActiveSet::raise`]).
+    step_limit: Option<usize>,
     /// Which side of each row is in `work` (0 none, 1 upper, 2 lower).
     in_work: Vec<u8>,
     lambda: Vec<f64>,
@@ -214,6 +216,7 @@ impl ActiveSet {
             in_work: vec![0; m],
             lambda: Vec::with_capacity(n),
             inside: false,
+            step_limit: None,
             q: vec![0.0; n * n],
             r: vec![0.0; n * n],
             c: vec![0.0; n],
@@ -230,6 +233,12 @@ impl ActiveSet {
     /// The polytope.
     pub fn polytope(&self) -> &Polytope {
         &self.poly
+    }
+
+    /// Caps the steps of a call (`None`: the method's own bound, `4(m + n) + 16`): a call that
+    /// needs more fails with [`Failure::StepLimit`]. For tests of the fallback.
+    pub fn set_step_limit(&mut self, limit: Option<usize>) {
+        self.step_limit = limit;
     }
 
     /// Forgets the working set (the next call starts cold).
@@ -422,7 +431,7 @@ impl ActiveSet {
     /// The dual steps from the pair in `x` until no side is violated.
     fn raise(&mut self, x: &mut [f64], stats: &mut Stats) -> Result<(), Failure> {
         let n = self.poly.n;
-        let limit = 4 * (self.poly.rows() + n) + 16;
+        let limit = self.step_limit.unwrap_or(4 * (self.poly.rows() + n) + 16);
         while let Some((p, mut excess)) = self.most_violated(x) {
             let mut c = std::mem::take(&mut self.c);
             self.side(p, &mut c);

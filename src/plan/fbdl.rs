@@ -167,16 +167,26 @@ pub fn plan(
                 let gamma = s.step.gamma(r);
                 let tq = Instant::now();
                 let alpha = s.alpha;
-                pool.install(|| {
+                let step = |(agent, g): (&mut Agent, &mut Vec<f64>)| {
+                    p.pull_gradient(agent.index(), &grad, g);
+                    agent.step(g, alpha, gamma);
+                };
+                if s.threads == 1 || group.len() == 1 {
+                    // (no hand-over to the pool: one agent's step is tens of microseconds)
                     fleet
-                        .par_iter_mut()
-                        .zip(grads.par_iter_mut())
+                        .iter_mut()
+                        .zip(grads.iter_mut())
                         .filter(|(agent, _)| in_group[agent.index()])
-                        .for_each(|(agent, g)| {
-                            p.pull_gradient(agent.index(), &grad, g);
-                            agent.step(g, alpha, gamma);
-                        });
-                });
+                        .for_each(step);
+                } else {
+                    pool.install(|| {
+                        fleet
+                            .par_iter_mut()
+                            .zip(grads.par_iter_mut())
+                            .filter(|(agent, _)| in_group[agent.index()])
+                            .for_each(step);
+                    });
+                }
                 for &a in group {
                     ex.publish(a, fleet[a].waypoints());
                 }

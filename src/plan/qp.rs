@@ -247,8 +247,8 @@ impl Rows {
         let n = self.n;
         let mut theta: f64 = 1.0;
         let mut violated = false;
-        for (i, (&b, &h)) in self.b.iter().zip(&self.a_hover).enumerate() {
-            let r: f64 = (0..n).map(|c| self.a[i * n + c] * x[c]).sum();
+        for ((row, &b), &h) in self.a.chunks_exact(n).zip(&self.b).zip(&self.a_hover) {
+            let r = dot(row, x);
             if r > b {
                 // h <= b by construction; r(θ) = h + θ (r - h).
                 theta = theta.min(((b - h) / (r - h)).max(0.0));
@@ -291,11 +291,10 @@ impl Rows {
 
     /// The largest violation of `A x ≤ b` (≤ 0 when feasible).
     pub fn violation(&self, x: &[f64]) -> f64 {
-        let n = self.n;
-        self.b
-            .iter()
-            .enumerate()
-            .map(|(i, b)| (0..n).map(|c| self.a[i * n + c] * x[c]).sum::<f64>() - b)
+        self.a
+            .chunks_exact(self.n.max(1))
+            .zip(&self.b)
+            .map(|(row, b)| dot(row, x) - b)
             .fold(f64::NEG_INFINITY, f64::max)
     }
 
@@ -303,6 +302,11 @@ impl Rows {
     pub fn objective(x: &[f64], z: &[f64]) -> f64 {
         0.5 * x.iter().zip(z).map(|(x, z)| (x - z) * (x - z)).sum::<f64>()
     }
+}
+
+/// `a · b`, summed left to right (the order every row of this module is evaluated in).
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(a, b)| a * b).sum()
 }
 
 /// How FBDL's projections are solved.
@@ -610,4 +614,61 @@ pub fn lifted(
     let colptr: Vec<usize> = (0..=2 * n).map(|c| c.min(n)).collect();
     let p = CscMatrix::new(2 * n, 2 * n, colptr, (0..n).collect(), vec![1.0; n]);
     (p, amat, vec![ZeroConeT(n), NonnegativeConeT(ineq)], b)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn reach_avoid_axis(projector: Projector) -> (AxisQp, usize) {
+        let map = SplineMap::new(8, 1.0, 0.05);
+        let lim = Limits {
+            vel: (-0.75, 0.75),
+            acc: (-1.0, 1.0),
+            workspace: Some((-2.0, 2.0)),
+        };
+        (AxisQp::new(&map, 0.5, &lim, projector).unwrap(), 8)
+    }
+
+    #[test]
+    fn the_fallback_solves_what_the_active_set_method_gives_up_on() {
+        let (mut reference, n) = reach_avoid_axis(Projector::ActiveSet);
+        let (mut qp, _) = reach_avoid_axis(Projector::ActiveSet);
+        qp.active.as_mut().unwrap().set_step_limit(Some(0));
+        let z: Vec<f64> = (0..n).map(|j| 0.5 + 0.6 * (j + 1) as f64).collect();
+        let current = reference.rows().hover();
+        let (mut exact, mut out) = (vec![0.0; n], vec![0.0; n]);
+        assert_eq!(
+            reference.project(&z, &current, &mut exact),
+            Outcome::Solved(Solved::ActiveSet)
+        );
+        assert_eq!(
+            qp.project(&z, &current, &mut out),
+            Outcome::Solved(Solved::Fallback(Failure::StepLimit))
+        );
+        assert!(qp.rows().violation(&out) <= 0.0);
+        for (a, b) in out.iter().zip(&exact) {
+            assert!((a - b).abs() < 1e-5, "{out:?} vs {exact:?}");
+        }
+        // A point inside needs no step, so no fallback.
+        let inside: Vec<f64> = (0..n).map(|j| 0.5 + 0.01 * j as f64).collect();
+        assert_eq!(
+            qp.project(&inside, &current, &mut out),
+            Outcome::Solved(Solved::Inside)
+        );
+        assert_eq!(out, inside);
+    }
+
+    #[test]
+    fn a_non_finite_point_keeps_the_current_one() {
+        let (mut qp, n) = reach_avoid_axis(Projector::ActiveSet);
+        let current = qp.rows().hover();
+        let mut out = vec![0.0; n];
+        let z = vec![f64::NAN; n];
+        assert!(matches!(
+            qp.project(&z, &current, &mut out),
+            Outcome::Failed(_)
+        ));
+        assert_eq!(out, current);
+    }
 }

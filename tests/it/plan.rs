@@ -222,6 +222,62 @@ fn same_seed_same_plan_whatever_the_threads() {
 }
 
 #[test]
+fn every_projection_is_counted_by_how_it_was_solved() {
+    // Algorithm 1 alone: each iteration projects 3 axes for each agent of its group (two of
+    // the four).
+    let (m, t) = spec("reach_avoid", Some(4));
+    for projector in [
+        plan::qp::Projector::ActiveSet,
+        plan::qp::Projector::Clarabel,
+    ] {
+        let s = Settings {
+            max_iter: 30,
+            restarts: 0,
+            k_steps: 0,
+            projector,
+            ..Settings::default()
+        };
+        let (plan, _) = run(&m, &t, 3, &s);
+        let p = &plan.projections;
+        assert_eq!(p.total(), 3 * 2 * plan.iterations, "{p:?}");
+        assert!(p.fallbacks.is_empty(), "{p:?}");
+        match projector {
+            plan::qp::Projector::ActiveSet => {
+                assert_eq!(p.clarabel, 0);
+                assert!(p.active_set > 0, "{p:?}");
+            }
+            plan::qp::Projector::Clarabel => assert_eq!(p.clarabel, p.total()),
+        }
+    }
+}
+
+#[test]
+fn both_projectors_plan_the_same_first_iterations() {
+    // The projections agree to clarabel's accuracy, so the first iterates do too (later ones
+    // drift apart: the iteration is chaotic).
+    let (m, t) = spec("reach_avoid", Some(2));
+    let s = |projector| Settings {
+        max_iter: 3,
+        restarts: 0,
+        k_steps: 0,
+        projector,
+        ..Settings::default()
+    };
+    let (a, _) = run(&m, &t, 1, &s(plan::qp::Projector::ActiveSet));
+    let (b, _) = run(&m, &t, 1, &s(plan::qp::Projector::Clarabel));
+    for (wa, wb) in a
+        .waypoints
+        .iter()
+        .flatten()
+        .zip(b.waypoints.iter().flatten())
+    {
+        for l in 0..3 {
+            assert!((wa[l] - wb[l]).abs() < 1e-5, "{wa:?} vs {wb:?}");
+        }
+    }
+}
+
+#[test]
 fn the_best_iterate_is_kept_and_reported() {
     let (m, t) = spec("reach_avoid", Some(2));
     let s = Settings {

@@ -8,7 +8,8 @@
 //! 1 m², where clarabel's own absolute accuracy is the limit).
 //!
 //! `cargo test` runs 100 points per polytope; `.ci/run` runs the 10,000-point test in release
-//! (`cargo test --release -- --ignored projections_match_clarabel_on_10000_points`).
+//! (`cargo test --test it projections_match_clarabel_on_10000_points -- --ignored`; clarabel,
+//! which dominates, is optimised in the test profile too).
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::DefaultSolver;
@@ -242,7 +243,7 @@ fn projections_match_clarabel() {
 }
 
 #[test]
-#[ignore = "10,000 points per polytope: run in release by .ci/run"]
+#[ignore = "10,000 points per polytope (about 3 minutes): run by .ci/run"]
 fn projections_match_clarabel_on_10000_points() {
     let w = check(10_000);
     eprintln!("{w:?}");
