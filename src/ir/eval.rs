@@ -2,6 +2,19 @@
 //!
 //! An [`Evaluator`] owns every buffer an evaluation needs (values, adjoints, scratch), sized
 //! once from the tape and reused by every call: the planner evaluates thousands of times.
+//!
+//! **Incremental passes** ([`Evaluator::incremental`], what the planner uses). Every
+//! instruction reads the signals of a set of agents (a load reads one; any other instruction
+//! the union of its operands'). The evaluator keeps the values of its last exact pass and of
+//! its last smooth pass (for one `k`), with the signals each read; a new pass compares the
+//! signals agent by agent and recomputes only the instructions that read an agent whose
+//! signals changed. The others keep their values, which are what a whole pass would compute
+//! again from the same operands, so the result is bit-identical to a whole pass. When FBDL
+//! moves one group, the terms of the mission that read only other agents are not touched.
+//! The adjoint pass can be restricted the same way to the agents whose gradient is wanted
+//! ([`Evaluator::gradient_for`]): an instruction that reads none of them cannot reach their
+//! loads, and every user of one that does also does, so the wanted gradients are the whole
+//! pass's, bit for bit.
 
 use super::signals::Signals;
 use super::soft::*;
@@ -41,6 +54,38 @@ pub struct Evaluator<'t> {
     ubz: Vec<Boltz>,
     /// Whether `val` holds a smooth forward pass (needed by the adjoint).
     smooth_k: Option<f64>,
+    /// For incremental passes: the agents each instruction reads, and the second buffer.
+    inc: Option<Incremental>,
+}
+
+/// What a pass's values are of.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Key {
+    Exact,
+    /// The smoothing constant's bits.
+    Smooth(u64),
+}
+
+impl Key {
+    fn of(mode: Mode) -> Key {
+        match mode {
+            Mode::Exact => Key::Exact,
+            Mode::Smooth(k) => Key::Smooth(k.to_bits()),
+        }
+    }
+}
+
+/// The state of incremental passes: `Evaluator::val` holds the values of the pass `key`
+/// computed from the signals `sig`; `other_*` is the previous pass of the other kind.
+struct Incremental {
+    deps: Vec<Box<[u32]>>,
+    key: Option<Key>,
+    sig: Vec<f64>,
+    other: Vec<f64>,
+    other_key: Option<Key>,
+    other_sig: Vec<f64>,
+    /// Scratch: agents whose signals changed; agents whose gradient is wanted.
+    moved: Vec<bool>,
 }
 
 /// Whether `n` windows of `w` samples are cheaper computed one by one than by the O(n + w)
@@ -122,7 +167,25 @@ impl<'t> Evaluator<'t> {
             ud: vec![0.0; until],
             ubz: vec![Boltz::EMPTY; until],
             smooth_k: None,
+            inc: None,
         }
+    }
+
+    /// An evaluator whose passes recompute only what reads agents whose signals changed
+    /// since its last pass of the same kind (see the module doc). It keeps a second value
+    /// buffer (one for the exact pass, one for the smooth), so it needs twice the memory.
+    pub fn incremental(tape: &'t Tape) -> Self {
+        let mut ev = Evaluator::new(tape);
+        ev.inc = Some(Incremental {
+            deps: tape.reads(),
+            key: None,
+            sig: Vec::new(),
+            other: Vec::new(),
+            other_key: None,
+            other_sig: Vec::new(),
+            moved: vec![false; tape.agents],
+        });
+        ev
     }
 
     /// The tape evaluated.
@@ -147,7 +210,22 @@ impl<'t> Evaluator<'t> {
     /// agent, written into `grad` (which must have the shape of `sig`).
     pub fn gradient(&mut self, sig: &Signals, k: f64, grad: &mut Signals) -> f64 {
         let v = self.smooth(sig, k);
-        self.backward(k, grad);
+        self.backward(k, grad, None);
+        v
+    }
+
+    /// As [`Evaluator::gradient`], with the gradient computed only for the agents `a` with
+    /// `want[a]` (the others' are left 0); bit-identical for those.
+    pub fn gradient_for(
+        &mut self,
+        sig: &Signals,
+        k: f64,
+        grad: &mut Signals,
+        want: &[bool],
+    ) -> f64 {
+        assert_eq!(want.len(), self.tape.agents, "one flag per agent");
+        let v = self.smooth(sig, k);
+        self.backward(k, grad, Some(want));
         v
     }
 
@@ -178,12 +256,67 @@ impl<'t> Evaluator<'t> {
             "signals shorter than the tape"
         );
         self.smooth_k = None;
-        for idx in 0..self.tape.instrs.len() {
-            self.forward_one(idx, sig, mode);
+        if self.inc.is_some() {
+            self.forward_incremental(sig, mode);
+        } else {
+            for idx in 0..self.tape.instrs.len() {
+                self.forward_one(idx, sig, mode);
+            }
         }
         if let Mode::Smooth(k) = mode {
             self.smooth_k = Some(k);
         }
+    }
+
+    fn forward_incremental(&mut self, sig: &Signals, mode: Mode) {
+        let key = Key::of(mode);
+        let mut inc = self.inc.take().expect("an incremental evaluator");
+        if inc.key != Some(key) {
+            // Keep the current pass as the other one; take the other if it is this kind.
+            std::mem::swap(&mut self.val, &mut inc.other);
+            std::mem::swap(&mut inc.sig, &mut inc.other_sig);
+            std::mem::swap(&mut inc.key, &mut inc.other_key);
+            if self.val.len() != self.adj.len() {
+                self.val = vec![0.0; self.adj.len()];
+            }
+            if inc.key != Some(key) {
+                inc.key = None;
+            }
+        }
+        let per = sig.data.len() / sig.agents.max(1);
+        let whole = inc.key.is_none() || inc.sig.len() != sig.data.len();
+        if whole {
+            for idx in 0..self.tape.instrs.len() {
+                self.forward_one(idx, sig, mode);
+            }
+            inc.sig.clear();
+            inc.sig.extend_from_slice(&sig.data);
+        } else {
+            let mut any = false;
+            for (a, m) in inc.moved.iter_mut().enumerate() {
+                let (new, old) = (
+                    &sig.data[a * per..(a + 1) * per],
+                    &inc.sig[a * per..(a + 1) * per],
+                );
+                *m = new.iter().zip(old).any(|(x, y)| x.to_bits() != y.to_bits());
+                any |= *m;
+            }
+            if any {
+                for idx in 0..self.tape.instrs.len() {
+                    if inc.deps[idx].iter().any(|&a| inc.moved[a as usize]) {
+                        self.forward_one(idx, sig, mode);
+                    }
+                }
+                for (a, &m) in inc.moved.iter().enumerate() {
+                    if m {
+                        inc.sig[a * per..(a + 1) * per]
+                            .copy_from_slice(&sig.data[a * per..(a + 1) * per]);
+                    }
+                }
+            }
+        }
+        inc.key = Some(key);
+        self.inc = Some(inc);
     }
 
     fn forward_one(&mut self, idx: usize, sig: &Signals, mode: Mode) {
@@ -305,7 +438,7 @@ impl<'t> Evaluator<'t> {
         }
     }
 
-    fn backward(&mut self, k: f64, grad: &mut Signals) {
+    fn backward(&mut self, k: f64, grad: &mut Signals, want: Option<&[bool]>) {
         assert_eq!(
             self.smooth_k,
             Some(k),
@@ -316,12 +449,35 @@ impl<'t> Evaluator<'t> {
             "gradient buffer of the wrong shape"
         );
         grad.clear();
-        self.adj.iter_mut().for_each(|x| *x = 0.0);
-        let root = self.tape.root.index();
-        self.adj[self.offset[root]] = 1.0;
-        for idx in (0..self.tape.instrs.len()).rev() {
-            self.backward_one(idx, k, grad);
+        // Restricted to what reads a wanted agent (without the agents each instruction reads,
+        // a plain evaluator computes every gradient).
+        let inc = self.inc.take();
+        let need = |idx: usize| match (want, &inc) {
+            (Some(w), Some(inc)) => inc.deps[idx].iter().any(|&a| w[a as usize]),
+            _ => true,
+        };
+        let all = want.is_none() || inc.is_none();
+        if all {
+            self.adj.iter_mut().for_each(|x| *x = 0.0);
+        } else {
+            for idx in 0..self.tape.instrs.len() {
+                if need(idx) {
+                    let o = self.offset[idx];
+                    let n = self.tape.instrs[idx].len();
+                    self.adj[o..o + n].iter_mut().for_each(|x| *x = 0.0);
+                }
+            }
         }
+        let root = self.tape.root.index();
+        if need(root) {
+            self.adj[self.offset[root]] = 1.0;
+            for idx in (0..self.tape.instrs.len()).rev() {
+                if all || need(idx) {
+                    self.backward_one(idx, k, grad);
+                }
+            }
+        }
+        self.inc = inc;
     }
 
     fn backward_one(&mut self, idx: usize, kk: f64, grad: &mut Signals) {

@@ -20,7 +20,7 @@ pub mod tape;
 pub use eval::Evaluator;
 pub use lower::{LowerError, lower};
 pub use signals::Signals;
-pub use tape::{Instr, Op, SlotId, Smoothing, Soft, Tape};
+pub use tape::{Coupling, Instr, Op, SlotId, Smoothing, Soft, Tape};
 
 /// The default smoothing constant `k` (1/m): Fly-by-Logic's value for reach-avoid
 /// (`cost_reach_avoid_Ndrones_varvel.m`, `AATC.h`). At k = 50 the smooth robustness of the

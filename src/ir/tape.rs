@@ -235,7 +235,84 @@ pub enum TapeError {
     },
 }
 
+/// The coupling of a mission's agents through its tape: the terms of its top-level
+/// conjunction and the agents each reads. Two agents are coupled when a term reads both: each
+/// must hear the other's trajectory.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Coupling {
+    /// Whether the mission's top level is a conjunction (a `min` of terms). When it is not,
+    /// the whole mission is one term.
+    pub conjunction: bool,
+    /// Each term's slot and the agents it reads (sorted).
+    pub terms: Vec<(SlotId, Vec<AgentId>)>,
+    /// For each agent, the other agents it shares a term with (sorted).
+    pub neighbours: Vec<Vec<AgentId>>,
+}
+
 impl Tape {
+    /// The agents each instruction reads (sorted): a load its agent, any other instruction
+    /// the union of its operands'.
+    pub fn reads(&self) -> Vec<Box<[u32]>> {
+        let mut deps: Vec<Box<[u32]>> = Vec::with_capacity(self.instrs.len());
+        let mut set: Vec<u32> = Vec::new();
+        for ins in &self.instrs {
+            set.clear();
+            if let Op::Load { agent, .. } = ins.op {
+                set.push(agent.0 as u32);
+            }
+            for s in ins.op.operands() {
+                set.extend_from_slice(&deps[s.index()]);
+            }
+            set.sort_unstable();
+            set.dedup();
+            deps.push(set.as_slice().into());
+        }
+        deps
+    }
+
+    /// Which agents the mission couples ([`Coupling`]).
+    pub fn coupling(&self) -> Coupling {
+        let deps = self.reads();
+        let root = self.get(self.root);
+        let (conjunction, slots) = match &root.op {
+            Op::Min(xs, _) => (true, xs.clone()),
+            Op::Load { .. }
+            | Op::Const(_)
+            | Op::Affine { .. }
+            | Op::Norm(_)
+            | Op::Max(..)
+            | Op::WinMin { .. }
+            | Op::WinMax { .. }
+            | Op::Until { .. }
+            | Op::Release { .. } => (false, vec![self.root]),
+        };
+        let terms: Vec<(SlotId, Vec<AgentId>)> = slots
+            .into_iter()
+            .map(|s| {
+                let agents = deps[s.index()]
+                    .iter()
+                    .map(|&a| AgentId(a as usize))
+                    .collect();
+                (s, agents)
+            })
+            .collect();
+        let mut neighbours: Vec<Vec<AgentId>> = vec![Vec::new(); self.agents];
+        for (_, agents) in &terms {
+            for &a in agents {
+                neighbours[a.0].extend(agents.iter().filter(|&&b| b != a));
+            }
+        }
+        for n in &mut neighbours {
+            n.sort_unstable();
+            n.dedup();
+        }
+        Coupling {
+            conjunction,
+            terms,
+            neighbours,
+        }
+    }
+
     /// The instructions; operands always come first.
     pub fn instrs(&self) -> &[Instr] {
         &self.instrs

@@ -104,7 +104,10 @@ pub fn plan(
     let mut grads = vec![vec![0.0; 3 * n1]; agents];
 
     let mut rec = Recorder::start(s.max_iter, progress);
-    let mut ev = Evaluator::new(p.tape);
+    // Incremental: an iteration recomputes only what reads the group that moved, and the
+    // adjoint only what reads the next group (bit-identical to whole passes).
+    let mut ev = Evaluator::incremental(p.tape);
+    let mut want = vec![false; agents];
     let mut sig = p.signals(&hover);
     let mut grad = Signals::zeros(agents, p.map.samples);
     let mut smooth = ev.gradient(&sig, s.k, &mut grad);
@@ -195,7 +198,12 @@ pub fn plan(
                 for &a in group {
                     p.fill_signals(a, ex.waypoints(a), &mut sig);
                 }
-                smooth = ev.gradient(&sig, k, &mut grad);
+                // The gradient is used next by the next group only.
+                want.iter_mut().for_each(|x| *x = false);
+                for &a in sched.group(r + 1) {
+                    want[a] = true;
+                }
+                smooth = ev.gradient_for(&sig, k, &mut grad, &want);
                 exact = ev.exact(&sig);
                 rec.tape_s += tt.elapsed().as_secs_f64();
                 rec.iterate(exact, smooth, |best| gather(&ex, agents, best));

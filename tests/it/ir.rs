@@ -331,6 +331,50 @@ proptest! {
         }
     }
 
+    /// Incremental passes (only what reads an agent whose signals changed; the adjoint only
+    /// for the agents wanted) are bit-identical to whole passes, whatever the order of exact,
+    /// smooth and gradient passes and of the agents moved.
+    #[test]
+    fn incremental_passes_equal_whole_passes(f in formula(), seed in any::<u64>(), moves in proptest::collection::vec((0u8..4, 0u8..4, 0u8..3), 1..8)) {
+        let m = compile(&f, DT);
+        for smoothing in [Smoothing::Lse, Smoothing::Under] {
+            let tape = stlc::ir::lower(&m, smoothing).unwrap();
+            let mut inc = Evaluator::incremental(&tape);
+            let mut s = random_signals(&m, seed, 1.0);
+            let (mut g, mut gw) = (Signals::zeros(s.agents, s.samples), Signals::zeros(s.agents, s.samples));
+            for (i, &(moved, want, pass)) in moves.iter().enumerate() {
+                // moved: bit 0 agent a, bit 1 agent b; new values from another seed.
+                let fresh = random_signals(&m, seed ^ (i as u64 + 1), 1.0);
+                let per = s.data.len() / s.agents;
+                for a in 0..2 {
+                    if moved & (1 << a) != 0 {
+                        s.data[a * per..(a + 1) * per].copy_from_slice(&fresh.data[a * per..(a + 1) * per]);
+                    }
+                }
+                let mut whole = Evaluator::new(&tape);
+                let k = if i % 3 == 2 { 10.0 } else { 50.0 };
+                match pass {
+                    0 => prop_assert_eq!(inc.exact(&s).to_bits(), whole.exact(&s).to_bits()),
+                    1 => prop_assert_eq!(inc.smooth(&s, k).to_bits(), whole.smooth(&s, k).to_bits()),
+                    _ => {
+                        let w = [want & 1 != 0, want & 2 != 0];
+                        let vi = inc.gradient_for(&s, k, &mut gw, &w);
+                        let vw = whole.gradient(&s, k, &mut g);
+                        prop_assert_eq!(vi.to_bits(), vw.to_bits());
+                        for a in 0..2 {
+                            let (x, y) = (&gw.data[a * per..(a + 1) * per], &g.data[a * per..(a + 1) * per]);
+                            if w[a] {
+                                prop_assert!(x.iter().zip(y).all(|(x, y)| x.to_bits() == y.to_bits()), "{f}: agent {a}");
+                            } else {
+                                prop_assert!(x.iter().all(|x| *x == 0.0));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
     /// Large k and large coordinates give finite values and gradients.
     #[test]
     fn no_overflow_for_large_k_and_coordinates(f in formula(), seed in any::<u64>(), k in prop_oneof![Just(1e3), Just(1e4)], scale in prop_oneof![Just(1.0), Just(1e2), Just(1e4)]) {
@@ -347,6 +391,85 @@ proptest! {
             prop_assert!(!e.is_nan());
         }
     }
+}
+
+#[test]
+fn incremental_passes_on_a_fleet_equal_whole_passes() {
+    // reach_avoid with 8 agents, moved in FBDL's halves, with the gradient for the other half.
+    let src = std::fs::read_to_string(crate::common::root("specs/reach_avoid.stl")).unwrap();
+    let m = stlc::compile(&src, &stlc::sema::Options { agents: Some(8) })
+        .mission
+        .unwrap();
+    let tape = stlc::ir::lower(&m, Smoothing::Lse).unwrap();
+    let mut inc = Evaluator::incremental(&tape);
+    let mut s = random_signals(&m, 1, 1.0);
+    let per = s.data.len() / s.agents;
+    let (mut g, mut gw) = (s.clone(), s.clone());
+    for step in 0..6 {
+        let moved = if step % 2 == 0 { 0..4 } else { 4..8 };
+        let fresh = random_signals(&m, 100 + step, 1.0);
+        for a in moved.clone() {
+            s.data[a * per..(a + 1) * per].copy_from_slice(&fresh.data[a * per..(a + 1) * per]);
+        }
+        let want: Vec<bool> = (0..8).map(|a| !moved.contains(&a)).collect();
+        let mut whole = Evaluator::new(&tape);
+        assert_eq!(
+            inc.gradient_for(&s, 50.0, &mut gw, &want).to_bits(),
+            whole.gradient(&s, 50.0, &mut g).to_bits()
+        );
+        assert_eq!(inc.exact(&s).to_bits(), whole.exact(&s).to_bits());
+        for a in 0..8 {
+            let (x, y) = (
+                &gw.data[a * per..(a + 1) * per],
+                &g.data[a * per..(a + 1) * per],
+            );
+            if want[a] {
+                assert!(x.iter().zip(y).all(|(x, y)| x.to_bits() == y.to_bits()));
+            } else {
+                assert!(x.iter().all(|x| *x == 0.0));
+            }
+        }
+    }
+}
+
+#[test]
+fn the_coupling_graph_follows_the_terms() {
+    use stlc::sema::AgentId;
+    let tape_of = |src: &str, agents| {
+        let m = stlc::compile(src, &stlc::sema::Options { agents })
+            .mission
+            .unwrap();
+        stlc::ir::lower(&m, Smoothing::Lse).unwrap()
+    };
+    // reach_avoid, D = 4: an avoid and a reach term per agent (the conjunction is flattened)
+    // and 6 separation terms; everyone is coupled.
+    let src = std::fs::read_to_string(crate::common::root("specs/reach_avoid.stl")).unwrap();
+    let c = tape_of(&src, Some(4)).coupling();
+    assert!(c.conjunction);
+    assert_eq!(c.terms.len(), 14);
+    assert_eq!(c.terms.iter().filter(|t| t.1.len() == 1).count(), 8);
+    assert_eq!(c.terms.iter().filter(|t| t.1.len() == 2).count(), 6);
+    assert_eq!(c.neighbours[0], vec![AgentId(1), AgentId(2), AgentId(3)]);
+    // Two sub-fleets that share no term are not coupled.
+    let two = "planner { tau = 1s; dt = 0.1s; }\nregion G = box([0, 0, 0], [1, 1, 1]);\n\
+               fleet a[2] { start = [0, 0, 0]; }\nfleet b[2] { start = [2, 2, 2]; }\n\
+               mission (forall pair (p, q) in a: G[0, 2] dist(p, q) >= 0.1)\n\
+                && (forall pair (p, q) in b: G[0, 2] dist(p, q) >= 0.1)\n\
+                && (forall d in a: F[0, 2] d in G);\n";
+    let c = tape_of(two, None).coupling();
+    assert!(c.conjunction);
+    assert_eq!(c.neighbours[0], vec![AgentId(1)]);
+    assert_eq!(c.neighbours[2], vec![AgentId(3)]);
+    // Not a conjunction: one term, everyone it reads coupled.
+    let c = tape_of(
+        "planner { tau = 1s; dt = 0.1s; }\nagent a { start = [0, 0, 0]; }\n\
+         agent b { start = [1, 1, 1]; }\nmission F[0, 1] (a.x >= 1 || b.x >= 2);\n",
+        None,
+    )
+    .coupling();
+    assert!(!c.conjunction);
+    assert_eq!(c.terms.len(), 1);
+    assert_eq!(c.neighbours, vec![vec![AgentId(1)], vec![AgentId(0)]]);
 }
 
 #[test]
