@@ -361,9 +361,9 @@ proptest! {
                         let vi = inc.gradient_for(&s, k, &mut gw, &w);
                         let vw = whole.gradient(&s, k, &mut g);
                         prop_assert_eq!(vi.to_bits(), vw.to_bits());
-                        for a in 0..2 {
+                        for (a, &wa) in w.iter().enumerate() {
                             let (x, y) = (&gw.data[a * per..(a + 1) * per], &g.data[a * per..(a + 1) * per]);
-                            if w[a] {
+                            if wa {
                                 prop_assert!(x.iter().zip(y).all(|(x, y)| x.to_bits() == y.to_bits()), "{f}: agent {a}");
                             } else {
                                 prop_assert!(x.iter().all(|x| *x == 0.0));
