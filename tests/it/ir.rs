@@ -418,12 +418,12 @@ fn incremental_passes_on_a_fleet_equal_whole_passes() {
             whole.gradient(&s, 50.0, &mut g).to_bits()
         );
         assert_eq!(inc.exact(&s).to_bits(), whole.exact(&s).to_bits());
-        for a in 0..8 {
+        for (a, &wa) in want.iter().enumerate() {
             let (x, y) = (
                 &gw.data[a * per..(a + 1) * per],
                 &g.data[a * per..(a + 1) * per],
             );
-            if want[a] {
+            if wa {
                 assert!(x.iter().zip(y).all(|(x, y)| x.to_bits() == y.to_bits()));
             } else {
                 assert!(x.iter().all(|x| *x == 0.0));
