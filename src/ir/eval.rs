@@ -86,7 +86,23 @@ struct Incremental {
     other_sig: Vec<f64>,
     /// Scratch: agents whose signals changed; agents whose gradient is wanted.
     moved: Vec<bool>,
+    /// Instructions of `val` (`other`) left out of a pass while their inputs changed (culled):
+    /// recomputed when next needed.
+    stale: Vec<bool>,
+    other_stale: Vec<bool>,
+    /// Of the last culled pass: which root operands it kept, and which instructions it needed.
+    kept: Vec<bool>,
+    live: Vec<bool>,
+    /// Whether the last smooth pass culled (then `kept` and `live` apply to it and its adjoint).
+    culling: bool,
+    /// Root operands culled by the last smooth pass.
+    culled: usize,
 }
+
+/// A term of the root's soft-min is left out when the bounds of the exact pass show that its
+/// shifted exponent `-k (ρ̃_t - m)` is below this: `expn` takes it as 0 then (with 1e-6 to spare
+/// for the rounding of the smooth values).
+const CULL_EXPONENT: f64 = 60.0 + 1e-6;
 
 /// Whether `n` windows of `w` samples are cheaper computed one by one than by the O(n + w)
 /// sliding algorithm (whose pairwise LSE combines cost about three times a direct term).
@@ -184,8 +200,93 @@ impl<'t> Evaluator<'t> {
             other_key: None,
             other_sig: Vec::new(),
             moved: vec![false; tape.agents],
+            stale: vec![false; tape.instrs.len()],
+            other_stale: vec![false; tape.instrs.len()],
+            kept: Vec::new(),
+            live: vec![true; tape.instrs.len()],
+            culling: false,
+            culled: 0,
         });
         ev
+    }
+
+    /// The exact robustness, then the smooth robustness and its gradient for the agents
+    /// `want` (as [`Evaluator::gradient_for`]): the planner's pass. An incremental evaluator
+    /// also culls: a term of the mission's top-level conjunction whose weight in the smooth
+    /// minimum is certainly below what [`expn`] takes as 0 (its exact value minus its
+    /// smoothing bound exceeds the smallest exact value plus its bound by more than 60/k) is
+    /// not evaluated at all, smooth or adjoint. Such a term contributes exactly 0 to the sum
+    /// and to the gradient in a whole pass, so the result is bit-identical (docs/performance.md).
+    pub fn exact_and_gradient(
+        &mut self,
+        sig: &Signals,
+        k: f64,
+        grad: &mut Signals,
+        want: &[bool],
+    ) -> (f64, f64) {
+        let exact = self.exact(sig);
+        self.plan_culling(k);
+        let smooth = self.gradient_for(sig, k, grad, want);
+        if let Some(inc) = self.inc.as_mut() {
+            inc.culling = false;
+        }
+        (exact, smooth)
+    }
+
+    /// Root operands the last [`Evaluator::exact_and_gradient`] culled.
+    pub fn culled(&self) -> usize {
+        self.inc.as_ref().map_or(0, |i| i.culled)
+    }
+
+    /// From the exact values in `val`, decides which root operands the next smooth pass keeps
+    /// and which instructions it needs.
+    fn plan_culling(&mut self, k: f64) {
+        let tape = self.tape;
+        let Some(mut inc) = self.inc.take() else {
+            return;
+        };
+        inc.culling = false;
+        inc.culled = 0;
+        let root = tape.get(tape.root);
+        if let (Op::Min(xs, Soft::Lse), true) = (&root.op, k.is_finite() && k > 0.0) {
+            // A term is kept when at some sample of the root it is not certainly negligible.
+            inc.kept.clear();
+            inc.kept.resize(xs.len(), false);
+            for sample in root.lo..root.hi {
+                // U* = min over the terms of (exact + up/k): at least the smooth minimum m.
+                let ustar = xs
+                    .iter()
+                    .map(|s| self.value(*s, sample) + tape.get(*s).up / k)
+                    .fold(f64::INFINITY, f64::min);
+                for (j, s) in xs.iter().enumerate() {
+                    let low = self.value(*s, sample) - tape.get(*s).down / k;
+                    // (NaN compares false: kept)
+                    let negligible = k * (low - ustar) > CULL_EXPONENT;
+                    inc.kept[j] |= !negligible;
+                }
+            }
+            inc.culled = inc.kept.iter().filter(|x| !**x).count();
+            if inc.culled > 0 {
+                // The instructions the kept terms need.
+                let root_idx = tape.root.index();
+                inc.live.iter_mut().for_each(|x| *x = false);
+                inc.live[root_idx] = true;
+                for (s, &kept) in xs.iter().zip(&inc.kept) {
+                    if kept {
+                        inc.live[s.index()] = true;
+                    }
+                }
+                for idx in (0..root_idx).rev() {
+                    if inc.live[idx] {
+                        tape.instrs[idx]
+                            .op
+                            .visit_operands(|s| inc.live[s.index()] = true);
+                    }
+                }
+                inc.culling = true;
+            }
+        }
+        self.inc = Some(inc);
     }
 
     /// The tape evaluated.
@@ -276,6 +377,7 @@ impl<'t> Evaluator<'t> {
             std::mem::swap(&mut self.val, &mut inc.other);
             std::mem::swap(&mut inc.sig, &mut inc.other_sig);
             std::mem::swap(&mut inc.key, &mut inc.other_key);
+            std::mem::swap(&mut inc.stale, &mut inc.other_stale);
             if self.val.len() != self.adj.len() {
                 self.val = vec![0.0; self.adj.len()];
             }
@@ -283,16 +385,12 @@ impl<'t> Evaluator<'t> {
                 inc.key = None;
             }
         }
+        // Culling applies to the smooth pass it was planned for.
+        let culling = inc.culling && matches!(mode, Mode::Smooth(_));
         let per = sig.data.len() / sig.agents.max(1);
         let whole = inc.key.is_none() || inc.sig.len() != sig.data.len();
-        if whole {
-            for idx in 0..self.tape.instrs.len() {
-                self.forward_one(idx, sig, mode);
-            }
-            inc.sig.clear();
-            inc.sig.extend_from_slice(&sig.data);
-        } else {
-            let mut any = false;
+        let mut any = whole;
+        if !whole {
             for (a, m) in inc.moved.iter_mut().enumerate() {
                 let (new, old) = (
                     &sig.data[a * per..(a + 1) * per],
@@ -301,12 +399,28 @@ impl<'t> Evaluator<'t> {
                 *m = new.iter().zip(old).any(|(x, y)| x.to_bits() != y.to_bits());
                 any |= *m;
             }
-            if any {
-                for idx in 0..self.tape.instrs.len() {
-                    if inc.deps[idx].iter().any(|&a| inc.moved[a as usize]) {
+        }
+        let root = self.tape.root.index();
+        let stale_any = inc.stale.iter().any(|x| *x);
+        if any || culling || stale_any {
+            for idx in 0..self.tape.instrs.len() {
+                let dirty = whole || inc.deps[idx].iter().any(|&a| inc.moved[a as usize]);
+                let live = !culling || inc.live[idx];
+                if !live {
+                    inc.stale[idx] |= dirty;
+                } else if dirty || inc.stale[idx] || (culling && idx == root) {
+                    if culling && idx == root {
+                        self.root_culled(&inc.kept, mode);
+                    } else {
                         self.forward_one(idx, sig, mode);
                     }
+                    inc.stale[idx] = false;
                 }
+            }
+            if whole {
+                inc.sig.clear();
+                inc.sig.extend_from_slice(&sig.data);
+            } else {
                 for (a, &m) in inc.moved.iter().enumerate() {
                     if m {
                         inc.sig[a * per..(a + 1) * per]
@@ -315,8 +429,35 @@ impl<'t> Evaluator<'t> {
                 }
             }
         }
+        // A root computed over the kept terms only must be recomputed over all of them by
+        // the next pass that does not cull.
+        inc.stale[root] |= culling;
         inc.key = Some(key);
         self.inc = Some(inc);
+    }
+
+    /// The root (a soft-min) over the `kept` operands only: the same sum as [`Evaluator::forward_one`]
+    /// less terms that are exactly 0 in it.
+    fn root_culled(&mut self, kept: &[bool], mode: Mode) {
+        let tape = self.tape;
+        let idx = tape.root.index();
+        let ins = &tape.instrs[idx];
+        let (Op::Min(xs, Soft::Lse), Mode::Smooth(kk)) = (&ins.op, mode) else {
+            unreachable!("culling is planned for an LSE soft-min root only");
+        };
+        let o = self.offset[idx];
+        for i in 0..ins.hi - ins.lo {
+            let k = ins.lo + i;
+            let v = {
+                let it = xs
+                    .iter()
+                    .zip(kept)
+                    .filter(|(_, kept)| **kept)
+                    .map(|(s, _)| self.value(*s, k));
+                lse_min(it, kk)
+            };
+            self.val[o + i] = v;
+        }
     }
 
     fn forward_one(&mut self, idx: usize, sig: &Signals, mode: Mode) {
@@ -452,11 +593,15 @@ impl<'t> Evaluator<'t> {
         // Restricted to what reads a wanted agent (without the agents each instruction reads,
         // a plain evaluator computes every gradient).
         let inc = self.inc.take();
+        let culling = inc.as_ref().is_some_and(|i| i.culling);
         let need = |idx: usize| match (want, &inc) {
-            (Some(w), Some(inc)) => inc.deps[idx].iter().any(|&a| w[a as usize]),
+            (Some(w), Some(inc)) => {
+                (!culling || inc.live[idx]) && inc.deps[idx].iter().any(|&a| w[a as usize])
+            }
+            (None, Some(inc)) => !culling || inc.live[idx],
             _ => true,
         };
-        let all = want.is_none() || inc.is_none();
+        let all = (want.is_none() || inc.is_none()) && !culling;
         if all {
             self.adj.iter_mut().for_each(|x| *x = 0.0);
         } else {
@@ -472,12 +617,43 @@ impl<'t> Evaluator<'t> {
         if need(root) {
             self.adj[self.offset[root]] = 1.0;
             for idx in (0..self.tape.instrs.len()).rev() {
-                if all || need(idx) {
+                if culling && idx == root {
+                    let kept = &inc.as_ref().expect("culling is incremental").kept;
+                    self.root_culled_backward(kept, k);
+                } else if all || need(idx) {
                     self.backward_one(idx, k, grad);
                 }
             }
         }
         self.inc = inc;
+    }
+
+    /// The root's adjoint to its `kept` operands only (the culled ones get exactly 0 from a
+    /// whole pass): as [`Evaluator::backward_one`] for an LSE soft-min.
+    fn root_culled_backward(&mut self, kept: &[bool], kk: f64) {
+        let tape = self.tape;
+        let idx = tape.root.index();
+        let ins = &tape.instrs[idx];
+        let Op::Min(xs, Soft::Lse) = &ins.op else {
+            unreachable!("culling is planned for an LSE soft-min root only");
+        };
+        let (lo, o) = (ins.lo, self.offset[idx]);
+        let n = ins.hi - lo;
+        let (abefore, arest) = self.adj.split_at_mut(o);
+        let g = &arest[..n];
+        let offs = &self.offset;
+        let at = |s: SlotId, k: usize| offs[s.index()] + k - tape.get(s).lo;
+        for (i, &gi) in g.iter().enumerate() {
+            if gi == 0.0 {
+                continue;
+            }
+            let k = lo + i;
+            let v = self.val[o + i];
+            for (s, _) in xs.iter().zip(kept).filter(|(_, kept)| **kept) {
+                let p = at(*s, k);
+                abefore[p] += gi * dlse_min(self.val[p], v, kk);
+            }
+        }
     }
 
     fn backward_one(&mut self, idx: usize, kk: f64, grad: &mut Signals) {

@@ -7,9 +7,16 @@
 /// such a term is below 1e-26 next to the sum's largest term (which is 1), far under its
 /// rounding, and leaving it out avoids subnormal arithmetic, which is two orders of
 /// magnitude slower than normal arithmetic on this hardware.
+/// `x = 0` (the sum's largest term, one per sum) is 1 without a call: `e⁰ = 1` exactly.
 #[inline]
 pub fn expn(x: f64) -> f64 {
-    if x < -60.0 { 0.0 } else { x.exp() }
+    if x < -60.0 {
+        0.0
+    } else if x == 0.0 {
+        1.0
+    } else {
+        x.exp()
+    }
 }
 
 /// `min(a, b) - ln(1 + e^{-k|a-b|}) / k`: the LSE soft-min of two values.

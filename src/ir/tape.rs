@@ -121,6 +121,21 @@ impl Op {
         }
     }
 
+    /// Calls `f` on each operand, in order (as [`Op::operands`], without allocating).
+    pub fn visit_operands(&self, mut f: impl FnMut(SlotId)) {
+        match self {
+            Op::Load { .. } | Op::Const(_) => {}
+            Op::Affine { terms, .. } => terms.iter().for_each(|t| f(t.0)),
+            Op::Norm(v) => v.iter().for_each(|s| f(*s)),
+            Op::Min(xs, _) | Op::Max(xs, _) => xs.iter().for_each(|s| f(*s)),
+            Op::WinMin { x, .. } | Op::WinMax { x, .. } => f(*x),
+            Op::Until { l, r, .. } | Op::Release { l, r, .. } => {
+                f(*l);
+                f(*r);
+            }
+        }
+    }
+
     /// The samples of an operand needed to compute samples `[lo, hi)` of this operation.
     pub fn needs(&self, lo: usize, hi: usize) -> (usize, usize) {
         match self {

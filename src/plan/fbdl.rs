@@ -104,8 +104,9 @@ pub fn plan(
     let mut grads = vec![vec![0.0; 3 * n1]; agents];
 
     let mut rec = Recorder::start(s.max_iter, progress);
-    // Incremental: an iteration recomputes only what reads the group that moved, and the
-    // adjoint only what reads the next group (bit-identical to whole passes).
+    // Incremental: an iteration recomputes only what reads the group that moved, the adjoint
+    // only what reads the next group, and neither for the terms whose weight in the smooth
+    // minimum is exactly 0 (all bit-identical to whole passes).
     let mut ev = Evaluator::incremental(p.tape);
     let mut want = vec![false; agents];
     let mut sig = p.signals(&hover);
@@ -203,8 +204,7 @@ pub fn plan(
                 for &a in sched.group(r + 1) {
                     want[a] = true;
                 }
-                smooth = ev.gradient_for(&sig, k, &mut grad, &want);
-                exact = ev.exact(&sig);
+                (exact, smooth) = ev.exact_and_gradient(&sig, k, &mut grad, &want);
                 rec.tape_s += tt.elapsed().as_secs_f64();
                 rec.iterate(exact, smooth, |best| gather(&ex, agents, best));
                 if exact > abest_r {

@@ -335,7 +335,7 @@ proptest! {
     /// for the agents wanted) are bit-identical to whole passes, whatever the order of exact,
     /// smooth and gradient passes and of the agents moved.
     #[test]
-    fn incremental_passes_equal_whole_passes(f in formula(), seed in any::<u64>(), moves in proptest::collection::vec((0u8..4, 0u8..4, 0u8..3), 1..8)) {
+    fn incremental_passes_equal_whole_passes(f in formula(), seed in any::<u64>(), moves in proptest::collection::vec((0u8..4, 0u8..4, 0u8..4), 1..8)) {
         let m = compile(&f, DT);
         for smoothing in [Smoothing::Lse, Smoothing::Under] {
             let tape = stlc::ir::lower(&m, smoothing).unwrap();
@@ -358,7 +358,14 @@ proptest! {
                     1 => prop_assert_eq!(inc.smooth(&s, k).to_bits(), whole.smooth(&s, k).to_bits()),
                     _ => {
                         let w = [want & 1 != 0, want & 2 != 0];
-                        let vi = inc.gradient_for(&s, k, &mut gw, &w);
+                        let vi = if pass == 2 {
+                            inc.gradient_for(&s, k, &mut gw, &w)
+                        } else {
+                            // The planner's pass: exact first, then the culled smooth pass.
+                            let (e, v) = inc.exact_and_gradient(&s, k, &mut gw, &w);
+                            prop_assert_eq!(e.to_bits(), Evaluator::new(&tape).exact(&s).to_bits());
+                            v
+                        };
                         let vw = whole.gradient(&s, k, &mut g);
                         prop_assert_eq!(vi.to_bits(), vw.to_bits());
                         for (a, &wa) in w.iter().enumerate() {
@@ -470,6 +477,60 @@ fn the_coupling_graph_follows_the_terms() {
     assert!(!c.conjunction);
     assert_eq!(c.terms.len(), 1);
     assert_eq!(c.neighbours, vec![vec![AgentId(1)], vec![AgentId(0)]]);
+}
+
+#[test]
+fn culled_terms_change_no_bit() {
+    // reach_avoid with 8 agents hovering 1.5-2.5 m apart (small noise on each): the far pairs'
+    // separation terms and the far agents' avoid terms are culled (their weight in the smooth
+    // minimum is exactly 0), and the pass is bit-identical to a whole one.
+    let src = std::fs::read_to_string(crate::common::root("specs/reach_avoid.stl")).unwrap();
+    let m = stlc::compile(&src, &stlc::sema::Options { agents: Some(8) })
+        .mission
+        .unwrap();
+    let tape = stlc::ir::lower(&m, Smoothing::Lse).unwrap();
+    let centres = [
+        [-1.8, -1.8, 1.0],
+        [1.8, -1.8, 1.0],
+        [-1.8, 1.8, 1.0],
+        [1.8, 1.8, 0.6],
+        [0.0, -1.9, 1.8],
+        [0.0, 1.9, 1.8],
+        [-1.9, 0.0, 1.8],
+        [1.9, 0.0, 1.8],
+    ];
+    let mut inc = Evaluator::incremental(&tape);
+    let mut culled = 0;
+    for step in 0..4u64 {
+        let mut s = random_signals(&m, 10 + step, 0.05);
+        let per = s.data.len() / s.agents;
+        for (a, c) in centres.iter().enumerate() {
+            for (axis, ca) in c.iter().enumerate() {
+                let pos = &mut s.data[a * per + axis * m.samples..a * per + (axis + 1) * m.samples];
+                pos.iter_mut().for_each(|x| *x += ca);
+            }
+        }
+        let want: Vec<bool> = (0..8).map(|a| (a + step as usize) % 2 == 0).collect();
+        let (mut g, mut gw) = (s.clone(), s.clone());
+        let (e, v) = inc.exact_and_gradient(&s, 50.0, &mut gw, &want);
+        culled = culled.max(inc.culled());
+        let mut whole = Evaluator::new(&tape);
+        assert_eq!(e.to_bits(), whole.exact(&s).to_bits());
+        assert_eq!(v.to_bits(), whole.gradient(&s, 50.0, &mut g).to_bits());
+        for (a, &wa) in want.iter().enumerate() {
+            let (x, y) = (
+                &gw.data[a * per..(a + 1) * per],
+                &g.data[a * per..(a + 1) * per],
+            );
+            if wa {
+                assert!(x.iter().zip(y).all(|(x, y)| x.to_bits() == y.to_bits()));
+            }
+        }
+        // A plain smooth pass afterwards sees every term again.
+        assert_eq!(inc.smooth(&s, 50.0).to_bits(), v.to_bits());
+    }
+    eprintln!("culled {culled} of 44 terms");
+    assert!(culled >= 20, "{culled} of 44 terms culled");
 }
 
 #[test]
