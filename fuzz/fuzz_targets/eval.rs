@@ -6,7 +6,10 @@
 //! - the exact robustness is not NaN; where it is finite, the smooth robustness (LSE and
 //!   under-approximating) is finite and within the tape's reported bounds around it, and the
 //!   under-approximation is not above the exact value;
-//! - the gradient pass returns the smooth value and only finite partial derivatives.
+//! - the gradient pass returns the smooth value and only finite partial derivatives;
+//! - an incremental evaluator's planner pass (`exact_and_gradient`: incremental, restricted to
+//!   the agents wanted, culled) gives the same bits as the whole passes, before and after one
+//!   agent's signals change.
 #![no_main]
 
 use arbitrary::{Result, Unstructured};
@@ -238,6 +241,46 @@ fuzz_target!(|data: &[u8]| {
             g == smooth || (g.is_nan() && smooth.is_nan()),
             "gradient pass value {g} != smooth {smooth}:\n{src}"
         );
+        // The planner's pass on an incremental evaluator, then again after agent 0 moves.
+        let agents = m.agents.len();
+        let want: Vec<bool> = (0..agents)
+            .map(|_| u.arbitrary::<bool>().unwrap_or(true))
+            .collect();
+        let mut inc = Evaluator::incremental(&tape);
+        let mut g2 = Signals::zeros(agents, m.samples);
+        let mut moved = sig.clone();
+        let shift = f64::from(u.int_in_range(-8i32..=8).unwrap_or(1)) / 4.0;
+        for s in [Signal::Pos, Signal::Vel, Signal::Acc] {
+            for ax in [Axis::X, Axis::Y, Axis::Z] {
+                for x in moved.component_mut(AgentId(0), s, ax) {
+                    *x += shift;
+                }
+            }
+        }
+        for (i, sg) in [&sig, &moved].into_iter().enumerate() {
+            let mut whole = Evaluator::new(&tape);
+            let mut gw = Signals::zeros(agents, m.samples);
+            let (e, v) = inc.exact_and_gradient(sg, k, &mut g2, &want);
+            let (we, wv) = (whole.exact(sg), whole.gradient(sg, k, &mut gw));
+            assert!(
+                e.to_bits() == we.to_bits() && (v.to_bits() == wv.to_bits() || v.is_nan() && wv.is_nan()),
+                "pass {i}: incremental ({e}, {v}) vs whole ({we}, {wv}):\n{src}"
+            );
+            for (a, &w) in want.iter().enumerate() {
+                if !w {
+                    continue;
+                }
+                for s in [Signal::Pos, Signal::Vel, Signal::Acc] {
+                    for ax in [Axis::X, Axis::Y, Axis::Z] {
+                        let (x, y) = (g2.component(AgentId(a), s, ax), gw.component(AgentId(a), s, ax));
+                        assert!(
+                            x.iter().zip(y).all(|(x, y)| x.to_bits() == y.to_bits() || x.is_nan() && y.is_nan()),
+                            "pass {i}: incremental gradient of agent {a} differs:\n{src}"
+                        );
+                    }
+                }
+            }
+        }
         if exact.is_finite() {
             for a in 0..m.agents.len() {
                 for s in [Signal::Pos, Signal::Vel, Signal::Acc] {
