@@ -122,6 +122,9 @@ codes! {
     DuplicatePlanner = "duplicate-planner", Error;
     /// Velocity or acceleration bounds that do not contain 0 (hovering must stay feasible).
     BadBounds = "bad-bounds", Error;
+    /// A range `a..b` of an index quantifier with bounds that are not whole numbers, or too
+    /// many values: `forall i in 1..2.5: ...`
+    BadRange = "bad-range", Error;
     /// A vector literal with the wrong number of components: `start = [0, 1];`
     VectorLength = "vector-length", Error;
     /// A time unit where a length or a plain number is needed: `a.x >= 2s`.

@@ -328,6 +328,8 @@ pub enum SetExpr {
     All(Span),
     /// `{a, b, ...}`
     Literal(Vec<Expr>, Span),
+    /// `lo..hi`: the integers from `lo` to `hi` (an index quantifier).
+    Range(Box<Expr>, Box<Expr>, Span),
 }
 
 /// A formula.

@@ -501,8 +501,14 @@ fn syntax_error(
         .label("add `:` here")
         .help(format!("write `... in {word}: FORMULA`"));
     }
-    // The same, where the error is already after the set (the furthest mark was the `:`).
-    if expected == ["`:`"] {
+    // The same, where the error is already after the set (the furthest mark was the `:`, or
+    // the `:` and what could continue a range `a..b`'s bound).
+    let continues_bound = |x: &String| {
+        ["`(`", "`[`", "`.`", "`..`"].contains(&x.as_str()) || x.contains("arithmetic operator")
+    };
+    if expected.iter().any(|x| x == "`:`")
+        && expected.iter().all(|x| x == "`:`" || continues_bound(x))
+    {
         let set: String = near
             .chars()
             .rev()
@@ -1046,6 +1052,13 @@ impl Lower<'_> {
                 let set = match s.as_rule() {
                     Rule::kw_agents => SetExpr::All(self.span(&s)),
                     Rule::ident => SetExpr::Fleet(self.ident(s)),
+                    Rule::range_set => {
+                        let sp = self.span(&s);
+                        let mut r = s.into_inner();
+                        let lo = self.expr(r.next().unwrap());
+                        let hi = self.expr(r.next().unwrap());
+                        SetExpr::Range(Box::new(lo), Box::new(hi), sp)
+                    }
                     _ => {
                         let sp = self.span(&s);
                         SetExpr::Literal(s.into_inner().map(|e| self.expr(e)).collect(), sp)

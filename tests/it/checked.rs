@@ -67,6 +67,94 @@ fn checked_forms() {
     snap!("checked_forms", out);
 }
 
+#[test]
+fn index_quantifiers_expand_like_their_members() {
+    // `forall i in 1..count(q)` with `q[i]` is `forall d in q` with `d`; pairs of indices are
+    // pairs of members; the index is a number wherever a number may be.
+    assert_eq!(
+        checked("forall i in 1..count(q): q[i] in G"),
+        checked("forall d in q: d in G")
+    );
+    assert_eq!(
+        checked("forall pair (i, j) in 1..count(q): dist(q[i], q[j]) >= 0.2"),
+        checked("forall pair (x, y) in q: dist(x, y) >= 0.2")
+    );
+    assert_eq!(
+        checked("forall i in 1..2: q[i + 1].x >= i * p"),
+        checked("q[2].x >= 2 && q[3].x >= 4")
+    );
+    assert_eq!(
+        checked("exists i in 2..3: q[i] in box([i, 0, 0], [i + 1, 1, 1])"),
+        checked("q[2] in box([2, 0, 0], [3, 1, 1]) || q[3] in box([3, 0, 0], [4, 1, 1])")
+    );
+    assert_eq!(checked("G[0, count(q)] a in G"), checked("G[0, 3] a in G"));
+    // An empty range: `forall` is true, `exists` false.
+    assert_eq!(checked("forall i in 1..0: q[i] in G"), checked("true"));
+    assert_eq!(checked("exists i in 3..2: q[i] in G"), checked("false"));
+    // `1.` is still a number.
+    assert_eq!(checked("a.x >= 1."), checked("a.x >= 1"));
+}
+
+#[test]
+fn index_quantifiers_follow_the_fleet_size() {
+    let src =
+        format!("{PRELUDE}mission forall i in 1..count(q) - 1: G[0, 1] q[i].x <= q[i + 1].x;\n");
+    for n in [1, 2, 5] {
+        let m = stlc::compile(&src, &stlc::sema::Options { agents: Some(n) })
+            .mission
+            .unwrap();
+        let want = if n == 1 {
+            "true".to_string()
+        } else {
+            (1..n)
+                .map(|i| format!("G[0, 1] (q[{}].x - q[{}].x <= 0)", i, i + 1))
+                .collect::<Vec<_>>()
+                .join(" && ")
+        };
+        let got = stlc::sema::print::formula(&m, &m.formula);
+        assert_eq!(
+            got.matches("G[0, 1]").count(),
+            n - 1,
+            "{n}: {got} (want like {want})"
+        );
+    }
+}
+
+#[test]
+fn index_quantifier_errors_are_located() {
+    let codes = |formula: &str| -> Vec<(String, String)> {
+        let src = format!("{PRELUDE}mission {formula};\n");
+        let out = stlc::compile(&src, &Default::default());
+        assert!(out.mission.is_none(), "{formula}: accepted");
+        out.diagnostics
+            .iter()
+            .filter(|d| d.is_error())
+            .map(|d| {
+                let sp = d.primary.as_ref().expect("a located diagnostic").span;
+                (
+                    d.code.as_str().to_string(),
+                    src[sp.start..sp.end].to_string(),
+                )
+            })
+            .collect()
+    };
+    assert_eq!(
+        codes("forall i in 1..2.5: q[1] in G"),
+        vec![("stlc::bad-range".into(), "2.5".into())]
+    );
+    assert_eq!(
+        codes("forall i in -999999..999999: a in G"),
+        vec![("stlc::bad-range".into(), "-999999..999999".into())]
+    );
+    // The last instance reads past the fleet: reported once, at the index.
+    let e = codes("forall i in 1..count(q): q[i + 1] in G");
+    assert_eq!(e.len(), 1, "{e:?}");
+    assert_eq!(e[0].0, "stlc::index-out-of-range");
+    // `count` takes a fleet.
+    assert_eq!(codes("G[0, count(G)] a in G")[0].0, "stlc::wrong-kind");
+    assert_eq!(codes("G[0, count(nope)] a in G")[0].0, "stlc::unknown-name");
+}
+
 fn checked(formula: &str) -> String {
     let src = format!("{PRELUDE}mission {formula};\n");
     let res = stlc::compile(&src, &Default::default());

@@ -91,13 +91,56 @@ impl<'a> Checker<'a> {
         }
     }
 
-    pub(super) fn set(&mut self, s: &'a ast::SetExpr, env: &Env) -> Option<Vec<AgentId>> {
+    /// What a quantifier ranges over: agents, or the integers of a range.
+    pub(super) fn set(&mut self, s: &'a ast::SetExpr, env: &Env) -> Option<Vec<Binding>> {
+        let agents = |ids: Vec<AgentId>| ids.into_iter().map(Binding::Agent).collect();
         match s {
-            ast::SetExpr::All(_) => Some((0..self.agents.len()).map(AgentId).collect()),
+            ast::SetExpr::All(_) => Some(agents((0..self.agents.len()).map(AgentId).collect())),
+            ast::SetExpr::Range(lo, hi, span) => {
+                let (a, b) = (self.constant(lo, env), self.constant(hi, env));
+                let (a, b) = (a?, b?);
+                for (v, e) in [(a, lo), (b, hi)] {
+                    if v.fract() != 0.0 || v.abs() > MAX_RANGE as f64 {
+                        self.push(
+                            Diagnostic::new(
+                                Code::BadRange,
+                                e.span,
+                                format!("a range's bounds must be whole numbers, not {v}"),
+                            )
+                            .label("not a whole number")
+                            .help(format!(
+                                "`forall i in 1..n` runs i over 1, 2, ..., n; its bounds are \
+                                 integers of at most {MAX_RANGE} in size"
+                            )),
+                        );
+                        return None;
+                    }
+                }
+                if b - a + 1.0 > MAX_RANGE as f64 {
+                    self.push(
+                        Diagnostic::new(
+                            Code::BadRange,
+                            *span,
+                            format!("the range {a}..{b} has {} values", b - a + 1.0),
+                        )
+                        .label("too many values")
+                        .help(format!("a range has at most {MAX_RANGE} values")),
+                    );
+                    return None;
+                }
+                // (b < a: no values; `forall` over it is true, `exists` false)
+                Some(
+                    (a as i64..=b as i64)
+                        .map(|i| Binding::Number(i as f64))
+                        .collect(),
+                )
+            }
             ast::SetExpr::Fleet(id) => match self.lookup(&id.name, env) {
                 Some(Err(Global::Fleet(f))) if f != usize::MAX => {
                     let fl = &self.fleets[f];
-                    Some((fl.first..fl.first + fl.size).map(AgentId).collect())
+                    Some(agents(
+                        (fl.first..fl.first + fl.size).map(AgentId).collect(),
+                    ))
                 }
                 Some(Err(Global::Fleet(_))) | Some(Ok(Binding::Poison)) => None,
                 Some(Ok(b)) => {
@@ -120,7 +163,7 @@ impl<'a> Checker<'a> {
             ast::SetExpr::Literal(items, _) => {
                 let ids: Vec<Option<AgentId>> =
                     items.iter().map(|e| self.agent_ref(e, env, None)).collect();
-                ids.into_iter().collect()
+                ids.into_iter().collect::<Option<Vec<_>>>().map(agents)
             }
         }
     }

@@ -301,6 +301,7 @@ impl<'a> Checker<'a> {
                     }
                 }
                 let n = members.len();
+                let indices = matches!(set, ast::SetExpr::Range(..));
                 let count = if vars.len() == 1 {
                     n
                 } else {
@@ -318,13 +319,19 @@ impl<'a> Checker<'a> {
                 let errors_before = self.diags.iter().filter(|d| d.is_error()).count();
                 for (idx, (i, j)) in tuples.enumerate() {
                     let before = self.nodes;
-                    env.push((vars[0].name.clone(), Binding::Agent(members[i])));
+                    env.push((vars[0].name.clone(), members[i]));
                     if vars.len() == 2 {
-                        env.push((vars[1].name.clone(), Binding::Agent(members[j])));
+                        env.push((vars[1].name.clone(), members[j]));
                     }
                     parts.push(self.formula(body, env));
                     env.truncate(env.len() - vars.len());
                     if self.too_large {
+                        return bad;
+                    }
+                    // An index can make one instance wrong and not the others (`uav[i + 1]`):
+                    // stop at the first that is.
+                    if indices && self.diags.iter().filter(|d| d.is_error()).count() > errors_before
+                    {
                         return bad;
                     }
                     if idx == 0 {
@@ -337,7 +344,8 @@ impl<'a> Checker<'a> {
                             return bad;
                         }
                         // A body with errors has them in every instance (the bindings are
-                        // all agents): report them once, and do not expand the rest.
+                        // all agents; indices were checked above): report them once, and do
+                        // not expand the rest.
                         if self.diags.iter().filter(|d| d.is_error()).count() > errors_before {
                             return bad;
                         }

@@ -452,6 +452,10 @@ impl UseWalker<'_, '_> {
                     ast::SetExpr::Fleet(id) => self.record(id, Use::Set),
                     ast::SetExpr::Literal(items, _) => items.iter().for_each(|e| self.agent(e)),
                     ast::SetExpr::All(_) => {}
+                    ast::SetExpr::Range(lo, hi, _) => {
+                        self.expr(lo);
+                        self.expr(hi);
+                    }
                 }
                 let names: Vec<String> = match binder {
                     ast::Binder::One(x) => vec![x.name.clone()],

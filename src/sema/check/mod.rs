@@ -30,6 +30,8 @@ pub struct Options {
 
 /// The largest fleet accepted.
 pub const MAX_FLEET: usize = 4096;
+/// The most values a range `a..b` of an index quantifier may have (and the largest bound).
+pub const MAX_RANGE: usize = 1_000_000;
 /// The largest expanded formula accepted (nodes).
 pub const MAX_FORMULA_NODES: usize = 2_000_000;
 /// The most spline segments (`horizon / tau`) a mission may have.
@@ -49,6 +51,7 @@ const BUILTINS: &[(&str, Option<usize>)] = &[
     ("max", None),
     ("dist", Some(2)),
     ("dist_inf", Some(2)),
+    ("count", Some(1)),
 ];
 const AGENT_FIELDS: &[&str] = &["start", "vel", "acc"];
 const SETTINGS: &[&str] = &[

@@ -432,6 +432,32 @@ impl<'a> Checker<'a> {
         if exprs.len() != args.len() {
             return Val::Error;
         }
+        if fname == "count" {
+            // The size of a fleet (after `--agents`), a constant.
+            let e = exprs[0];
+            let ast::ExprKind::Name(id) = &e.kind else {
+                self.wrong_kind(e.span, "an expression", "a fleet name", None);
+                return Val::Error;
+            };
+            return match self.lookup(&id.name, env) {
+                Some(Err(Global::Fleet(f))) if f != usize::MAX && f < self.fleets.len() => {
+                    Val::Scalar(term(TermKind::Const(self.fleets[f].size as f64), span))
+                }
+                Some(Err(Global::Fleet(_))) | Some(Ok(Binding::Poison)) => Val::Error,
+                Some(Ok(b)) => {
+                    self.wrong_kind(id.span, Self::binding_kind(b), "a fleet", None);
+                    Val::Error
+                }
+                Some(Err(g)) => {
+                    self.wrong_kind(id.span, g.kind(), "a fleet", None);
+                    Val::Error
+                }
+                None => {
+                    self.unknown(id, env, "fleet");
+                    Val::Error
+                }
+            };
+        }
         if fname == "dist" || fname == "dist_inf" {
             let a = self.agent_ref(exprs[0], env, None);
             let b = self.agent_ref(exprs[1], env, None);
