@@ -141,9 +141,18 @@ pub fn summary(
     }
     writeln!(
         o,
-        "T_term             {:.4} s (wall clock, gradients included; {:.1} ms/iteration: {:.0}% subproblems, {:.0}% robustness and gradient)",
+        "T_term             {:.4} s (wall clock, gradients included; {} ms/iteration: {:.0}% subproblems, {:.0}% robustness and gradient)",
         r.t_term,
-        1e3 * r.t_term / r.iterations.max(1) as f64,
+        {
+            // Three significant digits: 0.0962, 1.08, 40.8.
+            let ms = 1e3 * r.t_term / r.iterations.max(1) as f64;
+            let digits = if ms > 0.0 && ms.is_finite() {
+                (2 - ms.log10().floor() as i32).clamp(0, 6) as usize
+            } else {
+                1
+            };
+            format!("{ms:.digits$}")
+        },
         100.0 * r.qp_s / r.t_term.max(1e-12),
         100.0 * r.tape_s / r.t_term.max(1e-12)
     )
