@@ -125,6 +125,9 @@ codes! {
     /// A range `a..b` of an index quantifier with bounds that are not whole numbers, or too
     /// many values: `forall i in 1..2.5: ...`
     BadRange = "bad-range", Error;
+    /// `count(FLEET)` where fleet sizes are not known yet: in a param, a region or the
+    /// planner block.
+    CountOutsideFormula = "count-outside-formula", Error;
     /// A vector literal with the wrong number of components: `start = [0, 1];`
     VectorLength = "vector-length", Error;
     /// A time unit where a length or a plain number is needed: `a.x >= 2s`.

@@ -59,6 +59,8 @@ pub enum ItemKind {
         name: Ident,
         /// The size as written.
         size: Expr,
+        /// `(i)`: the name of the member's number (from 1) in the fields.
+        index: Option<Ident>,
         /// The fields.
         fields: Vec<Field>,
     },

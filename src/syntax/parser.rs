@@ -691,9 +691,17 @@ impl Lower<'_> {
             Rule::fleet_item => {
                 let name = self.ident(it.next().unwrap());
                 let size = self.expr(it.next().unwrap());
+                let mut it = it.peekable();
+                let index = if it.peek().map(|p| p.as_rule()) == Some(Rule::fleet_index) {
+                    let p = it.next().unwrap();
+                    Some(self.ident(p.into_inner().next().unwrap()))
+                } else {
+                    None
+                };
                 ItemKind::Fleet {
                     name,
                     size,
+                    index,
                     fields: it.map(|f| self.field(f)).collect(),
                 }
             }

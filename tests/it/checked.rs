@@ -155,6 +155,55 @@ fn index_quantifier_errors_are_located() {
     assert_eq!(codes("G[0, count(nope)] a in G")[0].0, "stlc::unknown-name");
 }
 
+#[test]
+fn a_fleets_index_gives_each_member_its_start() {
+    let src = "planner { tau = 1s; dt = 0.1s; }\n\
+               fleet u[3] (i) { start = [(i - 1) * 0.5, 0, 1]; }\n\
+               fleet w[2] (j) { start in box([j, 2, 0.5], [j + 0.5, 2.5, 1]); }\n\
+               mission true;\n";
+    let out = stlc::compile(src, &Default::default());
+    assert!(out.diagnostics.is_empty(), "{:?}", out.diagnostics);
+    let m = out.mission.unwrap();
+    let fixed: Vec<[f64; 3]> = m.agents[..3]
+        .iter()
+        .map(|a| match a.start {
+            stlc::sema::Start::Fixed(p) => [p[0], p[1], p[2]],
+            _ => panic!("a fixed start"),
+        })
+        .collect();
+    assert_eq!(
+        fixed,
+        vec![[0.0, 0.0, 1.0], [0.5, 0.0, 1.0], [1.0, 0.0, 1.0]]
+    );
+    let boxes: Vec<f64> = m.agents[3..]
+        .iter()
+        .map(|a| match &a.start {
+            stlc::sema::Start::Random { region, .. } => match m.regions[region.0].shape {
+                stlc::sema::Shape::Box { lo, .. } => lo[0],
+                _ => panic!("a box"),
+            },
+            _ => panic!("a random start"),
+        })
+        .collect();
+    assert_eq!(boxes, vec![1.0, 2.0]);
+    // `--agents` resizes an indexed fleet too.
+    let src =
+        "planner { tau = 1s; dt = 0.1s; }\nfleet u[3] (i) { start = [i, 0, 1]; }\nmission true;\n";
+    let m = stlc::compile(src, &stlc::sema::Options { agents: Some(5) })
+        .mission
+        .unwrap();
+    assert_eq!(m.agents.len(), 5);
+    assert!(matches!(m.agents[4].start, stlc::sema::Start::Fixed(p) if p[0] == 5.0));
+    // An error in a member's start is reported once.
+    let out = stlc::compile(
+        "fleet u[4] (i) { start = [1 / (i - 2), 0, 1]; }\nmission true;\n",
+        &Default::default(),
+    );
+    let errors: Vec<_> = out.diagnostics.iter().filter(|d| d.is_error()).collect();
+    assert_eq!(errors.len(), 1, "{errors:?}");
+    assert_eq!(errors[0].code.as_str(), "stlc::division-by-zero");
+}
+
 fn checked(formula: &str) -> String {
     let src = format!("{PRELUDE}mission {formula};\n");
     let res = stlc::compile(&src, &Default::default());

@@ -59,7 +59,12 @@ impl<'a> Checker<'a> {
                         self.set_global(&name.name, Global::Agent(AgentId(id)));
                     }
                 }
-                ast::ItemKind::Fleet { name, size, fields } => {
+                ast::ItemKind::Fleet {
+                    name,
+                    size,
+                    index,
+                    fields,
+                } => {
                     if ["G", "F", "U"].contains(&name.name.as_str()) {
                         self.push(
                             Diagnostic::new(
@@ -110,7 +115,13 @@ impl<'a> Checker<'a> {
                     let n = n.unwrap_or(1).min(MAX_FLEET);
                     let fid = self.fleets.len();
                     let first = self.agents.len();
-                    let parts = self.agent_fields(name, fields, item.span, Some(size.span), n);
+                    let parts = self.agent_fields(
+                        name,
+                        fields,
+                        item.span,
+                        Some((size.span, index.as_ref())),
+                        n,
+                    );
                     for i in 0..n {
                         let (start, vel, acc) = match &parts {
                             Some((starts, v, a)) => (starts[i].clone(), *v, *a),
@@ -148,16 +159,25 @@ impl<'a> Checker<'a> {
         }
     }
 
-    /// The fields of an agent (n = 1) or of a fleet of n: one start per member, vel, acc.
+    /// The fields of an agent (n = 1) or of a fleet of n (with the span of its size and the
+    /// name of its members' number, if it has one): one start per member, vel, acc.
     #[allow(clippy::type_complexity)]
     pub(super) fn agent_fields(
         &mut self,
         name: &Ident,
         fields: &'a [ast::Field],
         item: Span,
-        fleet_size: Option<Span>,
+        fleet: Option<(Span, Option<&'a Ident>)>,
         n: usize,
     ) -> Option<(Vec<Start>, Bounds, Bounds)> {
+        let fleet_size = fleet.map(|f| f.0);
+        let index = fleet.and_then(|f| f.1);
+        // The environment of member k's fields: its number bound to the index name.
+        let member = |k: usize| -> Env {
+            index.map_or_else(Vec::new, |i| {
+                vec![(i.name.clone(), Binding::Number(k as f64))]
+            })
+        };
         let mut seen: HashMap<&str, Span> = HashMap::new();
         let (mut vel, mut acc) = (self.planner.vel, self.planner.acc);
         let mut starts: Option<Vec<Start>> = None;
@@ -184,6 +204,44 @@ impl<'a> Checker<'a> {
                 continue;
             }
             match (fname, &f.kind) {
+                ("start", FieldKind::In { region, except }) if index.is_some() => {
+                    // One region per member, from its number.
+                    let mut per = Vec::with_capacity(n);
+                    for k in 1..=n {
+                        let env = member(k);
+                        let r = self.region(region, &env);
+                        let ex: Option<Vec<RegionId>> =
+                            except.iter().map(|e| self.region(e, &env)).collect();
+                        match (r, ex) {
+                            (Some(r), Some(except)) => {
+                                self.start_region_in_workspace(r, &except, region.span());
+                                per.push(Start::Random { region: r, except });
+                            }
+                            _ => break,
+                        }
+                    }
+                    if per.len() == n {
+                        starts = Some(per);
+                    } else {
+                        ok = false;
+                    }
+                }
+                ("start", FieldKind::Assign(ast::Value::Expr(e))) if index.is_some() => {
+                    // One point per member, from its number.
+                    let mut per = Vec::with_capacity(n);
+                    for k in 1..=n {
+                        let Some(p) = self.vec3(e, &member(k)) else {
+                            break;
+                        };
+                        self.start_in_workspace(&p, e.span);
+                        per.push(Start::Fixed(p));
+                    }
+                    if per.len() == n {
+                        starts = Some(per);
+                    } else {
+                        ok = false;
+                    }
+                }
                 ("start", FieldKind::In { region, except }) => {
                     let r = self.region(region, &Vec::new());
                     let ex: Vec<Option<RegionId>> =

@@ -443,7 +443,23 @@ impl<'a> Checker<'a> {
                 Some(Err(Global::Fleet(f))) if f != usize::MAX && f < self.fleets.len() => {
                     Val::Scalar(term(TermKind::Const(self.fleets[f].size as f64), span))
                 }
-                Some(Err(Global::Fleet(_))) | Some(Ok(Binding::Poison)) => Val::Error,
+                Some(Err(Global::Fleet(_))) => {
+                    // Params, regions and the planner block are checked before the fleets.
+                    self.push(
+                        Diagnostic::new(
+                            Code::CountOutsideFormula,
+                            span,
+                            format!("`count({})` is not known here", id.name),
+                        )
+                        .label("fleet sizes are known only in formulas")
+                        .help(
+                            "use `count` in the mission and in `let` formulas; write the \
+                             size itself in params, regions, fleets and the planner block",
+                        ),
+                    );
+                    Val::Error
+                }
+                Some(Ok(Binding::Poison)) => Val::Error,
                 Some(Ok(b)) => {
                     self.wrong_kind(id.span, Self::binding_kind(b), "a fleet", None);
                     Val::Error
