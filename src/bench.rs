@@ -13,7 +13,7 @@ use nalgebra::Vector3;
 use serde::Serialize;
 
 /// The bundled missions: (path as shown, source).
-pub const SPECS: [(&str, &str); 3] = [
+pub const SPECS: [(&str, &str); 4] = [
     (
         "specs/reach_avoid.stl",
         include_str!("../specs/reach_avoid.stl"),
@@ -26,6 +26,7 @@ pub const SPECS: [(&str, &str); 3] = [
         "specs/surveillance.stl",
         include_str!("../specs/surveillance.stl"),
     ),
+    ("specs/swarm.stl", include_str!("../specs/swarm.stl")),
 ];
 
 /// One study: a mission at one fleet size, with its number of runs.
@@ -49,7 +50,7 @@ impl Study {
 }
 
 /// The suites `stlc bench` knows, with what each runs.
-pub const SUITES: [(&str, &str); 5] = [
+pub const SUITES: [(&str, &str); 6] = [
     (
         "paper",
         "reach_avoid, reach_avoid_until and surveillance (the default)",
@@ -60,10 +61,18 @@ pub const SUITES: [(&str, &str); 5] = [
     ),
     ("reach_avoid_until", "FBDL §VI-C: D = 2, 20 runs"),
     ("surveillance", "FBDL §VI-D: D = 3, 5 runs"),
-    ("scale", "reach_avoid with D = 16, 32, 64, 3 runs each"),
+    (
+        "scale",
+        "swarm (a goal per UAV, grows with the fleet) with D = 16, 64, 256, 1 run each",
+    ),
+    (
+        "crowded",
+        "reach_avoid with D = 16, 32, 64 (every UAV through one goal), 3 runs each",
+    ),
 ];
 
-/// The studies of a suite name; `NAME:D` picks one fleet size of `reach_avoid` or `scale`.
+/// The studies of a suite name; `NAME:D` picks one fleet size of `reach_avoid`, `scale` or
+/// `crowded`.
 /// An unknown name, a size that is not a whole number from 1 to [`crate::sema::MAX_FLEET`],
 /// or a size for a suite that has a fixed fleet, is an error that says which.
 pub fn suite(name: &str) -> Result<Vec<Study>, String> {
@@ -85,6 +94,13 @@ pub fn suite(name: &str) -> Result<Vec<Study>, String> {
         agents: None,
         runs: 5,
     };
+    // Fixed starts: one run says it all.
+    let swarm = |d: usize| Study {
+        name: "swarm",
+        spec: 3,
+        agents: Some(d),
+        runs: 1,
+    };
     let (base, d) = match name.split_once(':') {
         Some((b, d)) => (b, Some(d)),
         None => (name, None),
@@ -94,7 +110,8 @@ pub fn suite(name: &str) -> Result<Vec<Study>, String> {
         "reach_avoid" => vec![ra(2, 20), ra(4, 20), ra(8, 20)],
         "reach_avoid_until" => vec![until],
         "surveillance" => vec![surv],
-        "scale" => vec![ra(16, 3), ra(32, 3), ra(64, 3)],
+        "scale" => vec![swarm(16), swarm(64), swarm(256)],
+        "crowded" => vec![ra(16, 3), ra(32, 3), ra(64, 3)],
         _ => {
             let names: Vec<String> = SUITES.iter().map(|(s, _)| format!("`{s}`")).collect();
             return Err(format!(
@@ -104,13 +121,16 @@ pub fn suite(name: &str) -> Result<Vec<Study>, String> {
         }
     };
     let Some(d) = d else { return Ok(all) };
-    if !matches!(base, "reach_avoid" | "scale") {
+    if !matches!(base, "reach_avoid" | "scale" | "crowded") {
         return Err(format!(
-            "`{name}`: the `{base}` study has a fixed fleet; only `reach_avoid:D` and `scale:D` take a size"
+            "`{name}`: the `{base}` study has a fixed fleet; only `reach_avoid:D`, `scale:D` and `crowded:D` take a size"
         ));
     }
     match d.parse::<usize>() {
         Ok(d) if (1..=crate::sema::MAX_FLEET).contains(&d) => {
+            if base == "scale" {
+                return Ok(vec![swarm(d)]);
+            }
             let runs = if d > 8 { 3 } else { 20 };
             Ok(vec![ra(d, runs)])
         }

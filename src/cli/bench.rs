@@ -13,8 +13,9 @@ use stlc::plan::{Polish, Solver};
 #[command(after_long_help = "\
 Suites: paper (the default: reach_avoid, reach_avoid_until, surveillance), reach_avoid \
 (D = 2, 4, 8; 20 runs each), reach_avoid_until (20 runs), surveillance (5 runs), scale \
-(reach_avoid with D = 16, 32, 64; 3 runs each). `reach_avoid:D` or `scale:D` runs one fleet \
-size.
+(swarm, a goal per UAV, with D = 16, 64, 256; 1 run each: its starts are fixed), crowded \
+(reach_avoid with D = 16, 32, 64; 3 runs each). `reach_avoid:D`, `scale:D` or `crowded:D` \
+runs one fleet size.
 
 Run i (from 0) of a study uses seed S + i for its random starts: uniform in the workspace \
 outside U and G (or in the paper's start boxes for surveillance), at least 0.3 m apart; for \

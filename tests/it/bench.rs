@@ -139,12 +139,21 @@ fn suites_and_the_summary_table() {
     assert_eq!(
         names("scale"),
         [
+            ("swarm", Some(16), 1),
+            ("swarm", Some(64), 1),
+            ("swarm", Some(256), 1)
+        ]
+    );
+    assert_eq!(names("scale:1024"), [("swarm", Some(1024), 1)]);
+    assert_eq!(
+        names("crowded"),
+        [
             ("reach_avoid", Some(16), 3),
             ("reach_avoid", Some(32), 3),
             ("reach_avoid", Some(64), 3)
         ]
     );
-    assert_eq!(names("scale:64"), [("reach_avoid", Some(64), 3)]);
+    assert_eq!(names("crowded:64"), [("reach_avoid", Some(64), 3)]);
     let err = |s: &str| bench::suite(s).unwrap_err();
     assert!(err("surveillance:4").contains("has a fixed fleet"));
     assert!(err("nope").contains("unknown suite `nope`"));
