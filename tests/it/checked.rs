@@ -103,20 +103,8 @@ fn index_quantifiers_follow_the_fleet_size() {
         let m = stlc::compile(&src, &stlc::sema::Options { agents: Some(n) })
             .mission
             .unwrap();
-        let want = if n == 1 {
-            "true".to_string()
-        } else {
-            (1..n)
-                .map(|i| format!("G[0, 1] (q[{}].x - q[{}].x <= 0)", i, i + 1))
-                .collect::<Vec<_>>()
-                .join(" && ")
-        };
         let got = stlc::sema::print::formula(&m, &m.formula);
-        assert_eq!(
-            got.matches("G[0, 1]").count(),
-            n - 1,
-            "{n}: {got} (want like {want})"
-        );
+        assert_eq!(got.matches("G[0, 1]").count(), n - 1, "{n}: {got}");
     }
 }
 

@@ -400,14 +400,25 @@ proptest! {
     }
 }
 
+/// `specs/reach_avoid.stl` with `agents` UAVs, checked and lowered (LSE).
+fn reach_avoid(agents: usize) -> (Mission, stlc::ir::Tape) {
+    let src = std::fs::read_to_string(crate::common::root("specs/reach_avoid.stl")).unwrap();
+    let m = stlc::compile(
+        &src,
+        &stlc::sema::Options {
+            agents: Some(agents),
+        },
+    )
+    .mission
+    .unwrap();
+    let tape = stlc::ir::lower(&m, Smoothing::Lse).unwrap();
+    (m, tape)
+}
+
 #[test]
 fn incremental_passes_on_a_fleet_equal_whole_passes() {
     // reach_avoid with 8 agents, moved in FBDL's halves, with the gradient for the other half.
-    let src = std::fs::read_to_string(crate::common::root("specs/reach_avoid.stl")).unwrap();
-    let m = stlc::compile(&src, &stlc::sema::Options { agents: Some(8) })
-        .mission
-        .unwrap();
-    let tape = stlc::ir::lower(&m, Smoothing::Lse).unwrap();
+    let (m, tape) = reach_avoid(8);
     let mut inc = Evaluator::incremental(&tape);
     let mut s = random_signals(&m, 1, 1.0);
     let per = s.data.len() / s.agents;
@@ -484,11 +495,7 @@ fn culled_terms_change_no_bit() {
     // reach_avoid with 8 agents hovering 1.5-2.5 m apart (small noise on each): the far pairs'
     // separation terms and the far agents' avoid terms are culled (their weight in the smooth
     // minimum is exactly 0), and the pass is bit-identical to a whole one.
-    let src = std::fs::read_to_string(crate::common::root("specs/reach_avoid.stl")).unwrap();
-    let m = stlc::compile(&src, &stlc::sema::Options { agents: Some(8) })
-        .mission
-        .unwrap();
-    let tape = stlc::ir::lower(&m, Smoothing::Lse).unwrap();
+    let (m, tape) = reach_avoid(8);
     let centres = [
         [-1.8, -1.8, 1.0],
         [1.8, -1.8, 1.0],
