@@ -294,7 +294,7 @@ pub fn method(inst: &Instance, solver: Solver, seed: u64, opts: &Options) -> Met
 pub fn solve(inst: &Instance, method: &Method) -> Result<Plan, String> {
     let problem =
         Problem::new(&inst.mission, &inst.tape, inst.starts.clone()).map_err(|e| e.to_string())?;
-    plan::solve(&problem, method, &mut |_| {}).map_err(|e| e.to_string())
+    plan::solve(&problem, method, &mut plan::quiet).map_err(|e| e.to_string())
 }
 
 /// Runs `study` with `seed` on `solver` (for FBDL, polished as `polish` says).

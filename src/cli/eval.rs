@@ -106,13 +106,7 @@ pub fn run(args: Args) -> Exit {
         )
         .unwrap();
         // The conjunct with the lowest robustness, and when it is attained.
-        let worst = tape
-            .conjuncts()
-            .iter()
-            .map(|c| (c, ev.value(c.slot, 0)))
-            .min_by(|a, b| a.1.total_cmp(&b.1));
-        if let Some((c, v)) = worst {
-            let (_, k_at) = stlc::ir::eval::critical_sample(&ev, c.slot, 0);
+        if let Some(l) = stlc::ir::eval::lowest_conjuncts(&ev, 1).first() {
             let label = if tape.conjuncts().len() > 1 {
                 "lowest conjunct"
             } else {
@@ -121,9 +115,9 @@ pub fn run(args: Args) -> Exit {
             writeln!(
                 o,
                 "{label:<18} {}  = {} at t = {} s",
-                c.text,
-                num(v),
-                num(k_at as f64 * tape.dt())
+                l.conjunct.text,
+                num(l.value),
+                num(l.sample as f64 * tape.dt())
             )
             .unwrap();
         }

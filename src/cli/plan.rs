@@ -6,7 +6,7 @@ use super::{Color, Exit, SmoothArgs};
 use std::fmt::Write;
 use std::io::IsTerminal;
 use std::time::{Duration, Instant};
-use stlc::plan::{self, Method, Polish, Problem, Schedule, Settings, Solver, StepRule};
+use stlc::plan::{self, Polish, Problem, Solver};
 use stlc::sema::print::num;
 
 /// Arguments of `stlc plan`.
@@ -120,39 +120,27 @@ fn usage(msg: impl std::fmt::Display) -> Exit {
 
 /// Runs `stlc plan`.
 pub fn run(args: Args) -> Exit {
-    let solver = args.solver.0;
-    let max_iter = args.max_iter.unwrap_or(match solver {
-        Solver::Fbdl => plan::DEFAULT_MAX_ITER,
-        Solver::Centralized => plan::central::DEFAULT_MAX_ITER,
-    });
-    // Every setting is checked before anything is read; `k` and the seed follow from the
-    // mission and are filled in below.
-    let mut settings = Settings {
-        alpha: args.alpha,
-        step: args.gamma.map_or(StepRule::Paper, StepRule::Constant),
-        max_iter,
+    // Every setting is checked before anything is read; `k` follows from the mission.
+    let mut request = plan::Request {
+        solver: args.solver.0,
+        seed: args.seed,
+        max_iter: args.max_iter,
         patience: args.patience,
         threshold: args.threshold,
-        threads: args.threads.unwrap_or(0),
+        alpha: args.alpha,
         restarts: args.restarts,
-        budget: args.budget,
         k_steps: args.k_steps,
+        polish: args.polish.0,
+        budget: args.budget,
         projector: args.projection.0,
-        ..Settings::default()
+        gamma: args.gamma,
+        k: None,
+        groups: args.groups,
+        block: args.block,
+        threads: args.threads,
     };
-    let mut sqp = plan::SqpSettings {
-        max_iter: if solver == Solver::Centralized {
-            max_iter
-        } else {
-            plan::central::DEFAULT_MAX_ITER
-        },
-        ..Default::default()
-    };
-    if let Err(e) = settings.validate().and_then(|()| sqp.validate()) {
+    if let Err(e) = request.validate() {
         return plan_error(e, args.color);
-    }
-    if args.block == 0 {
-        return usage("`--block` must be at least 1");
     }
     let exports: Vec<super::export::Target> = args
         .export
@@ -195,19 +183,12 @@ pub fn run(args: Args) -> Exit {
         Err(e) => return e,
     };
     let agents = m.agents.len();
-    let schedule = match args.groups {
-        None => Schedule {
-            block: args.block,
-            ..Schedule::default_for(&m)
-        },
-        Some(g) if g >= 1 && g <= agents => Schedule::split(agents, g, args.block),
-        Some(g) => {
-            return usage(format!(
-                "`--groups` must be between 1 and {agents} (the agents), found {g}"
-            ));
-        }
+    request.k = Some(k);
+    let method = match request.method(&m) {
+        Ok(method) => method,
+        Err(e) => return plan_error(e, args.color),
     };
-    let seed = args.seed.or(m.planner.seed).unwrap_or(1);
+    let seed = request.seed(&m);
     let starts = match &args.starts {
         Some(path) => match read_starts(path, agents, args.color) {
             Ok(s) => s,
@@ -221,18 +202,6 @@ pub fn run(args: Args) -> Exit {
     let problem = match Problem::new(&m, &tape, starts) {
         Ok(p) => p,
         Err(e) => return plan_error(e, args.color),
-    };
-    settings.k = k;
-    settings.seed = seed;
-    sqp.k = k;
-    let method = match solver {
-        Solver::Fbdl => Method::Fbdl {
-            settings,
-            schedule,
-            polish: args.polish.0,
-            sqp,
-        },
-        Solver::Centralized => Method::Centralized(sqp),
     };
 
     let show = !args.no_progress && std::io::stderr().is_terminal();
@@ -258,6 +227,7 @@ pub fn run(args: Args) -> Exit {
                 num(pr.best)
             ));
         }
+        std::ops::ControlFlow::Continue(())
     };
     let result = plan::solve(&problem, &method, &mut on_progress);
     bar.finish_and_clear();

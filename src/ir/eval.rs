@@ -1093,6 +1093,39 @@ fn until_adjoint(
     add(0, pbar[0], 0.0);
 }
 
+/// A conjunct of the mission's top level, with its value after the last exact pass and the
+/// sample at which that value is attained (its critical time is `sample * dt`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Lowest<'t> {
+    /// The conjunct.
+    pub conjunct: &'t super::tape::Conjunct,
+    /// Its exact robustness.
+    pub value: f64,
+    /// The sample that decides it (see [`critical_sample`]).
+    pub sample: usize,
+}
+
+/// The `n` lowest conjuncts of the mission's top level after the last exact pass of `ev`
+/// (a whole pass: not an incremental evaluator's), lowest first, ties in tape order.
+pub fn lowest_conjuncts<'t>(ev: &Evaluator<'t>, n: usize) -> Vec<Lowest<'t>> {
+    let mut all: Vec<Lowest<'t>> = ev
+        .tape
+        .conjuncts()
+        .iter()
+        .map(|c| Lowest {
+            conjunct: c,
+            value: ev.value(c.slot, 0),
+            sample: 0,
+        })
+        .collect();
+    all.sort_by(|a, b| a.value.total_cmp(&b.value));
+    all.truncate(n);
+    for l in &mut all {
+        l.sample = critical_sample(ev, l.conjunct.slot, 0).1;
+    }
+    all
+}
+
 /// Samples and values of a slot, for explanations: the sample at which a min-like or max-like
 /// slot attains its value, following the operand that decides it down to an atom.
 pub fn critical_sample(ev: &Evaluator, mut s: SlotId, mut k: usize) -> (SlotId, usize) {

@@ -32,6 +32,7 @@ use crate::ir::{Evaluator, Signals};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
+use std::ops::ControlFlow;
 use std::time::Instant;
 
 /// A uniform point of the workspace (or of the 4 m cube around the start when there is
@@ -86,7 +87,7 @@ pub fn plan(
     p: &Problem,
     s: &Settings,
     sched: &Schedule,
-    progress: &mut dyn FnMut(&Progress),
+    progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Plan, PlanError> {
     validate(p, s, sched)?;
     let pool = rayon::ThreadPoolBuilder::new()
@@ -119,6 +120,10 @@ pub fn plan(
     let mut stop = StopReason::MaxIter;
 
     'attempts: for attempt in 0..=s.restarts {
+        if rec.interrupted() {
+            stop = StopReason::Interrupted;
+            break;
+        }
         if attempt > 0 {
             if satisfies(rec.best_robustness()) {
                 break;
@@ -207,6 +212,10 @@ pub fn plan(
                 (exact, smooth) = ev.exact_and_gradient(&sig, k, &mut grad, &want);
                 rec.tape_s += tt.elapsed().as_secs_f64();
                 rec.iterate(exact, smooth, |best| gather(&ex, agents, best));
+                if rec.interrupted() {
+                    stop = StopReason::Interrupted;
+                    break 'attempts;
+                }
                 if exact > abest_r {
                     abest_r = exact;
                     gather(&ex, agents, &mut abest);

@@ -12,6 +12,8 @@
 //!   polish of FBDL's plans;
 //! - [`outcome`]: the [`Plan`], [`Progress`], [`StopReason`], history;
 //! - [`file`]: a plan as plan.json ([`crate::traj::PlanFile`]);
+//! - [`request`]: a [`Request`], the options of `stlc plan` (and of Python's `Mission.plan`)
+//!   with their defaults, resolved against a mission into a [`Method`];
 //! - `record`: the bookkeeping both solvers share;
 //! - [`Problem`]: everything fixed for one plan — the spline map `L`, the starts, the limits,
 //!   the tape.
@@ -31,18 +33,21 @@ pub mod file;
 pub mod outcome;
 pub mod qp;
 mod record;
+pub mod request;
 pub mod starts;
 
 use crate::ir::{Signals, Tape};
 use crate::sema::{Axis, Mission, Signal};
 use crate::traj::SplineMap;
 use nalgebra::Vector3;
+use std::ops::ControlFlow;
 
 pub use agent::{Agent, Exchange, Shared};
 pub use central::{Polish, SqpSettings};
 pub use outcome::{
     HistoryEntry, Phase, Plan, Progress, Projections, QpFailures, StopReason, satisfies,
 };
+pub use request::Request;
 
 /// Which solver: the one enum that names them.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -153,11 +158,18 @@ impl Method {
     }
 }
 
-/// Plans `p` with `method`, reporting every iterate to `progress`.
+/// A progress callback that never stops the solve: `plan::solve(&p, &m, &mut plan::quiet)`.
+pub fn quiet(_: &Progress) -> ControlFlow<()> {
+    ControlFlow::Continue(())
+}
+
+/// Plans `p` with `method`, reporting every iterate to `progress`. When `progress` returns
+/// `ControlFlow::Break`, the solve stops after that iterate and returns the best plan so far,
+/// with [`StopReason::Interrupted`] (and no polish).
 pub fn solve(
     p: &Problem,
     method: &Method,
-    progress: &mut dyn FnMut(&Progress),
+    progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Plan, PlanError> {
     method.validate(p)?;
     match method {
@@ -168,8 +180,8 @@ pub fn solve(
             sqp,
         } => {
             let first = fbdl::plan(p, settings, schedule, progress)?;
-            if polish.wanted(first.robustness) {
-                central::polish(p, first, sqp)
+            if polish.wanted(first.robustness) && first.stop != StopReason::Interrupted {
+                central::polish(p, first, sqp, progress)
             } else {
                 Ok(first)
             }

@@ -35,6 +35,9 @@ pub enum StopReason {
     LineSearch,
     /// Centralized: the QP solver failed.
     SolverFailed,
+    /// The progress callback asked to stop (Ctrl-C in Python, a caller's deadline); the plan
+    /// is the best iterate so far.
+    Interrupted,
 }
 
 impl StopReason {
@@ -47,6 +50,7 @@ impl StopReason {
             StopReason::Converged => "Converged",
             StopReason::LineSearch => "LineSearch",
             StopReason::SolverFailed => "SolverFailed",
+            StopReason::Interrupted => "Interrupted",
         }
     }
 }

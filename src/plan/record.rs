@@ -8,13 +8,16 @@ use super::outcome::{
     HistoryEntry, Phase, Plan, Progress, Projections, QpFailures, StopReason, satisfies,
 };
 use crate::ir::Evaluator;
+use std::ops::ControlFlow;
 use std::time::Instant;
 
 /// The record of one phase of a solve.
 pub(crate) struct Recorder<'f> {
     t0: Instant,
     max_iter: usize,
-    progress: &'f mut dyn FnMut(&Progress),
+    progress: &'f mut dyn FnMut(&Progress) -> ControlFlow<()>,
+    /// The callback asked to stop.
+    interrupted: bool,
     history: Vec<HistoryEntry>,
     /// The best iterate, laid out as [`Problem::hover`].
     best: Vec<f64>,
@@ -35,11 +38,15 @@ pub(crate) struct Recorder<'f> {
 
 impl<'f> Recorder<'f> {
     /// Starts the clock. Call [`Recorder::initial`] with the initial point next.
-    pub fn start(max_iter: usize, progress: &'f mut dyn FnMut(&Progress)) -> Self {
+    pub fn start(
+        max_iter: usize,
+        progress: &'f mut dyn FnMut(&Progress) -> ControlFlow<()>,
+    ) -> Self {
         Recorder {
             t0: Instant::now(),
             max_iter,
             progress,
+            interrupted: false,
             history: Vec::new(),
             best: Vec::new(),
             best_r: f64::NEG_INFINITY,
@@ -101,13 +108,20 @@ impl<'f> Recorder<'f> {
     }
 
     fn report(&mut self, exact: f64, smooth: f64) {
-        (self.progress)(&Progress {
+        let flow = (self.progress)(&Progress {
             iter: self.iterations,
             robustness: exact,
             smooth_robustness: smooth,
             best: self.best_r,
             max_iter: self.max_iter,
         });
+        self.interrupted |= flow.is_break();
+    }
+
+    /// Whether the progress callback asked to stop (the solver then ends with
+    /// [`StopReason::Interrupted`]).
+    pub fn interrupted(&self) -> bool {
+        self.interrupted
     }
 
     /// Iterations so far.

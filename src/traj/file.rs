@@ -304,3 +304,118 @@ fn check(json: &str, mission: &Mission, tape: &Tape) -> Result<(), Vec<TrajError
         Err(errors)
     }
 }
+
+/// Sampled signals held in arrays, as numpy holds them: `p[(agent * samples + k) * 3 + axis]`
+/// (shape `(agents, samples, 3)`, row-major), velocities and accelerations alike when given.
+#[derive(Clone, Copy, Debug)]
+pub struct Arrays<'a> {
+    /// Agents (the first dimension).
+    pub agents: usize,
+    /// Samples per agent (the second dimension), at the mission's `dt`.
+    pub samples: usize,
+    /// Positions.
+    pub p: &'a [f64],
+    /// Velocities, if given.
+    pub v: Option<&'a [f64]>,
+    /// Accelerations, if given.
+    pub a: Option<&'a [f64]>,
+}
+
+/// [`parse`] for [`Arrays`]: the same checks (one array per signal, the mission's agents in
+/// its order, enough samples, finite values, every signal the mission reads), named by the
+/// array and index (`positions[1, 17, 2]`).
+pub fn from_arrays(x: &Arrays, mission: &Mission, tape: &Tape) -> Result<Signals, Vec<TrajError>> {
+    let mut errors = Vec::new();
+    let agents = mission.agents.len();
+    if x.agents != agents {
+        let names: Vec<&str> = mission.agents.iter().map(|a| a.name.as_str()).collect();
+        errors.push(err(
+            Code::TrajAgent,
+            format!(
+                "the trajectory has {} agents but the mission has {agents} ({})",
+                x.agents,
+                names.join(", ")
+            ),
+        ));
+        return Err(errors);
+    }
+    let samples = tape.samples();
+    if x.samples < samples {
+        let dt = tape.dt();
+        errors.push(err(
+            Code::TrajShort,
+            format!(
+                "the trajectory has {} samples (t = 0 .. {} s), but the mission's horizon needs {samples} (t = 0 .. {} s)",
+                x.samples,
+                crate::sema::print::num(x.samples.saturating_sub(1) as f64 * dt),
+                crate::sema::print::num((samples - 1) as f64 * dt)
+            ),
+        ));
+        return Err(errors);
+    }
+    let needed = tape.signals_used();
+    let mut out = Signals::zeros(agents, samples);
+    for (name, list, signal) in [
+        ("positions", Some(x.p), Signal::Pos),
+        ("velocities", x.v, Signal::Vel),
+        ("accelerations", x.a, Signal::Acc),
+    ] {
+        let Some(list) = list else {
+            if let Some((id, _)) = needed.iter().find(|(_, s)| *s == signal) {
+                errors.push(err(
+                    Code::TrajMissingSignal,
+                    format!(
+                        "the mission uses `{}.{}`, but no {name} are given",
+                        mission.agents[id.0].name,
+                        signal.name()
+                    ),
+                ));
+            }
+            continue;
+        };
+        if list.len() != x.agents * x.samples * 3 {
+            errors.push(err(
+                Code::TrajRagged,
+                format!(
+                    "{name} hold {} values, not {} x {} x 3",
+                    list.len(),
+                    x.agents,
+                    x.samples
+                ),
+            ));
+            continue;
+        }
+        let mut bad = 0;
+        for (i, v) in list.iter().enumerate() {
+            if !v.is_finite() && (i / 3) % x.samples < samples {
+                if bad < 5 {
+                    let (a, k, ax) = (i / 3 / x.samples, (i / 3) % x.samples, i % 3);
+                    errors.push(err(
+                        Code::TrajNonFinite,
+                        format!("{name}[{a}, {k}, {ax}] is {v}, not a finite number"),
+                    ));
+                }
+                bad += 1;
+            }
+        }
+        for a in 0..agents {
+            for ax in Axis::ALL {
+                let c = out.component_mut(AgentId(a), signal, ax);
+                for (k, slot) in c.iter_mut().enumerate() {
+                    *slot = list[(a * x.samples + k) * 3 + ax as usize];
+                }
+            }
+        }
+        if bad > 5 {
+            errors.push(err(
+                Code::TrajNonFinite,
+                format!("... and {} more non-finite {name}", bad - 5),
+            ));
+        }
+    }
+    if errors.is_empty() {
+        Ok(out)
+    } else {
+        Err(errors)
+    }
+}

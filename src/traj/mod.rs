@@ -5,6 +5,6 @@ pub mod plan_file;
 pub mod poly;
 pub mod spline;
 
-pub use file::{TrajError, agent_count, parse};
+pub use file::{Arrays, TrajError, agent_count, from_arrays, parse};
 pub use plan_file::{PlanFile, ProjectionCounts, StartsFile};
 pub use spline::SplineMap;

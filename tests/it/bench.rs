@@ -11,7 +11,7 @@ fn centralized_solves_reach_avoid_to_a_local_optimum_within_the_limits() {
     let study = &bench::suite("reach_avoid:2").unwrap()[0];
     let inst = bench::instance(study, 1).unwrap();
     let p = Problem::new(&inst.mission, &inst.tape, inst.starts.clone()).unwrap();
-    let plan = plan::central::plan(&p, &Default::default(), &mut |_| {}).unwrap();
+    let plan = plan::central::plan(&p, &Default::default(), &mut plan::quiet).unwrap();
     assert!(plan.robustness > 0.0, "{}", plan.robustness);
     assert!(
         matches!(
@@ -56,13 +56,13 @@ fn restarts_rescue_instances_the_plain_algorithm_misses() {
             seed,
             ..Settings::default()
         };
-        let a = plan::fbdl::plan(&p, &plain, &sched, &mut |_| {}).unwrap();
+        let a = plan::fbdl::plan(&p, &plain, &sched, &mut plan::quiet).unwrap();
         let multi = Settings {
             alpha: 1e-3,
             seed,
             ..Settings::default()
         };
-        let b = plan::fbdl::plan(&p, &multi, &sched, &mut |_| {}).unwrap();
+        let b = plan::fbdl::plan(&p, &multi, &sched, &mut plan::quiet).unwrap();
         if a.robustness <= 0.0 {
             missed += 1;
             assert!(b.robustness > 0.0, "seed {seed}: {}", b.robustness);
@@ -312,9 +312,14 @@ fn polish_continues_fbdl_and_never_loses_robustness() {
         seed: 3,
         ..Settings::default()
     };
-    let first = plan::fbdl::plan(&p, &s, &sched, &mut |_| {}).unwrap();
-    let polished =
-        plan::central::polish(&p, first.clone(), &plan::central::SqpSettings::default()).unwrap();
+    let first = plan::fbdl::plan(&p, &s, &sched, &mut plan::quiet).unwrap();
+    let polished = plan::central::polish(
+        &p,
+        first.clone(),
+        &plan::central::SqpSettings::default(),
+        &mut plan::quiet,
+    )
+    .unwrap();
     assert!(polished.robustness >= first.robustness);
     assert!(polished.iterations > first.iterations);
     assert_eq!(polished.t_sat, first.t_sat);

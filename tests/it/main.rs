@@ -8,6 +8,7 @@ mod cli;
 mod diagnostics;
 mod eval;
 mod export;
+mod front;
 mod golden;
 mod hardening;
 mod ir;

@@ -62,7 +62,7 @@ pub fn assert_flyable(m: &Mission, p: &Problem, plan: &plan::Plan) {
 fn run(m: &Mission, t: &Tape, seed: u64, s: &Settings) -> (plan::Plan, Vec<Vector3<f64>>) {
     let starts = plan::starts::resolve(m, seed).unwrap();
     let p = Problem::new(m, t, starts.clone()).unwrap();
-    let plan = plan::fbdl::plan(&p, s, &Schedule::default_for(m), &mut |_| {}).unwrap();
+    let plan = plan::fbdl::plan(&p, s, &Schedule::default_for(m), &mut plan::quiet).unwrap();
     assert_flyable(m, &p, &plan);
     (plan, starts)
 }

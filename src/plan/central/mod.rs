@@ -42,6 +42,7 @@ use crate::ir::{Evaluator, Signals};
 use metric::{Metric, dot};
 use stacked::{blocks, solve_qp};
 use std::collections::VecDeque;
+use std::ops::ControlFlow;
 use std::time::Instant;
 
 /// Steps kept by the limited-memory Hessian (IPOPT's default is 6; Fly-by-Logic's setting is
@@ -91,7 +92,7 @@ impl Default for SqpSettings {
 pub fn plan(
     p: &Problem,
     s: &SqpSettings,
-    progress: &mut dyn FnMut(&Progress),
+    progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Plan, PlanError> {
     plan_from(p, s, &p.hover(), progress)
 }
@@ -103,7 +104,7 @@ pub fn plan_from(
     p: &Problem,
     s: &SqpSettings,
     y0: &[f64],
-    progress: &mut dyn FnMut(&Progress),
+    progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Plan, PlanError> {
     s.validate()?;
     let agents = p.agents();
@@ -181,6 +182,10 @@ pub fn plan_from(
     let mut y_new = y.clone();
     // `max_iter` bounds the QPs solved; `iterations` counts the accepted steps.
     'outer: for _ in 1..=s.max_iter {
+        if rec.interrupted() {
+            stop = StopReason::Interrupted;
+            break;
+        }
         let tq = Instant::now();
         let metric = Metric::from_pairs(&pairs, sigma);
         let x: Vec<f64> = (0..npos).map(|i| y[free(i)]).collect();

@@ -1,9 +1,10 @@
 //! The polish of an FBDL plan: the centralized solver started from it, run to a local
 //! optimum; and [`Polish`], the rule of when.
 
-use super::super::outcome::{HistoryEntry, Plan, satisfies};
+use super::super::outcome::{HistoryEntry, Plan, Progress, satisfies};
 use super::super::{PlanError, Problem};
 use super::{SqpSettings, plan_from};
+use std::ops::ControlFlow;
 
 /// When FBDL's plan is polished by the centralized solver.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -31,9 +32,23 @@ impl Polish {
 /// A final polish: the centralized solver started from `first`'s plan (FBDL's), run to a local
 /// optimum. The result counts both: iterations and history follow on from `first`'s, times
 /// are from the start of `first`, and the plan is the better of the two by exact robustness.
-pub fn polish(p: &Problem, first: Plan, s: &SqpSettings) -> Result<Plan, PlanError> {
-    let second = plan_from(p, s, &p.flat(&first.waypoints), &mut |_| {})?;
+/// `progress` sees the polish's iterations numbered on from `first`'s.
+pub fn polish(
+    p: &Problem,
+    first: Plan,
+    s: &SqpSettings,
+    progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
+) -> Result<Plan, PlanError> {
     let (it0, t0) = (first.iterations, first.t_term);
+    let mut on = |pr: &Progress| {
+        progress(&Progress {
+            iter: pr.iter + it0,
+            best: pr.best.max(first.robustness),
+            max_iter: pr.max_iter + it0,
+            ..*pr
+        })
+    };
+    let second = plan_from(p, s, &p.flat(&first.waypoints), &mut on)?;
     let mut history = first.history;
     history.extend(second.history.iter().skip(1).map(|h| HistoryEntry {
         iter: h.iter + it0,

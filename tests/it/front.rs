@@ -1,0 +1,293 @@
+//! The planner's front door as both front ends use it: [`plan::Request`], interrupting a solve
+//! from its progress callback, trajectories from arrays, the lowest conjuncts.
+
+use std::ops::ControlFlow;
+use stlc::diag::Code;
+use stlc::ir::{Evaluator, Smoothing};
+use stlc::plan::{self, Method, Problem, Request, Solver, StopReason};
+
+fn spec(name: &str, agents: Option<usize>) -> (stlc::sema::Mission, stlc::ir::Tape) {
+    let src = std::fs::read_to_string(crate::common::root(&format!("specs/{name}.stl"))).unwrap();
+    let m = stlc::compile(&src, &stlc::sema::Options { agents })
+        .mission
+        .unwrap();
+    let t = stlc::ir::lower(&m, Smoothing::Lse).unwrap();
+    (m, t)
+}
+
+#[test]
+fn the_default_request_is_the_documented_default() {
+    let (m, _) = spec("reach_avoid", Some(4));
+    let Method::Fbdl {
+        settings,
+        schedule,
+        polish,
+        sqp,
+    } = Request::default().method(&m).unwrap()
+    else {
+        panic!("FBDL is the default solver");
+    };
+    assert_eq!(
+        settings,
+        plan::Settings {
+            k: m.planner.k.unwrap_or(stlc::ir::DEFAULT_K),
+            seed: m.planner.seed.unwrap_or(1),
+            ..plan::Settings::default()
+        }
+    );
+    assert_eq!(schedule, plan::Schedule::default_for(&m));
+    assert_eq!(polish, plan::Polish::Unsatisfied);
+    assert_eq!(sqp.max_iter, plan::central::DEFAULT_MAX_ITER);
+    let central = Request {
+        solver: Solver::Centralized,
+        max_iter: Some(7),
+        k: Some(80.0),
+        ..Request::default()
+    };
+    match central.method(&m).unwrap() {
+        Method::Centralized(s) => {
+            assert_eq!((s.max_iter, s.k), (7, 80.0));
+        }
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn a_bad_request_names_its_setting() {
+    let (m, _) = spec("reach_avoid", Some(4));
+    for (r, setting) in [
+        (
+            Request {
+                groups: Some(5),
+                ..Request::default()
+            },
+            "groups",
+        ),
+        (
+            Request {
+                block: 0,
+                ..Request::default()
+            },
+            "block",
+        ),
+        (
+            Request {
+                alpha: f64::NAN,
+                ..Request::default()
+            },
+            "alpha",
+        ),
+        (
+            Request {
+                k: Some(-1.0),
+                ..Request::default()
+            },
+            "k",
+        ),
+        (
+            Request {
+                threads: Some(0),
+                ..Request::default()
+            },
+            "threads",
+        ),
+    ] {
+        match r.method(&m) {
+            Err(plan::PlanError::Invalid { setting: s, rule }) => {
+                assert_eq!(s, setting, "{rule}")
+            }
+            other => panic!("{setting}: {other:?}"),
+        }
+    }
+    let e = Request {
+        groups: Some(5),
+        ..Request::default()
+    }
+    .method(&m)
+    .unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "`groups` must be between 1 and 4 (the agents), found 5"
+    );
+}
+
+/// Plans reach_avoid with a callback that stops after `at` iterations.
+fn interrupted(solver: Solver, polish: plan::Polish, at: usize) -> plan::Plan {
+    let (m, t) = spec("reach_avoid", Some(2));
+    let starts = plan::starts::resolve(&m, 3).unwrap();
+    let p = Problem::new(&m, &t, starts).unwrap();
+    let method = Request {
+        solver,
+        polish,
+        threads: Some(1),
+        ..Request::default()
+    }
+    .method(&m)
+    .unwrap();
+    let mut calls = 0;
+    let plan = plan::solve(&p, &method, &mut |pr| {
+        calls += 1;
+        assert_eq!(
+            pr.iter + 1,
+            calls,
+            "one call per iterate, the initial point first"
+        );
+        if pr.iter >= at {
+            ControlFlow::Break(())
+        } else {
+            ControlFlow::Continue(())
+        }
+    })
+    .unwrap();
+    assert_eq!(calls, at + 1, "no iterate after the callback asked to stop");
+    plan
+}
+
+#[test]
+fn a_callback_can_stop_either_solver_and_gets_the_best_plan_so_far() {
+    for solver in Solver::ALL {
+        let plan = interrupted(solver, plan::Polish::Always, 7);
+        assert_eq!(plan.stop, StopReason::Interrupted, "{solver:?}");
+        assert_eq!(plan.iterations, 7);
+        assert_eq!(
+            plan.phases.len(),
+            1,
+            "an interrupted FBDL run is not polished"
+        );
+        let best = plan
+            .history
+            .iter()
+            .map(|h| h.robustness)
+            .fold(f64::NEG_INFINITY, f64::max);
+        assert_eq!(plan.robustness, best, "{solver:?}");
+    }
+    // Stopping at the initial point: no iteration at all.
+    let plan = interrupted(Solver::Fbdl, plan::Polish::Never, 0);
+    assert_eq!((plan.iterations, plan.stop), (0, StopReason::Interrupted));
+}
+
+/// A plan's samples as the arrays numpy would hold: `[agent][sample][axis]`.
+fn arrays_of(sig: &stlc::ir::Signals, signal: stlc::sema::Signal) -> Vec<f64> {
+    let mut out = Vec::new();
+    for a in 0..sig.agents {
+        for k in 0..sig.samples {
+            for ax in stlc::sema::Axis::ALL {
+                out.push(sig.component(stlc::sema::AgentId(a), signal, ax)[k]);
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn arrays_read_as_the_json_file_does() {
+    use stlc::sema::Signal;
+    let (m, t) = spec("reach_avoid", Some(2));
+    let starts = plan::starts::resolve(&m, 3).unwrap();
+    let p = Problem::new(&m, &t, starts).unwrap();
+    let method = Request {
+        max_iter: Some(20),
+        restarts: 0,
+        k_steps: 0,
+        polish: plan::Polish::Never,
+        ..Request::default()
+    }
+    .method(&m)
+    .unwrap();
+    let plan = plan::solve(&p, &method, &mut plan::quiet).unwrap();
+    let doc = plan::file::plan_file("x.stl", 3, &m, &p, &method, &plan);
+    let json = serde_json::to_string(&doc).unwrap();
+    let from_json = stlc::traj::parse(&json, &m, &t).unwrap();
+    let (pos, vel, acc) = (
+        arrays_of(&plan.signals, Signal::Pos),
+        arrays_of(&plan.signals, Signal::Vel),
+        arrays_of(&plan.signals, Signal::Acc),
+    );
+    let x = stlc::traj::Arrays {
+        agents: 2,
+        samples: t.samples(),
+        p: &pos,
+        v: Some(&vel),
+        a: Some(&acc),
+    };
+    assert_eq!(stlc::traj::from_arrays(&x, &m, &t).unwrap(), from_json);
+
+    let codes = |x: &stlc::traj::Arrays| -> Vec<Code> {
+        stlc::traj::from_arrays(x, &m, &t)
+            .unwrap_err()
+            .into_iter()
+            .map(|e| e.code)
+            .collect()
+    };
+    assert_eq!(
+        codes(&stlc::traj::Arrays { agents: 3, ..x }),
+        [Code::TrajAgent]
+    );
+    assert_eq!(
+        codes(&stlc::traj::Arrays {
+            samples: 10,
+            p: &pos[..2 * 10 * 3],
+            ..x
+        }),
+        [Code::TrajShort]
+    );
+    let mut nan = pos.clone();
+    nan[5] = f64::NAN;
+    nan[9] = f64::INFINITY;
+    let e = stlc::traj::from_arrays(&stlc::traj::Arrays { p: &nan, ..x }, &m, &t).unwrap_err();
+    assert_eq!(e.len(), 2);
+    assert_eq!(
+        e[0].message,
+        "positions[0, 1, 2] is NaN, not a finite number"
+    );
+    assert_eq!(
+        codes(&stlc::traj::Arrays { p: &pos[1..], ..x }),
+        [Code::TrajRagged]
+    );
+    // A mission that reads velocities needs them.
+    let vm = stlc::compile(
+        "agent a { start = [0, 0, 0]; }\nmission always[0, 1] a.vel.x <= 1;\n",
+        &Default::default(),
+    )
+    .mission
+    .unwrap();
+    let vt = stlc::ir::lower(&vm, Smoothing::Lse).unwrap();
+    let one = vec![0.0; vt.samples() * 3];
+    let e = stlc::traj::from_arrays(
+        &stlc::traj::Arrays {
+            agents: 1,
+            samples: vt.samples(),
+            p: &one,
+            v: None,
+            a: None,
+        },
+        &vm,
+        &vt,
+    )
+    .unwrap_err();
+    assert_eq!(e[0].code, Code::TrajMissingSignal);
+    assert_eq!(
+        e[0].message,
+        "the mission uses `a.vel`, but no velocities are given"
+    );
+}
+
+#[test]
+fn lowest_conjuncts_are_sorted_and_attained_where_they_say() {
+    let (m, t) = spec("reach_avoid", Some(4));
+    let starts = plan::starts::resolve(&m, 1).unwrap();
+    let p = Problem::new(&m, &t, starts).unwrap();
+    let sig = p.signals(&p.hover());
+    let mut ev = Evaluator::new(&t);
+    let exact = ev.exact(&sig);
+    let all = stlc::ir::eval::lowest_conjuncts(&ev, usize::MAX);
+    assert_eq!(all.len(), t.conjuncts().len());
+    assert!(all.len() > 3);
+    assert_eq!(all[0].value, exact, "the lowest conjunct is the robustness");
+    assert!(all.windows(2).all(|w| w[0].value <= w[1].value));
+    let three = stlc::ir::eval::lowest_conjuncts(&ev, 3);
+    assert_eq!(three[..], all[..3]);
+    for l in &all {
+        assert!(l.sample < t.samples());
+    }
+}
