@@ -344,6 +344,28 @@ pub fn has_errors(diags: &[Diagnostic]) -> bool {
     diags.iter().any(Diagnostic::is_error)
 }
 
+/// The summary line after rendered diagnostics: `name: 2 errors, 1 warning` (`None` when
+/// there are none).
+pub fn summary(diags: &[Diagnostic], name: &str) -> Option<String> {
+    if diags.is_empty() {
+        return None;
+    }
+    let errors = diags.iter().filter(|d| d.is_error()).count();
+    let warnings = diags.len() - errors;
+    let plural = |n: usize, w: &str| {
+        if n == 1 {
+            format!("1 {w}")
+        } else {
+            format!("{n} {w}s")
+        }
+    };
+    Some(match (errors, warnings) {
+        (0, w) => format!("{name}: {}", plural(w, "warning")),
+        (e, 0) => format!("{name}: {}", plural(e, "error")),
+        (e, w) => format!("{name}: {}, {}", plural(e, "error"), plural(w, "warning")),
+    })
+}
+
 /// How [`render`] draws.
 #[derive(Clone, Copy, Debug)]
 pub struct RenderStyle {
@@ -374,6 +396,12 @@ struct Report<'a> {
 /// Lines longer than this many characters are not shown under a diagnostic; its places are
 /// given as `file:line:column` instead.
 pub const MAX_SNIPPET_LINE: usize = 1000;
+
+/// The line and column (both from 1; the column in characters) of byte `offset` of `src`.
+pub fn line_column(src: &str, offset: usize) -> (usize, usize) {
+    let (line, col, _) = line_col(src, offset);
+    (line, col)
+}
 
 /// The line (from 1), column (from 1, in characters) and length in characters of the line
 /// that byte `offset` of `src` is on.

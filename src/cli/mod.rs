@@ -225,24 +225,8 @@ pub fn report(diags: &[stlc::diag::Diagnostic], src: &Source, color: Color) {
         width,
     };
     eprint!("{}", stlc::diag::render(diags, &src.name, &src.text, style));
-    let errors = diags.iter().filter(|d| d.is_error()).count();
-    let warnings = diags.len() - errors;
-    let plural = |n: usize, w: &str| {
-        if n == 1 {
-            format!("1 {w}")
-        } else {
-            format!("{n} {w}s")
-        }
-    };
-    match (errors, warnings) {
-        (0, w) => eprintln!("{}: {}", src.name, plural(w, "warning")),
-        (e, 0) => eprintln!("{}: {}", src.name, plural(e, "error")),
-        (e, w) => eprintln!(
-            "{}: {}, {}",
-            src.name,
-            plural(e, "error"),
-            plural(w, "warning")
-        ),
+    if let Some(line) = stlc::diag::summary(diags, &src.name) {
+        eprintln!("{line}");
     }
 }
 
