@@ -135,11 +135,7 @@ fn rendering(diags: &[stlc::diag::Diagnostic], name: &str, src: &str) -> String 
 }
 
 /// An exception of type `E` with `message` and a `.diagnostics` list.
-fn raise<E: pyo3::PyTypeInfo>(
-    py: Python<'_>,
-    message: String,
-    diags: Vec<Diagnostic>,
-) -> PyErr {
+fn raise<E: pyo3::PyTypeInfo>(py: Python<'_>, message: String, diags: Vec<Diagnostic>) -> PyErr {
     let err = PyErr::new::<E, _>(message);
     let list = PyList::new(py, diags).and_then(|l| err.value(py).setattr("diagnostics", l));
     match list {
@@ -290,7 +286,11 @@ fn signal_arrays<'py>(
 ) -> PyResult<(Vec<usize>, Vec<Option<PyReadonlyArrayDyn<'py, f64>>>)> {
     let mut shape0: Option<Vec<usize>> = None;
     let mut out = Vec::new();
-    for (name, x) in [("positions", Some(p)), ("velocities", v), ("accelerations", a)] {
+    for (name, x) in [
+        ("positions", Some(p)),
+        ("velocities", v),
+        ("accelerations", a),
+    ] {
         let Some(x) = x.filter(|x| !x.is_none()) else {
             out.push(None);
             continue;
@@ -334,9 +334,7 @@ impl Mission {
     }
 
     fn k_of(&self, k: Option<f64>) -> PyResult<f64> {
-        let k = k
-            .or(self.mission.planner.k)
-            .unwrap_or(stlc::ir::DEFAULT_K);
+        let k = k.or(self.mission.planner.k).unwrap_or(stlc::ir::DEFAULT_K);
         if k.is_finite() && k > 0.0 {
             Ok(k)
         } else {
@@ -405,7 +403,8 @@ impl Mission {
             None
         };
         if let Some(text) = json_text {
-            if velocities.is_some_and(|v| !v.is_none()) || accelerations.is_some_and(|a| !a.is_none())
+            if velocities.is_some_and(|v| !v.is_none())
+                || accelerations.is_some_and(|a| !a.is_none())
             {
                 return Err(PyTypeError::new_err(
                     "`velocities` and `accelerations` go with a positions array, not with a \
@@ -1066,8 +1065,9 @@ fn set(
         }
         other => {
             return Err(PyTypeError::new_err(format!(
-                "plan() got an unexpected keyword argument {other:?} (the settings are {}, \
+                "plan() got an unexpected keyword argument {} (the settings are {}, \
                  besides seed, solver, starts, threads and progress)",
+                str_repr(other),
                 SETTINGS.join(", ")
             )));
         }
@@ -1082,7 +1082,11 @@ struct Plan {
 }
 
 impl Plan {
-    fn samples_of(&self, py: Python<'_>, pick: fn(&stlc::traj::plan_file::Track) -> &Vec<[f64; 3]>) -> PyResult<Option<Py<PyAny>>> {
+    fn samples_of(
+        &self,
+        py: Python<'_>,
+        pick: fn(&stlc::traj::plan_file::Track) -> &Vec<[f64; 3]>,
+    ) -> PyResult<Option<Py<PyAny>>> {
         let tracks = &self.doc.agents;
         let n = tracks.first().map_or(0, |t| pick(t).len());
         if tracks.iter().all(|t| pick(t).is_empty()) {
@@ -1115,7 +1119,11 @@ impl Plan {
             Err(e) => {
                 let d = e.diagnostic(text);
                 let message = rendering(std::slice::from_ref(&d), "<plan>", text);
-                Err(raise::<Error>(py, message, vec![diagnostic(&d, "<plan>", text)]))
+                Err(raise::<Error>(
+                    py,
+                    message,
+                    vec![diagnostic(&d, "<plan>", text)],
+                ))
             }
         }
     }
@@ -1287,9 +1295,7 @@ impl Plan {
             self.doc
                 .satisfied
                 .map_or("None", |s| if s { "True" } else { "False" }),
-            self.doc
-                .iterations
-                .map_or("None".into(), |i| i.to_string())
+            self.doc.iterations.map_or("None".into(), |i| i.to_string())
         )
     }
 }
