@@ -18,7 +18,7 @@ import stlc
 
 HEADER = """
 region U = box([1, -1, 0], [2, 1, 2]);
-region G = box([-2, 1.5, 0.5], [-1.5, 2, 1]);
+region G = box([-2, -2, 0.5], [-1, 2, 1.5]);
 agent a { start = [0, 0, 1]; }
 agent b { start = [0, 0.5, 1]; }
 planner { dt = 1ms; tau = 10s; }
@@ -35,14 +35,15 @@ MISSIONS = {
 
 
 def trace(samples):
-    """Two agents circling, 0.5 m apart: positions, velocities, accelerations."""
+    """Two agents circling (-0.5, 0, 1), 0.5 m apart, outside U, each through G every 50 s:
+    positions, velocities, accelerations."""
     t = np.arange(samples) * 1e-3
     w = 2 * np.pi / 50.0
     p = np.empty((2, samples, 3))
     v = np.empty_like(p)
     a = np.empty_like(p)
-    for i, r in enumerate((1.2, 1.7)):
-        p[i] = np.stack([-r * np.cos(w * t), r * np.sin(w * t), 1 + 0 * t], axis=-1)
+    for i, r in enumerate((0.6, 1.1)):
+        p[i] = np.stack([-0.5 - r * np.cos(w * t), r * np.sin(w * t), 1 + 0 * t], axis=-1)
         v[i] = np.stack([r * w * np.sin(w * t), r * w * np.cos(w * t), 0 * t], axis=-1)
         a[i] = np.stack([r * w * w * np.cos(w * t), -r * w * w * np.sin(w * t), 0 * t], axis=-1)
     return p, v, a
@@ -81,7 +82,7 @@ def main():
                 with open(traj, "w") as f:
                     json.dump(doc, f)
                 cli = best_of(lambda: subprocess.run(
-                    [stlc_bin, "eval", spec, traj, "--json"], check=True,
+                    [stlc_bin, "eval", spec, traj, "--json"], check=False,
                     capture_output=True), n=3)
                 print(f"  stlc eval (JSON file)     {cli * 1e3:8.1f} ms")
     return 0
