@@ -263,7 +263,7 @@ fn float_array<'py>(
     let arr = py
         .import("numpy")?
         .call_method("ascontiguousarray", (x,), Some(&kwargs))?;
-    let arr: PyReadonlyArrayDyn<'py, f64> = arr.extract().map_err(PyErr::from)?;
+    let arr: PyReadonlyArrayDyn<'py, f64> = arr.extract()?;
     let shape = arr.shape().to_vec();
     Ok((shape, arr))
 }
@@ -277,13 +277,16 @@ fn shape_text(shape: &[usize]) -> String {
     }
 }
 
+/// Positions, velocities and accelerations, each an array if given.
+type SignalArrays<'py> = Vec<Option<PyReadonlyArrayDyn<'py, f64>>>;
+
 /// `(agents, samples, 3)` arrays, as one value per signal.
 fn signal_arrays<'py>(
     py: Python<'py>,
     p: &Bound<'py, PyAny>,
     v: Option<&Bound<'py, PyAny>>,
     a: Option<&Bound<'py, PyAny>>,
-) -> PyResult<(Vec<usize>, Vec<Option<PyReadonlyArrayDyn<'py, f64>>>)> {
+) -> PyResult<(Vec<usize>, SignalArrays<'py>)> {
     let mut shape0: Option<Vec<usize>> = None;
     let mut out = Vec::new();
     for (name, x) in [
