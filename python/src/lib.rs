@@ -454,6 +454,8 @@ struct Conjunct {
     time: f64,
     /// The sample at which it is attained.
     sample: usize,
+    /// The agents it reads.
+    agents: Vec<String>,
 }
 
 #[pymethods]
@@ -749,15 +751,21 @@ impl Mission {
             let smooth = ev.smooth(&sig, k);
             let exact = ev.exact(&sig);
             let (down, up) = tape.error_bound(k);
-            let lowest: Vec<Conjunct> = stlc::ir::eval::lowest_conjuncts(&ev, 5)
-                .iter()
-                .map(|l| Conjunct {
-                    text: l.conjunct.text.clone(),
-                    value: l.value,
-                    time: l.sample as f64 * dt,
-                    sample: l.sample,
-                })
-                .collect();
+            let lowest: Vec<Conjunct> =
+                stlc::ir::eval::lowest_conjuncts(&ev, stlc::plan::file::LOWEST_TERMS)
+                    .iter()
+                    .map(|l| Conjunct {
+                        text: l.conjunct.text.clone(),
+                        value: l.value,
+                        time: l.sample as f64 * dt,
+                        sample: l.sample,
+                        agents: l
+                            .agents
+                            .iter()
+                            .map(|a| self.mission.agents[a.0].name.clone())
+                            .collect(),
+                    })
+                    .collect();
             Robustness {
                 robustness: exact,
                 smooth_robustness: smooth,
@@ -791,7 +799,7 @@ impl Mission {
                 let mut ev = Evaluator::new(tape);
                 let smooth = ev.smooth(&sig, k);
                 let exact = ev.exact(&sig);
-                let lowest = stlc::ir::eval::lowest_conjuncts(&ev, 5).len();
+                let lowest = stlc::ir::eval::lowest_conjuncts(&ev, stlc::plan::file::LOWEST_TERMS).len();
                 std::hint::black_box((smooth, exact, lowest));
                 best = best.min(t0.elapsed().as_secs_f64());
             }
@@ -1266,6 +1274,27 @@ impl Plan {
                 Ok(d)
             })
             .collect()
+    }
+    /// What limits the margin: the lowest terms of the mission's conjunction on the plan,
+    /// lowest first, as dicts `term`, `agents`, `robustness`, `time_s` (None when the file has
+    /// none).
+    #[getter]
+    fn lowest<'py>(&self, py: Python<'py>) -> PyResult<Option<Vec<Bound<'py, PyDict>>>> {
+        let Some(lowest) = &self.doc.lowest else {
+            return Ok(None);
+        };
+        lowest
+            .iter()
+            .map(|l| {
+                let d = PyDict::new(py);
+                d.set_item("term", &l.term)?;
+                d.set_item("agents", &l.agents)?;
+                d.set_item("robustness", l.robustness)?;
+                d.set_item("time_s", l.time_s)?;
+                Ok(d)
+            })
+            .collect::<PyResult<Vec<_>>>()
+            .map(Some)
     }
     /// The phases of the solve: dicts `solver`, `iterations`, `stop`, `robustness`, `time_s`.
     #[getter]

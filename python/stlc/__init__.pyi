@@ -45,6 +45,7 @@ class Conjunct:
     value: float
     time: float
     sample: int
+    agents: list[str]
 
 class Robustness:
     """The robustness of a trajectory."""
@@ -121,6 +122,8 @@ class Plan:
     def history(self) -> list[dict[str, float]]: ...
     @property
     def phases(self) -> list[dict[str, Any]]: ...
+    @property
+    def lowest(self) -> Optional[list[dict[str, Any]]]: ...
 
 class Mission:
     """A checked mission, ready to evaluate trajectories and plan."""

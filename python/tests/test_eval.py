@@ -44,6 +44,11 @@ def test_eval_equals_the_cli_bit_for_bit(cli, cli_plan, tmp_path, spec, args):
         assert got.smooth_robustness == want["smooth_robustness"]
         assert got.delta == want["delta"]
         assert got.satisfied == want["satisfied"]
+    # The lowest terms, as `--json` lists them.
+    lows = m.eval(p, v, a).lowest_conjuncts
+    assert [(c.text, c.agents, c.value, c.time) for c in lows] == [
+        (w["term"], w["agents"], w["robustness"], w["time_s"]) for w in want["lowest"]
+    ]
     # The lowest conjunct, as the text output names it.
     text = cli("eval", SPECS / spec, path).stdout
     low = m.eval(p, v, a).lowest

@@ -76,6 +76,8 @@ def test_plan_arrays_and_round_trip():
     assert p.history[0]["iter"] == 0 and len(p.history) == p.iterations + 1
     assert set(p.history[0]) == {"iter", "robustness", "smooth_robustness", "time_s"}
     assert p.phases[0]["solver"] == "fbdl"
+    assert p.lowest[0]["robustness"] == p.robustness
+    assert [d["term"] for d in p.lowest] == [c.text for c in m.eval(p).lowest_conjuncts]
     assert (p.t_term or 0) > 0
     again = stlc.Plan.from_json(p.to_json())
     assert again.to_json() == p.to_json()

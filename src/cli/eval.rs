@@ -16,7 +16,9 @@ pub struct Args {
     /// Override the size of the file's fleet.
     #[arg(long, value_name = "N", value_parser = super::fleet_size)]
     agents: Option<u64>,
-    /// Print `{"robustness", "smooth_robustness", "delta", "satisfied"}` as JSON.
+    /// Print `{"robustness", "smooth_robustness", "delta", "satisfied", "lowest"}` as JSON
+    /// (`lowest`: the five lowest terms of the mission's conjunction, each `{"term",
+    /// "agents", "robustness", "time_s"}`, lowest first).
     #[arg(long)]
     json: bool,
     #[command(flatten)]
@@ -74,12 +76,27 @@ pub fn run(args: Args) -> Exit {
     let satisfied = stlc::ir::satisfies(exact);
     let mut o = String::new();
     if args.json {
+        let lowest: Vec<stlc::traj::LowestTerm> =
+            stlc::ir::eval::lowest_conjuncts(&ev, stlc::plan::file::LOWEST_TERMS)
+                .iter()
+                .map(|l| stlc::traj::LowestTerm {
+                    agents: l
+                        .agents
+                        .iter()
+                        .map(|a| m.agents[a.0].name.clone())
+                        .collect(),
+                    robustness: l.value,
+                    term: l.conjunct.text.clone(),
+                    time_s: l.sample as f64 * tape.dt(),
+                })
+                .collect();
         writeln!(
             o,
-            "{{\"robustness\": {}, \"smooth_robustness\": {}, \"delta\": {}, \"satisfied\": {satisfied}}}",
+            "{{\"robustness\": {}, \"smooth_robustness\": {}, \"delta\": {}, \"satisfied\": {satisfied}, \"lowest\": {}}}",
             json_num(exact),
             json_num(smooth),
-            json_num(delta)
+            json_num(delta),
+            serde_json::to_string(&lowest).expect("JSON of strings and numbers")
         )
         .unwrap();
     } else {

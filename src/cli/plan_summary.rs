@@ -65,6 +65,11 @@ fn stop_reason(stop: plan::StopReason, method: &Method) -> String {
     }
 }
 
+/// The lowest terms the summary names.
+const LOWEST_SHOWN: usize = 3;
+/// Terms longer than this many characters are cut in the summary (plan.json has them whole).
+const TERM_WIDTH: usize = 64;
+
 pub fn summary(
     name: &str,
     m: &stlc::sema::Mission,
@@ -158,6 +163,25 @@ pub fn summary(
         100.0 * r.tape_s / r.t_term.max(1e-12)
     )
     .unwrap();
+    // What limits the margin: the lowest terms, their agents and critical times.
+    for (i, t) in plan::file::lowest_terms(p, r, LOWEST_SHOWN)
+        .iter()
+        .enumerate()
+    {
+        let mut text = t.term.clone();
+        if text.chars().count() > TERM_WIDTH {
+            text = text.chars().take(TERM_WIDTH - 3).collect::<String>() + "...";
+        }
+        writeln!(
+            o,
+            "{:<18} {:>9}  {text}  ({}; t = {} s)",
+            if i == 0 { "lowest terms" } else { "" },
+            num(t.robustness),
+            t.agents.join(", "),
+            num(t.time_s)
+        )
+        .unwrap();
+    }
     if r.qp_failures.total() > 0 {
         let by: Vec<String> = r
             .qp_failures

@@ -1095,7 +1095,7 @@ fn until_adjoint(
 
 /// A conjunct of the mission's top level, with its value after the last exact pass and the
 /// sample at which that value is attained (its critical time is `sample * dt`).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Lowest<'t> {
     /// The conjunct.
     pub conjunct: &'t super::tape::Conjunct,
@@ -1103,6 +1103,8 @@ pub struct Lowest<'t> {
     pub value: f64,
     /// The sample that decides it (see [`critical_sample`]).
     pub sample: usize,
+    /// The agents it reads (sorted).
+    pub agents: Vec<crate::sema::AgentId>,
 }
 
 /// The `n` lowest conjuncts of the mission's top level after the last exact pass of `ev`
@@ -1116,12 +1118,20 @@ pub fn lowest_conjuncts<'t>(ev: &Evaluator<'t>, n: usize) -> Vec<Lowest<'t>> {
             conjunct: c,
             value: ev.value(c.slot, 0),
             sample: 0,
+            agents: Vec::new(),
         })
         .collect();
     all.sort_by(|a, b| a.value.total_cmp(&b.value));
     all.truncate(n);
-    for l in &mut all {
-        l.sample = critical_sample(ev, l.conjunct.slot, 0).1;
+    if !all.is_empty() {
+        let reads = ev.tape.reads();
+        for l in &mut all {
+            l.sample = critical_sample(ev, l.conjunct.slot, 0).1;
+            l.agents = reads[l.conjunct.slot.index()]
+                .iter()
+                .map(|&a| crate::sema::AgentId(a as usize))
+                .collect();
+        }
     }
     all
 }

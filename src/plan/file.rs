@@ -3,7 +3,26 @@
 
 use super::{Method, Plan, Problem};
 use crate::sema::{AgentId, Axis, Mission, Signal};
-use crate::traj::plan_file::{Iterate, PhaseRecord, PlanFile, Track};
+use crate::traj::plan_file::{Iterate, LowestTerm, PhaseRecord, PlanFile, Track};
+
+/// How many of the lowest terms plan.json and the summary name.
+pub const LOWEST_TERMS: usize = 5;
+
+/// The `n` lowest terms of the mission's top-level conjunction on `plan` (lowest first), with
+/// their agents and critical times: what limits the plan's margin.
+pub fn lowest_terms(p: &Problem, plan: &Plan, n: usize) -> Vec<LowestTerm> {
+    let mut ev = crate::ir::Evaluator::new(p.tape);
+    ev.exact(&plan.signals);
+    crate::ir::eval::lowest_conjuncts(&ev, n)
+        .into_iter()
+        .map(|l| LowestTerm {
+            agents: l.agents.iter().map(|a| p.names[a.0].clone()).collect(),
+            robustness: l.value,
+            term: l.conjunct.text.clone(),
+            time_s: l.sample as f64 * p.tape.dt(),
+        })
+        .collect()
+}
 
 /// The plan file of `plan`, made for `m` (read from `spec`) with `seed` and `method`.
 pub fn plan_file(
@@ -56,6 +75,7 @@ pub fn plan_file(
             .collect(),
         iterations: Some(plan.iterations),
         k: Some(method.k()),
+        lowest: Some(lowest_terms(p, plan, LOWEST_TERMS)),
         phases: plan
             .phases
             .iter()

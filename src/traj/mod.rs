@@ -6,5 +6,5 @@ pub mod poly;
 pub mod spline;
 
 pub use file::{Arrays, TrajError, agent_count, from_arrays, parse};
-pub use plan_file::{PlanFile, ProjectionCounts, StartsFile};
+pub use plan_file::{LowestTerm, PlanFile, ProjectionCounts, StartsFile};
 pub use spline::SplineMap;

@@ -125,6 +125,20 @@ pub struct Track {
     pub waypoints: Vec<[f64; 3]>,
 }
 
+/// A term of the mission's top-level conjunction at its lowest (plan.json's `lowest`).
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+pub struct LowestTerm {
+    /// The agents it reads.
+    pub agents: Vec<String>,
+    /// Its exact robustness on the plan.
+    #[serde(deserialize_with = "extended::f64", serialize_with = "extended::write")]
+    pub robustness: f64,
+    /// The checked formula, printed.
+    pub term: String,
+    /// Its critical time: when that value is attained, s.
+    pub time_s: f64,
+}
+
 /// One iterate of a plan's history.
 #[derive(Clone, Copy, Debug, PartialEq, Deserialize, Serialize)]
 pub struct Iterate {
@@ -205,6 +219,10 @@ pub struct PlanFile {
     /// The smoothing constant.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub k: Option<f64>,
+    /// The lowest terms of the mission's top-level conjunction on the plan, lowest first:
+    /// what limits its margin.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lowest: Option<Vec<LowestTerm>>,
     /// The phases of the solve.
     #[serde(default)]
     pub phases: Vec<PhaseRecord>,

@@ -289,5 +289,76 @@ fn lowest_conjuncts_are_sorted_and_attained_where_they_say() {
     assert_eq!(three[..], all[..3]);
     for l in &all {
         assert!(l.sample < t.samples());
+        let want = if l.conjunct.text.contains("norm_inf") {
+            2
+        } else {
+            1
+        };
+        assert_eq!(l.agents.len(), want, "{}", l.conjunct.text);
+        for a in &l.agents {
+            assert!(
+                l.conjunct.text.contains(&m.agents[a.0].name),
+                "{}",
+                l.conjunct.text
+            );
+        }
     }
+}
+
+#[test]
+fn plan_json_eval_json_and_the_summary_name_the_same_lowest_terms() {
+    let dir = crate::common::tmpdir("front-lowest");
+    let plan = dir.join("plan.json");
+    let out = crate::common::stlc_cli(&[
+        "plan",
+        "specs/reach_avoid.stl",
+        "--agents",
+        "3",
+        "--seed",
+        "2",
+        "--max-iter",
+        "40",
+        "--restarts",
+        "0",
+        "--polish",
+        "never",
+        "--out",
+        plan.to_str().unwrap(),
+    ]);
+    let summary = String::from_utf8(out.stdout).unwrap();
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&plan).unwrap()).unwrap();
+    let lowest = doc["lowest"].as_array().unwrap();
+    assert_eq!(lowest.len(), plan::file::LOWEST_TERMS);
+    assert_eq!(lowest[0]["robustness"], doc["robustness"]);
+    let values: Vec<f64> = lowest
+        .iter()
+        .map(|l| l["robustness"].as_f64().unwrap())
+        .collect();
+    assert!(values.windows(2).all(|w| w[0] <= w[1]));
+    let eval = crate::common::stlc_cli(&[
+        "eval",
+        "specs/reach_avoid.stl",
+        plan.to_str().unwrap(),
+        "--json",
+    ]);
+    let ev: serde_json::Value = serde_json::from_slice(&eval.stdout).unwrap();
+    assert_eq!(ev["lowest"], doc["lowest"]);
+    // The summary's first line of them names the lowest term, its agent and time.
+    let line = summary
+        .lines()
+        .find(|l| l.starts_with("lowest terms"))
+        .unwrap();
+    let term = lowest[0]["term"].as_str().unwrap();
+    assert!(line.contains(term), "{line}");
+    let agents: Vec<&str> = lowest[0]["agents"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| a.as_str().unwrap())
+        .collect();
+    assert!(
+        line.contains(&format!("({}; t = ", agents.join(", "))),
+        "{line}"
+    );
 }
