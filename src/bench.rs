@@ -240,7 +240,7 @@ pub struct Run {
 
 /// How the runs of a benchmark are made, beyond the solver: the FBDL options `stlc bench`
 /// takes.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Options {
     /// When FBDL's plans are polished by the centralized solver.
     pub polish: Polish,
@@ -248,6 +248,8 @@ pub struct Options {
     pub threads: usize,
     /// How FBDL's projections are solved.
     pub projector: crate::plan::qp::Projector,
+    /// Anytime planning: seconds per run (`stlc plan --time-budget`), both solvers.
+    pub time_budget: Option<f64>,
 }
 
 impl Default for Options {
@@ -256,6 +258,7 @@ impl Default for Options {
             polish: Polish::Never,
             threads: 0,
             projector: crate::plan::qp::Projector::ActiveSet,
+            time_budget: None,
         }
     }
 }
@@ -267,10 +270,12 @@ pub fn method(inst: &Instance, solver: Solver, seed: u64, opts: &Options) -> Met
         polish,
         threads,
         projector,
+        time_budget,
     } = *opts;
     let k = crate::ir::DEFAULT_K;
     let sqp = plan::SqpSettings {
         k,
+        time_budget,
         ..Default::default()
     };
     match solver {
@@ -280,6 +285,7 @@ pub fn method(inst: &Instance, solver: Solver, seed: u64, opts: &Options) -> Met
                 threads,
                 seed,
                 projector,
+                time_budget,
                 ..Settings::default()
             },
             schedule: Schedule::default_for(&inst.mission),
@@ -323,6 +329,9 @@ pub fn run(study: &Study, seed: u64, solver: Solver, opts: &Options) -> Result<R
         }
         _ => String::new(),
     };
+    let budget_flag = opts
+        .time_budget
+        .map_or(String::new(), |b| format!(" --time-budget {b}s"));
     Ok(Run {
         study: study.name.to_string(),
         spec: study.spec_path().to_string(),
@@ -340,7 +349,7 @@ pub fn run(study: &Study, seed: u64, solver: Solver, opts: &Options) -> Result<R
         evaluation_s: r.tape_s,
         stop: r.stop.name().to_string(),
         replay: format!(
-            "stlc bench {suite} --seed {seed} --runs 1 --solver {}{polish_flag}{projection_flag}",
+            "stlc bench {suite} --seed {seed} --runs 1 --solver {}{polish_flag}{projection_flag}{budget_flag}",
             m.name()
         ),
     })

@@ -601,6 +601,7 @@ const SETTINGS: &[&str] = &[
     "smoothing",
     "groups",
     "block",
+    "time_budget",
 ];
 
 #[pymethods]
@@ -799,7 +800,8 @@ impl Mission {
                 let mut ev = Evaluator::new(tape);
                 let smooth = ev.smooth(&sig, k);
                 let exact = ev.exact(&sig);
-                let lowest = stlc::ir::eval::lowest_conjuncts(&ev, stlc::plan::file::LOWEST_TERMS).len();
+                let lowest =
+                    stlc::ir::eval::lowest_conjuncts(&ev, stlc::plan::file::LOWEST_TERMS).len();
                 std::hint::black_box((smooth, exact, lowest));
                 best = best.min(t0.elapsed().as_secs_f64());
             }
@@ -883,6 +885,10 @@ impl Mission {
     ///     groups: FBDL agent groups visited cyclically (default: the two halves of a
     ///         fleet, else one group per agent).
     ///     block: consecutive iterations per group (default 1).
+    ///     time_budget: anytime planning: seconds to spend improving the plan; the best
+    ///         plan found is returned (`plan.stop == "TimeBudget"`). Until the time is up
+    ///         FBDL goes on with continuation and restarts even once the mission is
+    ///         satisfied. The plan then depends on the machine's speed.
     ///
     /// Returns:
     ///     Plan: the best plan found, satisfied or not (check `plan.satisfied`).
@@ -1038,6 +1044,7 @@ fn set(
         "k" => r.k = if none { None } else { Some(real(value)?) },
         "groups" => r.groups = if none { None } else { Some(count(value)?) },
         "block" => r.block = count(value)?,
+        "time_budget" => r.time_budget = if none { None } else { Some(real(value)?) },
         "polish" => {
             r.polish = if let Ok(b) = value.cast::<PyBool>() {
                 if b.is_true() {

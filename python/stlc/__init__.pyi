@@ -197,6 +197,7 @@ class Mission:
         smoothing: Literal["lse", "under"] = "lse",
         groups: Optional[int] = None,
         block: int = 1,
+        time_budget: Optional[float] = None,
     ) -> Plan: ...
 
 def compile(

@@ -178,3 +178,11 @@ def test_the_gil_is_released_while_planning():
     # With the GIL held for the whole plan the thread would have run only at the progress
     # callbacks; released, it spins freely.
     assert count > 1_000_000, count
+
+
+def test_a_time_budget():
+    m = stlc.load(SPECS / "reach_avoid.stl", agents=2)
+    p = m.plan(seed=2, time_budget=0.3, polish="never")
+    assert p.stop == "TimeBudget" and p.t_term >= 0.3
+    with pytest.raises(stlc.PlanError, match="`time_budget` must be a positive number"):
+        m.plan(time_budget=0)

@@ -55,6 +55,10 @@ pub struct Args {
     #[arg(long, value_enum, value_name = "HOW",
           default_value_t = super::values::ProjectionArg(stlc::plan::qp::Projector::ActiveSet))]
     projection: super::values::ProjectionArg,
+    /// Anytime planning: give every run this long (as `stlc plan --time-budget`; `30s`,
+    /// `500ms`, `2min`); T_term is then the budget.
+    #[arg(long, value_name = "DURATION", value_parser = super::values::duration)]
+    time_budget: Option<f64>,
     /// Write every run (seed, starts, figures) and the summary as JSON.
     #[arg(long, short, value_name = "FILE")]
     out: Option<String>,
@@ -149,6 +153,7 @@ pub fn run(args: Args) -> Exit {
         polish,
         threads,
         projector: args.projection.0,
+        time_budget: args.time_budget,
     };
     let mut runs = Vec::new();
     for study in &studies {

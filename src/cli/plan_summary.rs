@@ -61,6 +61,7 @@ fn stop_reason(stop: plan::StopReason, method: &Method) -> String {
             "local optimum: no ascent along the QP step, even after a restart".to_string()
         }
         plan::StopReason::SolverFailed => "the QP solver failed".to_string(),
+        plan::StopReason::TimeBudget => "time budget used up".to_string(),
         plan::StopReason::Interrupted => "interrupted".to_string(),
     }
 }

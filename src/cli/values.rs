@@ -92,3 +92,24 @@ pub fn plan_error(e: plan::PlanError, color: Color) -> Exit {
     super::report_plain(std::slice::from_ref(&d), color);
     super::exit_for(&[d])
 }
+
+/// `--time-budget DURATION`: seconds, written `30`, `30s`, `500ms` or `2min`; positive and
+/// finite.
+pub fn duration(s: &str) -> Result<f64, String> {
+    let t = s.trim();
+    let (num, scale) = if let Some(n) = t.strip_suffix("ms") {
+        (n, 1e-3)
+    } else if let Some(n) = t.strip_suffix("min") {
+        (n, 60.0)
+    } else if let Some(n) = t.strip_suffix('s') {
+        (n, 1.0)
+    } else {
+        (t, 1.0)
+    };
+    match num.trim().parse::<f64>() {
+        Ok(x) if x.is_finite() && x > 0.0 && (x * scale).is_finite() => Ok(x * scale),
+        _ => Err(format!(
+            "expected a positive duration such as `30s`, `500ms`, `2min` or `30` (seconds), found `{s}`"
+        )),
+    }
+}

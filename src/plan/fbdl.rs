@@ -105,6 +105,11 @@ pub fn plan(
     let mut grads = vec![vec![0.0; 3 * n1]; agents];
 
     let mut rec = Recorder::start(s.max_iter, progress);
+    rec.set_time_budget(s.time_budget);
+    // Anytime: with a time budget, runs go on (restarts without limit) until it is used up,
+    // satisfied or not; without, an unsatisfied run is followed by continuation, then restarts.
+    let anytime = s.time_budget.is_some();
+    let attempts = if anytime { usize::MAX } else { s.restarts };
     // Incremental: an iteration recomputes only what reads the group that moved, the adjoint
     // only what reads the next group, and neither for the terms whose weight in the smooth
     // minimum is exactly 0 (all bit-identical to whole passes).
@@ -119,13 +124,13 @@ pub fn plan(
     let mut in_group = vec![false; agents];
     let mut stop = StopReason::MaxIter;
 
-    'attempts: for attempt in 0..=s.restarts {
+    'attempts: for attempt in 0..=attempts {
         if rec.interrupted() {
             stop = StopReason::Interrupted;
             break;
         }
         if attempt > 0 {
-            if satisfies(rec.best_robustness()) {
+            if satisfies(rec.best_robustness()) && !anytime {
                 break;
             }
             // Multi-start: a new feasible initial point, each agent flying as fast as its
@@ -153,7 +158,7 @@ pub fn plan(
             // sharper smoothing (k × 4 per step), the smooth optimum nearer the exact one.
             let k = s.k * 4f64.powi(phase as i32);
             if phase > 0 {
-                if satisfies(rec.best_robustness()) {
+                if satisfies(rec.best_robustness()) && !anytime {
                     break;
                 }
                 for (a, agent) in fleet.iter_mut().enumerate() {
@@ -216,6 +221,10 @@ pub fn plan(
                     stop = StopReason::Interrupted;
                     break 'attempts;
                 }
+                if rec.out_of_time() {
+                    stop = StopReason::TimeBudget;
+                    break 'attempts;
+                }
                 if exact > abest_r {
                     abest_r = exact;
                     gather(&ex, agents, &mut abest);
@@ -229,7 +238,7 @@ pub fn plan(
                     stop = StopReason::Stalled;
                     break;
                 }
-                if rec.iterations() >= s.budget {
+                if rec.iterations() >= s.budget && !anytime {
                     stop = StopReason::Budget;
                     break 'attempts;
                 }

@@ -180,8 +180,16 @@ pub fn solve(
             sqp,
         } => {
             let first = fbdl::plan(p, settings, schedule, progress)?;
-            if polish.wanted(first.robustness) && first.stop != StopReason::Interrupted {
-                central::polish(p, first, sqp, progress)
+            let left = sqp.time_budget.map(|b| b - first.t_term);
+            if polish.wanted(first.robustness)
+                && first.stop != StopReason::Interrupted
+                && left.is_none_or(|l| l > 0.0)
+            {
+                let sqp = SqpSettings {
+                    time_budget: left,
+                    ..sqp.clone()
+                };
+                central::polish(p, first, &sqp, progress)
             } else {
                 Ok(first)
             }
@@ -344,6 +352,23 @@ pub struct Settings {
     pub k_steps: usize,
     /// How the per-agent projections are solved.
     pub projector: qp::Projector,
+    /// Anytime planning: use this many seconds to improve the plan. The solve stops when they
+    /// are up (with the best plan so far); until then FBDL goes on with continuation and
+    /// restarts even after the mission is satisfied, with no limit on the restarts or the
+    /// iteration budget. `None`: stop by the rules above. A budget makes the plan depend on
+    /// the machine's speed.
+    pub time_budget: Option<f64>,
+}
+
+/// A time budget must be a positive number of seconds.
+pub(crate) fn check_time_budget(b: Option<f64>) -> Result<(), PlanError> {
+    match b {
+        Some(b) if !(b.is_finite() && b > 0.0) => invalid(
+            "time_budget",
+            format!("must be a positive number of seconds, found {b}"),
+        ),
+        _ => Ok(()),
+    }
 }
 
 /// `Err(Invalid { setting, rule })`.
@@ -367,6 +392,7 @@ impl Settings {
     /// Checks every setting against its range.
     pub fn validate(&self) -> Result<(), PlanError> {
         check_k(self.k)?;
+        check_time_budget(self.time_budget)?;
         if !(self.alpha.is_finite() && self.alpha > 0.0) {
             return invalid(
                 "alpha",
@@ -418,6 +444,7 @@ impl Default for Settings {
             seed: 1,
             k_steps: DEFAULT_K_STEPS,
             projector: qp::Projector::ActiveSet,
+            time_budget: None,
         }
     }
 }

@@ -35,6 +35,8 @@ pub enum StopReason {
     LineSearch,
     /// Centralized: the QP solver failed.
     SolverFailed,
+    /// The time budget (`--time-budget`) was used up.
+    TimeBudget,
     /// The progress callback asked to stop (Ctrl-C in Python, a caller's deadline); the plan
     /// is the best iterate so far.
     Interrupted,
@@ -50,6 +52,7 @@ impl StopReason {
             StopReason::Converged => "Converged",
             StopReason::LineSearch => "LineSearch",
             StopReason::SolverFailed => "SolverFailed",
+            StopReason::TimeBudget => "TimeBudget",
             StopReason::Interrupted => "Interrupted",
         }
     }

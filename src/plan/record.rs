@@ -18,6 +18,8 @@ pub(crate) struct Recorder<'f> {
     progress: &'f mut dyn FnMut(&Progress) -> ControlFlow<()>,
     /// The callback asked to stop.
     interrupted: bool,
+    /// Seconds this phase may take.
+    time_budget: Option<f64>,
     history: Vec<HistoryEntry>,
     /// The best iterate, laid out as [`Problem::hover`].
     best: Vec<f64>,
@@ -47,6 +49,7 @@ impl<'f> Recorder<'f> {
             max_iter,
             progress,
             interrupted: false,
+            time_budget: None,
             history: Vec::new(),
             best: Vec::new(),
             best_r: f64::NEG_INFINITY,
@@ -59,6 +62,16 @@ impl<'f> Recorder<'f> {
             failures: QpFailures::default(),
             projections: Projections::default(),
         }
+    }
+
+    /// Gives the phase a time budget, s ([`Recorder::out_of_time`]).
+    pub fn set_time_budget(&mut self, b: Option<f64>) {
+        self.time_budget = b;
+    }
+
+    /// Whether the time budget, if any, is used up.
+    pub fn out_of_time(&self) -> bool {
+        self.time_budget.is_some_and(|b| self.elapsed() >= b)
     }
 
     /// Seconds since [`Recorder::start`].

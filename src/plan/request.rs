@@ -51,6 +51,8 @@ pub struct Request {
     /// FBDL: threads for the agents of a group (default: all cores); the plan does not
     /// depend on it.
     pub threads: Option<usize>,
+    /// Anytime planning: seconds to spend improving the plan ([`Settings::time_budget`]).
+    pub time_budget: Option<f64>,
 }
 
 impl Default for Request {
@@ -72,6 +74,7 @@ impl Default for Request {
             groups: None,
             block: 1,
             threads: None,
+            time_budget: None,
         }
     }
 }
@@ -155,6 +158,7 @@ impl Request {
             seed,
             k_steps: self.k_steps,
             projector: self.projector,
+            time_budget: self.time_budget,
         };
         let sqp = SqpSettings {
             k,
@@ -162,6 +166,7 @@ impl Request {
                 Solver::Centralized => max_iter,
                 Solver::Fbdl => central::DEFAULT_MAX_ITER,
             },
+            time_budget: self.time_budget,
             ..SqpSettings::default()
         };
         (settings, sqp)

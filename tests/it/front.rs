@@ -166,6 +166,58 @@ fn a_callback_can_stop_either_solver_and_gets_the_best_plan_so_far() {
     assert_eq!((plan.iterations, plan.stop), (0, StopReason::Interrupted));
 }
 
+#[test]
+fn a_time_budget_keeps_improving_until_it_is_used_up() {
+    let (m, t) = spec("reach_avoid", Some(2));
+    let starts = plan::starts::resolve(&m, 3).unwrap();
+    let p = Problem::new(&m, &t, starts).unwrap();
+    let request = Request {
+        polish: plan::Polish::Never,
+        threads: Some(1),
+        ..Request::default()
+    };
+    let plain = plan::solve(&p, &request.method(&m).unwrap(), &mut plan::quiet).unwrap();
+    assert!(plain.satisfied(), "the plain run stops once satisfied");
+    let budget = 1.0;
+    let anytime = Request {
+        time_budget: Some(budget),
+        ..request.clone()
+    };
+    let more = plan::solve(&p, &anytime.method(&m).unwrap(), &mut plan::quiet).unwrap();
+    assert_eq!(more.stop, StopReason::TimeBudget);
+    assert!(more.t_term >= budget);
+    assert!(
+        more.iterations > plain.iterations,
+        "satisfied, it went on: {} iterations against {}",
+        more.iterations,
+        plain.iterations
+    );
+    assert!(more.robustness >= plain.robustness);
+    // The centralized solver stops at its budget too (or converges before it).
+    let central = Request {
+        solver: Solver::Centralized,
+        time_budget: Some(0.05),
+        ..request.clone()
+    };
+    let c = plan::solve(&p, &central.method(&m).unwrap(), &mut plan::quiet).unwrap();
+    assert!(
+        c.stop == StopReason::TimeBudget || c.t_term < 0.05,
+        "{:?} after {} s",
+        c.stop,
+        c.t_term
+    );
+    for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+        let r = Request {
+            time_budget: Some(bad),
+            ..Request::default()
+        };
+        match r.method(&m) {
+            Err(plan::PlanError::Invalid { setting, .. }) => assert_eq!(setting, "time_budget"),
+            other => panic!("{bad}: {other:?}"),
+        }
+    }
+}
+
 /// A plan's samples as the arrays numpy would hold: `[agent][sample][axis]`.
 fn arrays_of(sig: &stlc::ir::Signals, signal: stlc::sema::Signal) -> Vec<f64> {
     let mut out = Vec::new();
@@ -361,4 +413,27 @@ fn plan_json_eval_json_and_the_summary_name_the_same_lowest_terms() {
         line.contains(&format!("({}; t = ", agents.join(", "))),
         "{line}"
     );
+}
+
+#[test]
+fn the_time_budget_flag() {
+    let out = crate::common::stlc_cli(&[
+        "plan",
+        "specs/reach_avoid.stl",
+        "--agents",
+        "2",
+        "--time-budget",
+        "300ms",
+        "--polish",
+        "never",
+    ]);
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(text.contains("stopped: time budget used up"), "{text}");
+    assert_eq!(out.status.code(), Some(0));
+    for bad in ["0s", "-1", "abc", "1e400s", "5h"] {
+        let out = crate::common::stlc_cli(&["plan", "specs/reach_avoid.stl", "--time-budget", bad]);
+        assert_eq!(out.status.code(), Some(2), "{bad}");
+        let err = String::from_utf8(out.stderr).unwrap();
+        assert!(err.contains("expected a positive duration"), "{bad}: {err}");
+    }
 }

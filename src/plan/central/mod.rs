@@ -62,12 +62,15 @@ pub struct SqpSettings {
     pub max_iter: usize,
     /// Stop when the predicted ascent of the QP step is below this, m.
     pub tol: f64,
+    /// Stop when this many seconds have passed (see [`super::Settings::time_budget`]).
+    pub time_budget: Option<f64>,
 }
 
 impl SqpSettings {
     /// Checks every setting against its range.
     pub fn validate(&self) -> Result<(), PlanError> {
         super::check_k(self.k)?;
+        super::check_time_budget(self.time_budget)?;
         if self.max_iter == 0 {
             return super::invalid("max_iter", "must be at least 1");
         }
@@ -84,6 +87,7 @@ impl Default for SqpSettings {
             k: crate::ir::DEFAULT_K,
             max_iter: DEFAULT_MAX_ITER,
             tol: DEFAULT_TOL,
+            time_budget: None,
         }
     }
 }
@@ -144,6 +148,7 @@ pub fn plan_from(
     let mut y = y0.to_vec();
     let free = |i: usize| (i / n) * n1 + 1 + i % n;
     let mut rec = Recorder::start(s.max_iter, progress);
+    rec.set_time_budget(s.time_budget);
     let mut tape_s = 0.0;
     let mut ev = Evaluator::new(p.tape);
     let mut sig = p.signals(&y);
@@ -274,6 +279,10 @@ pub fn plan_from(
         f = fn_;
         exact = en;
         rec.iterate(exact, f, |best| best.copy_from_slice(&y));
+        if rec.out_of_time() {
+            stop = StopReason::TimeBudget;
+            break;
+        }
     }
     rec.tape_s = tape_s;
     Ok(rec.finish(p, &mut ev, s.k, "centralized", stop))
