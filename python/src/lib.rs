@@ -253,16 +253,26 @@ fn smoothing_of(name: &str) -> PyResult<Smoothing> {
     }
 }
 
-/// A contiguous float64 array of `x` (any array-like), with its shape.
+/// A contiguous float64 array of `x` (any array-like of real numbers: bool, int, uint or
+/// float; complex, strings and objects are refused rather than cast), with its shape.
 fn float_array<'py>(
     py: Python<'py>,
     x: &Bound<'py, PyAny>,
+    name: &str,
 ) -> PyResult<(Vec<usize>, PyReadonlyArrayDyn<'py, f64>)> {
+    let np = py.import("numpy")?;
+    let raw = np.call_method1("asarray", (x,))?;
+    let dtype = raw.getattr("dtype")?;
+    let kind: String = dtype.getattr("kind")?.extract()?;
+    if !matches!(kind.as_str(), "b" | "i" | "u" | "f") {
+        return Err(PyTypeError::new_err(format!(
+            "`{name}` must hold real numbers, found an array of dtype {}",
+            dtype.str()?
+        )));
+    }
     let kwargs = PyDict::new(py);
     kwargs.set_item("dtype", "float64")?;
-    let arr = py
-        .import("numpy")?
-        .call_method("ascontiguousarray", (x,), Some(&kwargs))?;
+    let arr = np.call_method("ascontiguousarray", (raw,), Some(&kwargs))?;
     let arr: PyReadonlyArrayDyn<'py, f64> = arr.extract()?;
     let shape = arr.shape().to_vec();
     Ok((shape, arr))
@@ -287,6 +297,12 @@ fn signal_arrays<'py>(
     v: Option<&Bound<'py, PyAny>>,
     a: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<(Vec<usize>, SignalArrays<'py>)> {
+    if p.is_none() {
+        return Err(PyTypeError::new_err(
+            "a trajectory is needed: positions of shape (agents, samples, 3), a trajectory \
+             dict, JSON text or a Plan",
+        ));
+    }
     let mut shape0: Option<Vec<usize>> = None;
     let mut out = Vec::new();
     for (name, x) in [
@@ -298,7 +314,7 @@ fn signal_arrays<'py>(
             out.push(None);
             continue;
         };
-        let (shape, arr) = float_array(py, x)?;
+        let (shape, arr) = float_array(py, x, name)?;
         if shape.len() != 3 || shape[2] != 3 {
             return Err(PyValueError::new_err(format!(
                 "`{name}` must have shape (agents, samples, 3), found {}",
@@ -938,7 +954,7 @@ impl Mission {
         let starts = match starts.filter(|s| !s.is_none()) {
             None => plan::starts::resolve(m, seed).map_err(|e| plan_error(py, &e))?,
             Some(s) => {
-                let (shape, arr) = float_array(py, s)?;
+                let (shape, arr) = float_array(py, s, "starts")?;
                 if shape.len() != 2 || shape[1] != 3 {
                     return Err(PlanError::new_err(format!(
                         "`starts` must have shape (agents, 3), found {}",

@@ -165,3 +165,24 @@ def test_gradient_matches_finite_differences():
     assert gl.positions.shape == (2, m.samples + 5, 3)
     assert np.array_equal(gl.positions[:, : m.samples], g.positions)
     assert not gl.positions[:, m.samples:].any()
+
+
+def test_no_trajectory_and_odd_inputs_are_errors_not_crashes():
+    m = stlc.compile(RTAMT_STYLE)
+    n = m.samples
+    with pytest.raises(TypeError, match="a trajectory is needed"):
+        m.eval(None)
+    with pytest.raises(TypeError, match="a trajectory is needed"):
+        m.gradient({"positions": None})
+    with pytest.raises(ValueError):
+        m.eval(np.zeros((1, 0, 3)))
+    with pytest.raises(TypeError, match="must hold real numbers"):
+        m.eval([[["a", "b", "c"]]])
+    with pytest.raises(TypeError, match="must hold real numbers, found an array of dtype complex128"):
+        m.eval(np.zeros((1, n, 3), dtype=complex))
+    with pytest.raises(ValueError, match="shape"):
+        m.eval(42)
+    with pytest.raises(ValueError):
+        m.eval([[[0, 0, 0]], [[0, 0]]])  # ragged
+    with pytest.raises(stlc.TrajectoryError):
+        m.eval({"agents": []})
