@@ -392,7 +392,8 @@ impl Mission {
     }
 
     /// The signals of a trajectory given as a dict like the JSON file, JSON text, a Plan, or
-    /// arrays; and the number of samples it gave.
+    /// arrays; and the number of samples it gave (for JSON only when `count`, since that
+    /// reads the text once more; else 0).
     fn signals(
         &self,
         py: Python<'_>,
@@ -400,6 +401,7 @@ impl Mission {
         velocities: Option<&Bound<'_, PyAny>>,
         accelerations: Option<&Bound<'_, PyAny>>,
         tape: &Tape,
+        count: bool,
     ) -> PyResult<(Signals, usize)> {
         let json_text: Option<String> = if let Ok(s) = trajectory.cast::<PyString>() {
             Some(s.extract::<String>()?)
@@ -409,7 +411,7 @@ impl Mission {
             if let Some(p) = d.get_item("positions")? {
                 let v = d.get_item("velocities")?;
                 let a = d.get_item("accelerations")?;
-                return self.signals(py, &p, v.as_ref(), a.as_ref(), tape);
+                return self.signals(py, &p, v.as_ref(), a.as_ref(), tape, count);
             }
             let tolist = py.eval(c"lambda o: o.tolist()", None, None)?;
             let kwargs = PyDict::new(py);
@@ -430,11 +432,15 @@ impl Mission {
                      trajectory dict, JSON text or Plan",
                 ));
             }
-            let samples = stlc::traj::PlanFile::parse(&text)
-                .map(|f| f.samples())
-                .unwrap_or(0);
             return match stlc::traj::parse(&text, &self.mission, tape) {
-                Ok(sig) => Ok((sig, samples)),
+                Ok(sig) => {
+                    let samples = if count {
+                        PlanFile::parse(&text).map_or(0, |f| f.samples())
+                    } else {
+                        0
+                    };
+                    Ok((sig, samples))
+                }
                 Err(errors) => Err(self.trajectory_error(py, &errors, Some(&text))),
             };
         }
@@ -761,7 +767,7 @@ impl Mission {
     ) -> PyResult<Robustness> {
         let tape = self.tape(smoothing)?;
         let k = self.k_of(k)?;
-        let (sig, _) = self.signals(py, trajectory, velocities, accelerations, tape)?;
+        let (sig, _) = self.signals(py, trajectory, velocities, accelerations, tape, false)?;
         let dt = tape.dt();
         Ok(py.detach(|| {
             let mut ev = Evaluator::new(tape);
@@ -808,7 +814,7 @@ impl Mission {
     ) -> PyResult<f64> {
         let tape = &self.lse;
         let k = self.k_of(None)?;
-        let (sig, _) = self.signals(py, trajectory, velocities, accelerations, tape)?;
+        let (sig, _) = self.signals(py, trajectory, velocities, accelerations, tape, false)?;
         Ok(py.detach(|| {
             let mut best = f64::INFINITY;
             for _ in 0..repeats.max(1) {
@@ -843,7 +849,7 @@ impl Mission {
     ) -> PyResult<Gradient> {
         let tape = self.tape(smoothing)?;
         let k = self.k_of(k)?;
-        let (sig, samples) = self.signals(py, trajectory, velocities, accelerations, tape)?;
+        let (sig, samples) = self.signals(py, trajectory, velocities, accelerations, tape, true)?;
         let (smooth, grad) = py.detach(|| {
             let mut ev = Evaluator::new(tape);
             let mut grad = Signals::zeros(sig.agents, sig.samples);

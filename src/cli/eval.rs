@@ -76,20 +76,7 @@ pub fn run(args: Args) -> Exit {
     let satisfied = stlc::ir::satisfies(exact);
     let mut o = String::new();
     if args.json {
-        let lowest: Vec<stlc::traj::LowestTerm> =
-            stlc::ir::eval::lowest_conjuncts(&ev, stlc::plan::file::LOWEST_TERMS)
-                .iter()
-                .map(|l| stlc::traj::LowestTerm {
-                    agents: l
-                        .agents
-                        .iter()
-                        .map(|a| m.agents[a.0].name.clone())
-                        .collect(),
-                    robustness: l.value,
-                    term: l.conjunct.text.clone(),
-                    time_s: l.sample as f64 * tape.dt(),
-                })
-                .collect();
+        let lowest = stlc::traj::LowestTerm::list(&ev, stlc::plan::file::LOWEST_TERMS);
         writeln!(
             o,
             "{{\"robustness\": {}, \"smooth_robustness\": {}, \"delta\": {}, \"satisfied\": {satisfied}, \"lowest\": {}}}",

@@ -243,15 +243,14 @@ pub fn run(args: Args) -> Exit {
         Err(e) => return plan_error(e, args.color),
     };
 
-    let peaks: Vec<plan::Peaks> = result
-        .waypoints
-        .iter()
-        .map(|w| plan::peaks(&problem.map, w, plan::peak_steps(&problem.map)))
-        .collect();
-    let summary = summary(&src.name, &m, &problem, &method, seed, &result, &peaks);
-    let mut text = summary;
     let doc = (args.out.is_some() || args.plot.is_some() || !exports.is_empty())
         .then(|| plan::file::plan_file(&src.name, seed, &m, &problem, &method, &result));
+    // The lowest terms: plan.json's when it is written (one evaluation either way).
+    let lowest = match doc.as_ref().and_then(|d| d.lowest.clone()) {
+        Some(l) => l,
+        None => plan::file::lowest_terms(&problem, &result, plan::file::LOWEST_TERMS),
+    };
+    let mut text = summary(&src.name, &m, &problem, &method, seed, &result, &lowest);
     if let (Some(path), Some(doc)) = (&args.out, &doc) {
         let body = serde_json::to_string(doc).expect("JSON of finite numbers") + "\n";
         if let Err(e) = super::write_output(path, &body) {

@@ -78,7 +78,7 @@ pub fn summary(
     method: &Method,
     seed: u64,
     r: &Plan,
-    peaks: &[plan::Peaks],
+    lowest: &[stlc::traj::LowestTerm],
 ) -> String {
     let mut o = String::new();
     let sat = r.satisfied();
@@ -165,10 +165,7 @@ pub fn summary(
     )
     .unwrap();
     // What limits the margin: the lowest terms, their agents and critical times.
-    for (i, t) in plan::file::lowest_terms(p, r, LOWEST_SHOWN)
-        .iter()
-        .enumerate()
-    {
+    for (i, t) in lowest.iter().take(LOWEST_SHOWN).enumerate() {
         let mut text = t.term.clone();
         if text.chars().count() > TERM_WIDTH {
             text = text.chars().take(TERM_WIDTH - 3).collect::<String>() + "...";
@@ -214,7 +211,7 @@ pub fn summary(
     .unwrap();
     for (i, a) in m.agents.iter().enumerate() {
         let st = p.starts[i];
-        let pk = &peaks[i];
+        let pk = &plan::peaks(&p.map, &r.waypoints[i], plan::peak_steps(&p.map));
         let vmax = a.vel.hi.max(-a.vel.lo);
         let amax = a.acc.hi.max(-a.acc.lo);
         writeln!(

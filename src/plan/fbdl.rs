@@ -125,8 +125,8 @@ pub fn plan(
     let mut stop = StopReason::MaxIter;
 
     'attempts: for attempt in 0..=attempts {
-        if rec.interrupted() {
-            stop = StopReason::Interrupted;
+        if let Some(why) = rec.halted() {
+            stop = why;
             break;
         }
         if attempt > 0 {
@@ -217,12 +217,8 @@ pub fn plan(
                 (exact, smooth) = ev.exact_and_gradient(&sig, k, &mut grad, &want);
                 rec.tape_s += tt.elapsed().as_secs_f64();
                 rec.iterate(exact, smooth, |best| gather(&ex, agents, best));
-                if rec.interrupted() {
-                    stop = StopReason::Interrupted;
-                    break 'attempts;
-                }
-                if rec.out_of_time() {
-                    stop = StopReason::TimeBudget;
+                if let Some(why) = rec.halted() {
+                    stop = why;
                     break 'attempts;
                 }
                 if exact > abest_r {

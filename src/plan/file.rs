@@ -13,15 +13,7 @@ pub const LOWEST_TERMS: usize = 5;
 pub fn lowest_terms(p: &Problem, plan: &Plan, n: usize) -> Vec<LowestTerm> {
     let mut ev = crate::ir::Evaluator::new(p.tape);
     ev.exact(&plan.signals);
-    crate::ir::eval::lowest_conjuncts(&ev, n)
-        .into_iter()
-        .map(|l| LowestTerm {
-            agents: l.agents.iter().map(|a| p.names[a.0].clone()).collect(),
-            robustness: l.value,
-            term: l.conjunct.text.clone(),
-            time_s: l.sample as f64 * p.tape.dt(),
-        })
-        .collect()
+    LowestTerm::list(&ev, n)
 }
 
 /// The plan file of `plan`, made for `m` (read from `spec`) with `seed` and `method`.

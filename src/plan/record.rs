@@ -64,14 +64,22 @@ impl<'f> Recorder<'f> {
         }
     }
 
-    /// Gives the phase a time budget, s ([`Recorder::out_of_time`]).
+    /// Gives the phase a time budget, s ([`Recorder::halted`]).
     pub fn set_time_budget(&mut self, b: Option<f64>) {
         self.time_budget = b;
     }
 
-    /// Whether the time budget, if any, is used up.
-    pub fn out_of_time(&self) -> bool {
-        self.time_budget.is_some_and(|b| self.elapsed() >= b)
+    /// Why the solver must stop now, if it must: the progress callback asked to
+    /// ([`StopReason::Interrupted`]) or the time budget is used up
+    /// ([`StopReason::TimeBudget`]).
+    pub fn halted(&self) -> Option<StopReason> {
+        if self.interrupted {
+            Some(StopReason::Interrupted)
+        } else if self.time_budget.is_some_and(|b| self.elapsed() >= b) {
+            Some(StopReason::TimeBudget)
+        } else {
+            None
+        }
     }
 
     /// Seconds since [`Recorder::start`].
@@ -129,12 +137,6 @@ impl<'f> Recorder<'f> {
             max_iter: self.max_iter,
         });
         self.interrupted |= flow.is_break();
-    }
-
-    /// Whether the progress callback asked to stop (the solver then ends with
-    /// [`StopReason::Interrupted`]).
-    pub fn interrupted(&self) -> bool {
-        self.interrupted
     }
 
     /// Iterations so far.

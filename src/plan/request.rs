@@ -93,24 +93,30 @@ impl Request {
     /// Checks every setting that does not depend on the mission, so that a bad option is
     /// refused before a file is read.
     pub fn validate(&self) -> Result<(), PlanError> {
-        let (settings, sqp) = self.settings(self.k.unwrap_or(crate::ir::DEFAULT_K), 1);
+        let k = self.k.unwrap_or(crate::ir::DEFAULT_K);
+        self.checked(k, 1).map(|_| ())
+    }
+
+    /// FBDL's and the centralized solver's settings for `k` and `seed`, every range checked.
+    fn checked(&self, k: f64, seed: u64) -> Result<(Settings, SqpSettings), PlanError> {
+        let (settings, sqp) = self.settings(k, seed);
         settings.validate()?;
         sqp.validate()?;
         if self.block == 0 {
-            return invalid("block", "must be at least 1");
+            invalid("block", "must be at least 1")?;
         }
         if self.threads == Some(0) {
-            return invalid("threads", "must be at least 1");
+            invalid("threads", "must be at least 1")?;
         }
         if self.groups == Some(0) {
-            return invalid("groups", "must be at least 1");
+            invalid("groups", "must be at least 1")?;
         }
-        Ok(())
+        Ok((settings, sqp))
     }
 
     /// The method (solver and every setting) for mission `m`.
     pub fn method(&self, m: &Mission) -> Result<Method, PlanError> {
-        self.validate()?;
+        let (settings, sqp) = self.checked(self.k(m), self.seed(m))?;
         let agents = m.agents.len();
         let schedule = match self.groups {
             None => Schedule {
@@ -125,9 +131,6 @@ impl Request {
                 });
             }
         };
-        let (settings, sqp) = self.settings(self.k(m), self.seed(m));
-        settings.validate()?;
-        sqp.validate()?;
         Ok(match self.solver {
             Solver::Fbdl => Method::Fbdl {
                 settings,

@@ -139,6 +139,27 @@ pub struct LowestTerm {
     pub time_s: f64,
 }
 
+impl LowestTerm {
+    /// The `n` lowest terms after the last (whole) exact pass of `ev`, lowest first
+    /// ([`crate::ir::eval::lowest_conjuncts`]), with the tape's agent names and sample times.
+    pub fn list(ev: &crate::ir::Evaluator, n: usize) -> Vec<LowestTerm> {
+        let tape = ev.tape();
+        crate::ir::eval::lowest_conjuncts(ev, n)
+            .into_iter()
+            .map(|l| LowestTerm {
+                agents: l
+                    .agents
+                    .iter()
+                    .map(|a| tape.agent_names()[a.0].clone())
+                    .collect(),
+                robustness: l.value,
+                term: l.conjunct.text.clone(),
+                time_s: l.sample as f64 * tape.dt(),
+            })
+            .collect()
+    }
+}
+
 /// One iterate of a plan's history.
 #[derive(Clone, Copy, Debug, PartialEq, Deserialize, Serialize)]
 pub struct Iterate {

@@ -187,8 +187,8 @@ pub fn plan_from(
     let mut y_new = y.clone();
     // `max_iter` bounds the QPs solved; `iterations` counts the accepted steps.
     'outer: for _ in 1..=s.max_iter {
-        if rec.interrupted() {
-            stop = StopReason::Interrupted;
+        if let Some(why) = rec.halted() {
+            stop = why;
             break;
         }
         let tq = Instant::now();
@@ -279,10 +279,6 @@ pub fn plan_from(
         f = fn_;
         exact = en;
         rec.iterate(exact, f, |best| best.copy_from_slice(&y));
-        if rec.out_of_time() {
-            stop = StopReason::TimeBudget;
-            break;
-        }
     }
     rec.tape_s = tape_s;
     Ok(rec.finish(p, &mut ev, s.k, "centralized", stop))
