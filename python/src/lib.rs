@@ -338,6 +338,39 @@ fn signal_arrays<'py>(
 }
 
 impl Mission {
+    /// What `eval` computes once the trajectory is converted: both passes, the error bound
+    /// and the lowest terms.
+    fn robustness_of(&self, tape: &Tape, sig: &Signals, k: f64) -> Robustness {
+        let mut ev = Evaluator::new(tape);
+        let smooth = ev.smooth(sig, k);
+        let exact = ev.exact(sig);
+        let (down, up) = tape.error_bound(k);
+        let lowest: Vec<Conjunct> =
+            stlc::ir::eval::lowest_conjuncts(&ev, stlc::plan::file::LOWEST_TERMS)
+                .iter()
+                .map(|l| Conjunct {
+                    text: l.conjunct.text.clone(),
+                    value: l.value,
+                    time: l.sample as f64 * tape.dt(),
+                    sample: l.sample,
+                    agents: l
+                        .agents
+                        .iter()
+                        .map(|a| tape.agent_names()[a.0].clone())
+                        .collect(),
+                })
+                .collect();
+        Robustness {
+            robustness: exact,
+            smooth_robustness: smooth,
+            delta: down.max(up),
+            satisfied: stlc::ir::satisfies(exact),
+            k,
+            lowest: lowest.first().cloned(),
+            lowest_conjuncts: lowest,
+        }
+    }
+
     fn tape(&self, smoothing: &str) -> PyResult<&Tape> {
         match smoothing_of(smoothing)? {
             Smoothing::Lse => Ok(&self.lse),
@@ -768,37 +801,7 @@ impl Mission {
         let tape = self.tape(smoothing)?;
         let k = self.k_of(k)?;
         let (sig, _) = self.signals(py, trajectory, velocities, accelerations, tape, false)?;
-        let dt = tape.dt();
-        Ok(py.detach(|| {
-            let mut ev = Evaluator::new(tape);
-            let smooth = ev.smooth(&sig, k);
-            let exact = ev.exact(&sig);
-            let (down, up) = tape.error_bound(k);
-            let lowest: Vec<Conjunct> =
-                stlc::ir::eval::lowest_conjuncts(&ev, stlc::plan::file::LOWEST_TERMS)
-                    .iter()
-                    .map(|l| Conjunct {
-                        text: l.conjunct.text.clone(),
-                        value: l.value,
-                        time: l.sample as f64 * dt,
-                        sample: l.sample,
-                        agents: l
-                            .agents
-                            .iter()
-                            .map(|a| self.mission.agents[a.0].name.clone())
-                            .collect(),
-                    })
-                    .collect();
-            Robustness {
-                robustness: exact,
-                smooth_robustness: smooth,
-                delta: down.max(up),
-                satisfied: stlc::ir::satisfies(exact),
-                k,
-                lowest: lowest.first().cloned(),
-                lowest_conjuncts: lowest,
-            }
-        }))
+        Ok(py.detach(|| self.robustness_of(tape, &sig, k)))
     }
 
     /// For benchmarks: seconds per evaluation inside the library (what `eval` computes, from
@@ -819,12 +822,7 @@ impl Mission {
             let mut best = f64::INFINITY;
             for _ in 0..repeats.max(1) {
                 let t0 = Instant::now();
-                let mut ev = Evaluator::new(tape);
-                let smooth = ev.smooth(&sig, k);
-                let exact = ev.exact(&sig);
-                let lowest =
-                    stlc::ir::eval::lowest_conjuncts(&ev, stlc::plan::file::LOWEST_TERMS).len();
-                std::hint::black_box((smooth, exact, lowest));
+                std::hint::black_box(self.robustness_of(tape, &sig, k));
                 best = best.min(t0.elapsed().as_secs_f64());
             }
             best
