@@ -63,6 +63,7 @@ fn stop_reason(stop: plan::StopReason, method: &Method) -> String {
         plan::StopReason::SolverFailed => "the QP solver failed".to_string(),
         plan::StopReason::TimeBudget => "time budget used up".to_string(),
         plan::StopReason::Interrupted => "interrupted".to_string(),
+        plan::StopReason::PeerLost => "an agent was lost".to_string(),
     }
 }
 

@@ -56,6 +56,21 @@ pub struct Evaluator<'t> {
     smooth_k: Option<f64>,
     /// For incremental passes: the agents each instruction reads, and the second buffer.
     inc: Option<Incremental>,
+    /// For one agent of a distributed plan: what it cannot compute ([`Evaluator::restrict`]).
+    foreign: Option<Foreign>,
+}
+
+/// The part of the tape an agent of a distributed plan does not compute: the instructions that
+/// read an agent whose signals it does not know. The root operands among them (terms of the
+/// mission's conjunction) take the values their owners send ([`Evaluator::set_term`]).
+struct Foreign {
+    /// Per instruction: whether it reads only known agents.
+    computable: Vec<bool>,
+    /// Per instruction: the root operand it is, if it is one (its first position).
+    term_of: Vec<Option<usize>>,
+    /// Per root operand: its given exact and smooth values at sample 0.
+    exact: Vec<f64>,
+    smooth: Vec<f64>,
 }
 
 /// What a pass's values are of.
@@ -184,6 +199,77 @@ impl<'t> Evaluator<'t> {
             ubz: vec![Boltz::EMPTY; until],
             smooth_k: None,
             inc: None,
+            foreign: None,
+        }
+    }
+
+    /// Makes this evaluator one agent's in a distributed plan, which knows the signals of the
+    /// agents `known` only: an instruction that reads any other agent is never computed, and
+    /// the terms of the mission's top-level conjunction among them take the values given with
+    /// [`Evaluator::set_term`] (NaN until then). Every instruction that reads only known agents
+    /// computes what it does in a whole evaluator, so the robustness (exact and smooth) is the
+    /// whole evaluator's, bit for bit, once every foreign term has its current value, and so is
+    /// the gradient for any known agent that every term reading it is computable for.
+    pub fn restrict(&mut self, known: &[bool]) {
+        assert_eq!(known.len(), self.tape.agents, "one flag per agent");
+        let reads = self.tape.reads();
+        let computable: Vec<bool> = reads
+            .iter()
+            .map(|r| r.iter().all(|&a| known[a as usize]))
+            .collect();
+        let mut term_of = vec![None; self.tape.instrs.len()];
+        let terms = self.terms();
+        for (j, s) in terms.iter().enumerate().rev() {
+            term_of[s.index()] = Some(j);
+        }
+        self.foreign = Some(Foreign {
+            computable,
+            term_of,
+            exact: vec![f64::NAN; terms.len()],
+            smooth: vec![f64::NAN; terms.len()],
+        });
+        if let Some(inc) = self.inc.as_mut() {
+            inc.key = None;
+            inc.other_key = None;
+        }
+    }
+
+    /// The terms of the mission's top-level conjunction (the root's operands when it is a
+    /// `min`, else the root alone), in tape order: what [`crate::ir::Coupling::terms`] lists.
+    pub fn terms(&self) -> Vec<SlotId> {
+        match &self.tape.get(self.tape.root).op {
+            Op::Min(xs, _) => xs.clone(),
+            _ => vec![self.tape.root],
+        }
+    }
+
+    /// Whether this evaluator computes instruction `s` itself (always, unless
+    /// [`Evaluator::restrict`]ed).
+    pub fn computes(&self, s: SlotId) -> bool {
+        self.foreign
+            .as_ref()
+            .is_none_or(|f| f.computable[s.index()])
+    }
+
+    /// Gives foreign term `j` (position in [`Evaluator::terms`]) its exact and smooth values at
+    /// sample 0, as its owner computed them; the next passes use them.
+    pub fn set_term(&mut self, j: usize, exact: f64, smooth: f64) {
+        let Some(f) = self.foreign.as_mut() else {
+            return;
+        };
+        let (old_e, old_s) = (f.exact[j], f.smooth[j]);
+        if old_e.to_bits() == exact.to_bits() && old_s.to_bits() == smooth.to_bits() {
+            return;
+        }
+        f.exact[j] = exact;
+        f.smooth[j] = smooth;
+        let slot = self.terms()[j].index();
+        let root = self.tape.root.index();
+        if let Some(inc) = self.inc.as_mut() {
+            for stale in [&mut inc.stale, &mut inc.other_stale] {
+                stale[slot] = true;
+                stale[root] = true;
+            }
         }
     }
 
@@ -464,6 +550,21 @@ impl<'t> Evaluator<'t> {
         let tape = self.tape;
         let ins = &tape.instrs[idx];
         let (lo, hi, o) = (ins.lo, ins.hi, self.offset[idx]);
+        if let Some(f) = &self.foreign
+            && !f.computable[idx]
+        {
+            // Only sample 0 of a term is read (by the root, which has that sample only).
+            if let Some(j) = f.term_of[idx]
+                && lo == 0
+                && hi > 0
+            {
+                self.val[o] = match mode {
+                    Mode::Exact => f.exact[j],
+                    Mode::Smooth(_) => f.smooth[j],
+                };
+            }
+            return;
+        }
         let n = hi - lo;
         // The output is written after the operands are read: split the buffer at this slot
         // (operands always come first).
@@ -661,6 +762,9 @@ impl<'t> Evaluator<'t> {
         let ins = &tape.instrs[idx];
         let (lo, hi, o) = (ins.lo, ins.hi, self.offset[idx]);
         let n = hi - lo;
+        if self.foreign.as_ref().is_some_and(|f| !f.computable[idx]) {
+            return;
+        }
         let (abefore, arest) = self.adj.split_at_mut(o);
         let g = &arest[..n];
         if g.iter().all(|x| *x == 0.0) {

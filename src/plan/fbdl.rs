@@ -25,7 +25,7 @@
 //! solver uses too.
 
 use super::agent::{Agent, Exchange, Shared};
-use super::outcome::{Plan, Progress, StopReason, satisfies};
+use super::outcome::{Plan, Progress, Projections, QpFailures, StopReason, satisfies};
 use super::record::Recorder;
 use super::{PlanError, Problem, Schedule, Settings};
 use crate::ir::{Evaluator, Signals};
@@ -82,6 +82,54 @@ pub fn validate(p: &Problem, s: &Settings, sched: &Schedule) -> Result<(), PlanE
     Ok(())
 }
 
+/// What Algorithm 1's driver ([`drive`]) asks of the agents it runs: all of them in this
+/// process ([`InProcess`]), or one vehicle of a distributed plan ([`super::peer`]). Every
+/// method does the same arithmetic on the agents it holds; a distributed fleet also exchanges
+/// what its neighbours need, and fails with the [`Lost`] peer when one is gone.
+pub(crate) trait Fleet {
+    /// Iterate 0, the hover point: its exact and smooth robustness (and the gradient).
+    fn initial(&mut self, k: f64) -> Result<(f64, f64), Lost>;
+    /// A restart: agent `a` flies towards `targets[a]`; the new point's exact robustness.
+    fn restart(&mut self, targets: &[[f64; 3]], k: f64) -> Result<f64, Lost>;
+    /// A continuation phase: every agent back at the run's best point (see
+    /// [`Fleet::keep_run_best`]), evaluated with the phase's `k`; its exact robustness.
+    fn back_to_run_best(&mut self, k: f64) -> Result<f64, Lost>;
+    /// The current point is the run's best.
+    fn keep_run_best(&mut self);
+    /// One iteration: `group` steps, the iterate is evaluated, the gradient computed for
+    /// `next`; its exact and smooth robustness.
+    fn iterate(
+        &mut self,
+        group: &[usize],
+        next: &[usize],
+        alpha: f64,
+        gamma: f64,
+        k: f64,
+    ) -> Result<(f64, f64), Lost>;
+    /// Copies the current point (the part this fleet holds) into `best`, laid out as
+    /// [`super::Problem::hover`].
+    fn write(&self, best: &mut [f64]);
+    /// Whether to stop now, decided the same way for every agent: `local` is this process's
+    /// view (time budget, interrupt); a distributed fleet takes its coordinator's.
+    fn agree(&mut self, local: Option<StopReason>) -> Result<Option<StopReason>, Lost>;
+    /// Seconds spent in the subproblems and in the tape so far.
+    fn times(&self) -> (f64, f64);
+    /// The failed and the solved projections of the agents it holds.
+    fn take_counts(&mut self) -> (QpFailures, Projections);
+}
+
+/// A distributed plan lost a peer: who and why (a dead process, a timeout).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Lost(pub String);
+
+/// How a run of [`drive`] ended.
+pub(crate) struct Driven<'f> {
+    pub rec: Recorder<'f>,
+    pub stop: StopReason,
+    /// The peer a distributed plan lost, if it lost one.
+    pub lost: Option<Lost>,
+}
+
 /// Runs Algorithm 1 on `p`.
 pub fn plan(
     p: &Problem,
@@ -90,42 +138,65 @@ pub fn plan(
     progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Plan, PlanError> {
     validate(p, s, sched)?;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(s.threads)
-        .build()
-        .map_err(|e| PlanError::Setting(format!("cannot start threads: {e}")))?;
+    let mut fleet = InProcess::new(p, s)?;
+    let Driven { mut rec, stop, .. } = drive(p, s, sched, &mut fleet, progress);
+    let (failures, projections) = fleet.take_counts();
+    rec.failures.merge(&failures);
+    rec.projections.merge(&projections);
+    (rec.qp_s, rec.tape_s) = fleet.times();
+    Ok(rec.finish(p, &mut fleet.ev, s.k, "fbdl", stop))
+}
 
-    let agents = p.agents();
-    let n1 = p.n1();
-    let hover = p.hover();
-    let mut fleet: Vec<Agent> = (0..agents)
-        .map(|a| Agent::new(p, a, s.projector))
-        .collect::<Result<_, _>>()?;
-    let mut ex = Shared::new(hover.clone(), 3 * n1);
-    let mut grads = vec![vec![0.0; 3 * n1]; agents];
+/// The restart targets of `attempt`, one per agent in order (every process draws them all).
+fn restart_targets(p: &Problem, s: &Settings, attempt: usize) -> Vec<[f64; 3]> {
+    let mut rng = ChaCha8Rng::seed_from_u64(s.seed);
+    rng.set_stream(attempt as u64);
+    (0..p.agents())
+        .map(|a| restart_target(p, a, &mut rng))
+        .collect()
+}
 
+/// Algorithm 1 with its continuation and restarts over `fleet` (settings checked).
+pub(crate) fn drive<'f>(
+    p: &Problem,
+    s: &Settings,
+    sched: &Schedule,
+    fleet: &mut dyn Fleet,
+    progress: &'f mut dyn FnMut(&Progress) -> ControlFlow<()>,
+) -> Driven<'f> {
     let mut rec = Recorder::start(s.max_iter, progress);
     rec.set_time_budget(s.time_budget);
+    match drive_runs(p, s, sched, fleet, &mut rec) {
+        Ok(stop) => Driven {
+            rec,
+            stop,
+            lost: None,
+        },
+        Err(lost) => Driven {
+            rec,
+            stop: StopReason::PeerLost,
+            lost: Some(lost),
+        },
+    }
+}
+
+fn drive_runs(
+    p: &Problem,
+    s: &Settings,
+    sched: &Schedule,
+    fleet: &mut dyn Fleet,
+    rec: &mut Recorder,
+) -> Result<StopReason, Lost> {
     // Anytime: with a time budget, runs go on (restarts without limit) until it is used up,
     // satisfied or not; without, an unsatisfied run is followed by continuation, then restarts.
     let anytime = s.time_budget.is_some();
     let attempts = if anytime { usize::MAX } else { s.restarts };
-    // Incremental: an iteration recomputes only what reads the group that moved, the adjoint
-    // only what reads the next group, and neither for the terms whose weight in the smooth
-    // minimum is exactly 0 (all bit-identical to whole passes).
-    let mut ev = Evaluator::incremental(p.tape);
-    let mut want = vec![false; agents];
-    let mut sig = p.signals(&hover);
-    let mut grad = Signals::zeros(agents, p.map.samples);
-    let mut smooth = ev.gradient(&sig, s.k, &mut grad);
-    let mut exact = ev.exact(&sig);
-    rec.initial(&hover, exact, smooth);
-    let mut abest = hover.clone();
-    let mut in_group = vec![false; agents];
+    let (mut exact, smooth) = fleet.initial(s.k)?;
+    rec.initial(&p.hover(), exact, smooth);
     let mut stop = StopReason::MaxIter;
 
     'attempts: for attempt in 0..=attempts {
-        if let Some(why) = rec.halted() {
+        if let Some(why) = fleet.agree(rec.halted())? {
             stop = why;
             break;
         }
@@ -135,24 +206,10 @@ pub fn plan(
             }
             // Multi-start: a new feasible initial point, each agent flying as fast as its
             // limits allow towards a random point of the workspace.
-            let tq = Instant::now();
-            let mut rng = ChaCha8Rng::seed_from_u64(s.seed);
-            rng.set_stream(attempt as u64);
-            for (a, agent) in fleet.iter_mut().enumerate() {
-                agent.fly_towards(restart_target(p, a, &mut rng));
-                ex.publish(a, agent.waypoints());
-            }
-            rec.qp_s += tq.elapsed().as_secs_f64();
-            let tt = Instant::now();
-            for a in 0..agents {
-                p.fill_signals(a, ex.waypoints(a), &mut sig);
-            }
-            ev.gradient(&sig, s.k, &mut grad);
-            exact = ev.exact(&sig);
-            rec.tape_s += tt.elapsed().as_secs_f64();
+            exact = fleet.restart(&restart_targets(p, s, attempt), s.k)?;
         }
         let mut abest_r = exact;
-        gather(&ex, agents, &mut abest);
+        fleet.keep_run_best();
         for phase in 0..=s.k_steps {
             // Continuation on k: an unsatisfied run goes on from its best iterate with a
             // sharper smoothing (k × 4 per step), the smooth optimum nearer the exact one.
@@ -161,69 +218,26 @@ pub fn plan(
                 if satisfies(rec.best_robustness()) && !anytime {
                     break;
                 }
-                for (a, agent) in fleet.iter_mut().enumerate() {
-                    agent.set_waypoints(&abest[a * 3 * n1..(a + 1) * 3 * n1]);
-                    ex.publish(a, agent.waypoints());
-                    p.fill_signals(a, ex.waypoints(a), &mut sig);
-                }
-                let tt = Instant::now();
-                ev.gradient(&sig, k, &mut grad);
-                exact = ev.exact(&sig);
-                rec.tape_s += tt.elapsed().as_secs_f64();
+                exact = fleet.back_to_run_best(k)?;
             }
             let (mut reference, mut last_gain) = (exact, 0);
             for r in 1.. {
-                let group = sched.group(r);
-                in_group.iter_mut().for_each(|x| *x = false);
-                for &a in group {
-                    in_group[a] = true;
-                }
-                let gamma = s.step.gamma(r);
-                let tq = Instant::now();
-                let alpha = s.alpha;
-                let step = |(agent, g): (&mut Agent, &mut Vec<f64>)| {
-                    p.pull_gradient(agent.index(), &grad, g);
-                    agent.step(g, alpha, gamma);
-                };
-                if s.threads == 1 || group.len() == 1 {
-                    // (no hand-over to the pool: one agent's step is tens of microseconds)
-                    fleet
-                        .iter_mut()
-                        .zip(grads.iter_mut())
-                        .filter(|(agent, _)| in_group[agent.index()])
-                        .for_each(step);
-                } else {
-                    pool.install(|| {
-                        fleet
-                            .par_iter_mut()
-                            .zip(grads.par_iter_mut())
-                            .filter(|(agent, _)| in_group[agent.index()])
-                            .for_each(step);
-                    });
-                }
-                for &a in group {
-                    ex.publish(a, fleet[a].waypoints());
-                }
-                rec.qp_s += tq.elapsed().as_secs_f64();
-                let tt = Instant::now();
-                for &a in group {
-                    p.fill_signals(a, ex.waypoints(a), &mut sig);
-                }
-                // The gradient is used next by the next group only.
-                want.iter_mut().for_each(|x| *x = false);
-                for &a in sched.group(r + 1) {
-                    want[a] = true;
-                }
-                (exact, smooth) = ev.exact_and_gradient(&sig, k, &mut grad, &want);
-                rec.tape_s += tt.elapsed().as_secs_f64();
-                rec.iterate(exact, smooth, |best| gather(&ex, agents, best));
-                if let Some(why) = rec.halted() {
+                let smooth;
+                (exact, smooth) = fleet.iterate(
+                    sched.group(r),
+                    sched.group(r + 1),
+                    s.alpha,
+                    s.step.gamma(r),
+                    k,
+                )?;
+                rec.iterate(exact, smooth, |best| fleet.write(best));
+                if let Some(why) = fleet.agree(rec.halted())? {
                     stop = why;
                     break 'attempts;
                 }
                 if exact > abest_r {
                     abest_r = exact;
-                    gather(&ex, agents, &mut abest);
+                    fleet.keep_run_best();
                 }
                 // The run's best: a phase starts from it, so this is the phase's best too.
                 if abest_r > reference + s.threshold {
@@ -245,9 +259,181 @@ pub fn plan(
             }
         }
     }
-    for agent in &mut fleet {
-        rec.failures.merge(&agent.take_failures());
-        rec.projections.merge(&agent.take_projections());
+    Ok(stop)
+}
+
+/// Every agent in this process, sharing one flat copy of the waypoints ([`Shared`]) and one
+/// incremental evaluator of the whole tape.
+pub(crate) struct InProcess<'p, 't> {
+    p: &'p Problem<'t>,
+    threads: usize,
+    pool: rayon::ThreadPool,
+    fleet: Vec<Agent>,
+    ex: Shared,
+    grads: Vec<Vec<f64>>,
+    pub ev: Evaluator<'t>,
+    sig: Signals,
+    grad: Signals,
+    want: Vec<bool>,
+    in_group: Vec<bool>,
+    /// The run's best point.
+    abest: Vec<f64>,
+    qp_s: f64,
+    tape_s: f64,
+}
+
+impl<'p, 't> InProcess<'p, 't> {
+    fn new(p: &'p Problem<'t>, s: &Settings) -> Result<Self, PlanError> {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(s.threads)
+            .build()
+            .map_err(|e| PlanError::Setting(format!("cannot start threads: {e}")))?;
+        let agents = p.agents();
+        let n1 = p.n1();
+        let hover = p.hover();
+        let fleet: Vec<Agent> = (0..agents)
+            .map(|a| Agent::new(p, a, s.projector))
+            .collect::<Result<_, _>>()?;
+        // Incremental: an iteration recomputes only what reads the group that moved, the
+        // adjoint only what reads the next group, and neither for the terms whose weight in
+        // the smooth minimum is exactly 0 (all bit-identical to whole passes).
+        Ok(InProcess {
+            p,
+            threads: s.threads,
+            pool,
+            fleet,
+            ex: Shared::new(hover.clone(), 3 * n1),
+            grads: vec![vec![0.0; 3 * n1]; agents],
+            ev: Evaluator::incremental(p.tape),
+            sig: p.signals(&hover),
+            grad: Signals::zeros(agents, p.map.samples),
+            want: vec![false; agents],
+            in_group: vec![false; agents],
+            abest: hover,
+            qp_s: 0.0,
+            tape_s: 0.0,
+        })
     }
-    Ok(rec.finish(p, &mut ev, s.k, "fbdl", stop))
+
+    /// The gradient for everyone and the exact robustness of the current signals.
+    fn evaluate_all(&mut self, k: f64) -> (f64, f64) {
+        let tt = Instant::now();
+        let smooth = self.ev.gradient(&self.sig, k, &mut self.grad);
+        let exact = self.ev.exact(&self.sig);
+        self.tape_s += tt.elapsed().as_secs_f64();
+        (exact, smooth)
+    }
+}
+
+impl Fleet for InProcess<'_, '_> {
+    fn initial(&mut self, k: f64) -> Result<(f64, f64), Lost> {
+        Ok(self.evaluate_all(k))
+    }
+
+    fn restart(&mut self, targets: &[[f64; 3]], k: f64) -> Result<f64, Lost> {
+        let tq = Instant::now();
+        for (a, agent) in self.fleet.iter_mut().enumerate() {
+            agent.fly_towards(targets[a]);
+            self.ex.publish(a, agent.waypoints());
+        }
+        self.qp_s += tq.elapsed().as_secs_f64();
+        let tt = Instant::now();
+        for a in 0..self.fleet.len() {
+            self.p.fill_signals(a, self.ex.waypoints(a), &mut self.sig);
+        }
+        self.tape_s += tt.elapsed().as_secs_f64();
+        Ok(self.evaluate_all(k).0)
+    }
+
+    fn back_to_run_best(&mut self, k: f64) -> Result<f64, Lost> {
+        let per = 3 * self.p.n1();
+        for (a, agent) in self.fleet.iter_mut().enumerate() {
+            agent.set_waypoints(&self.abest[a * per..(a + 1) * per]);
+            self.ex.publish(a, agent.waypoints());
+            self.p.fill_signals(a, self.ex.waypoints(a), &mut self.sig);
+        }
+        Ok(self.evaluate_all(k).0)
+    }
+
+    fn keep_run_best(&mut self) {
+        gather(&self.ex, self.fleet.len(), &mut self.abest);
+    }
+
+    fn iterate(
+        &mut self,
+        group: &[usize],
+        next: &[usize],
+        alpha: f64,
+        gamma: f64,
+        k: f64,
+    ) -> Result<(f64, f64), Lost> {
+        let p = self.p;
+        self.in_group.iter_mut().for_each(|x| *x = false);
+        for &a in group {
+            self.in_group[a] = true;
+        }
+        let tq = Instant::now();
+        let grad = &self.grad;
+        let in_group = &self.in_group;
+        let step = |(agent, g): (&mut Agent, &mut Vec<f64>)| {
+            p.pull_gradient(agent.index(), grad, g);
+            agent.step(g, alpha, gamma);
+        };
+        if self.threads == 1 || group.len() == 1 {
+            // (no hand-over to the pool: one agent's step is tens of microseconds)
+            self.fleet
+                .iter_mut()
+                .zip(self.grads.iter_mut())
+                .filter(|(agent, _)| in_group[agent.index()])
+                .for_each(step);
+        } else {
+            let (fleet, grads) = (&mut self.fleet, &mut self.grads);
+            self.pool.install(|| {
+                fleet
+                    .par_iter_mut()
+                    .zip(grads.par_iter_mut())
+                    .filter(|(agent, _)| in_group[agent.index()])
+                    .for_each(step);
+            });
+        }
+        for &a in group {
+            self.ex.publish(a, self.fleet[a].waypoints());
+        }
+        self.qp_s += tq.elapsed().as_secs_f64();
+        let tt = Instant::now();
+        for &a in group {
+            p.fill_signals(a, self.ex.waypoints(a), &mut self.sig);
+        }
+        // The gradient is used next by the next group only.
+        self.want.iter_mut().for_each(|x| *x = false);
+        for &a in next {
+            self.want[a] = true;
+        }
+        let r = self
+            .ev
+            .exact_and_gradient(&self.sig, k, &mut self.grad, &self.want);
+        self.tape_s += tt.elapsed().as_secs_f64();
+        Ok(r)
+    }
+
+    fn write(&self, best: &mut [f64]) {
+        gather(&self.ex, self.fleet.len(), best);
+    }
+
+    fn agree(&mut self, local: Option<StopReason>) -> Result<Option<StopReason>, Lost> {
+        Ok(local)
+    }
+
+    fn times(&self) -> (f64, f64) {
+        (self.qp_s, self.tape_s)
+    }
+
+    fn take_counts(&mut self) -> (QpFailures, Projections) {
+        let (mut f, mut pr) = (QpFailures::default(), Projections::default());
+        for agent in &mut self.fleet {
+            f.merge(&agent.take_failures());
+            pr.merge(&agent.take_projections());
+        }
+        (f, pr)
+    }
 }

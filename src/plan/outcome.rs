@@ -40,6 +40,9 @@ pub enum StopReason {
     /// The progress callback asked to stop (Ctrl-C in Python, a caller's deadline); the plan
     /// is the best iterate so far.
     Interrupted,
+    /// A distributed plan lost one of its agents (a dead process, a timeout): the plan is the
+    /// best iterate every agent knew, and incomplete.
+    PeerLost,
 }
 
 impl StopReason {
@@ -54,6 +57,7 @@ impl StopReason {
             StopReason::SolverFailed => "SolverFailed",
             StopReason::TimeBudget => "TimeBudget",
             StopReason::Interrupted => "Interrupted",
+            StopReason::PeerLost => "PeerLost",
         }
     }
 }
