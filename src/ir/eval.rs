@@ -213,10 +213,12 @@ impl<'t> Evaluator<'t> {
     pub fn restrict(&mut self, known: &[bool]) {
         assert_eq!(known.len(), self.tape.agents, "one flag per agent");
         let reads = self.tape.reads();
-        let computable: Vec<bool> = reads
+        let mut computable: Vec<bool> = reads
             .iter()
             .map(|r| r.iter().all(|&a| known[a as usize]))
             .collect();
+        // The root combines the terms, whoever computed them.
+        computable[self.tape.root.index()] = true;
         let mut term_of = vec![None; self.tape.instrs.len()];
         let terms = self.terms();
         for (j, s) in terms.iter().enumerate().rev() {

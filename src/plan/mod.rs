@@ -31,6 +31,7 @@ pub mod central;
 pub mod fbdl;
 pub mod file;
 pub mod outcome;
+pub mod peer;
 pub mod qp;
 mod record;
 pub mod request;
@@ -47,6 +48,7 @@ pub use central::{Polish, SqpSettings};
 pub use outcome::{
     HistoryEntry, Phase, Plan, Progress, Projections, QpFailures, StopReason, satisfies,
 };
+pub use record::Record;
 pub use request::Request;
 
 /// Which solver: the one enum that names them.

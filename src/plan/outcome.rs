@@ -60,6 +60,24 @@ impl StopReason {
             StopReason::PeerLost => "PeerLost",
         }
     }
+
+    /// The reason named `name` ([`StopReason::name`]).
+    pub fn from_name(name: &str) -> Option<StopReason> {
+        use StopReason::*;
+        [
+            MaxIter,
+            Budget,
+            Stalled,
+            Converged,
+            LineSearch,
+            SolverFailed,
+            TimeBudget,
+            Interrupted,
+            PeerLost,
+        ]
+        .into_iter()
+        .find(|r| r.name() == name)
+    }
 }
 
 /// One line of a plan's history.

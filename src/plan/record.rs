@@ -158,12 +158,77 @@ impl<'f> Recorder<'f> {
         solver: &'static str,
         stop: StopReason,
     ) -> Plan {
-        let t_term = self.elapsed();
-        let signals = p.signals(&self.best);
+        let (record, best) = self.into_record();
+        record.into_plan(p, &best, ev, k, solver, stop)
+    }
+
+    /// What it recorded, and the best iterate.
+    pub fn into_record(self) -> (Record, Vec<f64>) {
+        (
+            Record {
+                t_term: self.elapsed(),
+                history: self.history,
+                best_r: self.best_r,
+                best_iter: self.best_iter,
+                t_sat: self.t_sat,
+                sat_iter: self.sat_iter,
+                iterations: self.iterations,
+                qp_s: self.qp_s,
+                tape_s: self.tape_s,
+                failures: self.failures,
+                projections: self.projections,
+            },
+            self.best,
+        )
+    }
+}
+
+/// What a [`Recorder`] recorded, its best iterate aside (a distributed plan's agents each
+/// hold their own part of it).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Record {
+    /// Every iterate's robustness.
+    pub history: Vec<HistoryEntry>,
+    /// The best exact robustness.
+    pub best_r: f64,
+    /// Its iteration.
+    pub best_iter: usize,
+    /// Time and iteration of the first satisfying iterate.
+    pub t_sat: Option<f64>,
+    /// See `t_sat`.
+    pub sat_iter: Option<usize>,
+    /// Iterations.
+    pub iterations: usize,
+    /// Wall-clock time, s.
+    pub t_term: f64,
+    /// Time in the subproblems, s.
+    pub qp_s: f64,
+    /// Time in the tape, s.
+    pub tape_s: f64,
+    /// Failed subproblems.
+    pub failures: QpFailures,
+    /// How the projections were solved.
+    pub projections: Projections,
+}
+
+impl Record {
+    /// The plan of the best iterate `best` (laid out as [`Problem::hover`]), evaluated once
+    /// more (exactly, and smoothly with `k`).
+    pub fn into_plan(
+        self,
+        p: &Problem,
+        best: &[f64],
+        ev: &mut Evaluator,
+        k: f64,
+        solver: &'static str,
+        stop: StopReason,
+    ) -> Plan {
+        let t_term = self.t_term;
+        let signals = p.signals(best);
         let robustness = ev.exact(&signals);
         let smooth_robustness = ev.smooth(&signals, k);
         Plan {
-            waypoints: p.waypoints_of(&self.best),
+            waypoints: p.waypoints_of(best),
             signals,
             robustness,
             smooth_robustness,

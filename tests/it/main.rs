@@ -6,6 +6,7 @@ mod bench;
 mod checked;
 mod cli;
 mod diagnostics;
+mod distributed;
 mod eval;
 mod export;
 mod front;
