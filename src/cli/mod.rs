@@ -11,11 +11,14 @@ use clap::{Parser, Subcommand};
 use std::io::{IsTerminal, Read};
 use std::process::ExitCode;
 
+#[cfg(feature = "distributed")]
+mod agent;
 mod bench;
 mod check;
 mod dump_ir;
 mod eval;
 mod export;
+mod launch;
 mod picture;
 mod plan;
 mod plan_summary;
@@ -32,6 +35,8 @@ pub enum Exit {
     Usage = 2,
     /// Evaluated, and the mission is not satisfied.
     Unsatisfied = 3,
+    /// A distributed plan lost an agent, or one never showed up.
+    Lost = 4,
     /// Interrupted by Ctrl-C (SIGINT).
     Interrupted = 130,
 }
@@ -76,6 +81,10 @@ enum Command {
     View(picture::ViewArgs),
     /// Export a plan for a flight stack: Crazyswarm polynomials, setpoint streams, JSON pieces.
     Export(export::Args),
+    /// Run one vehicle of a distributed plan (FBDL over Zenoh); `stlc plan --distributed`
+    /// starts one per vehicle.
+    #[cfg(feature = "distributed")]
+    Agent(Box<agent::Args>),
 }
 
 /// When to colour diagnostics.
@@ -109,6 +118,11 @@ pub fn main() -> ExitCode {
     // as shells expect of an interrupted command. Files are written atomically, so none is
     // left half-written.
     let _ = ctrlc::set_handler(|| {
+        // A launcher of agent processes stops them first (`stlc plan --distributed`).
+        if launch::LAUNCHING.load(std::sync::atomic::Ordering::SeqCst) {
+            launch::INTERRUPTED.store(true, std::sync::atomic::Ordering::SeqCst);
+            return;
+        }
         if std::io::stderr().is_terminal() {
             eprintln!();
         }
@@ -140,6 +154,8 @@ fn run(cli: Cli) -> Exit {
         Command::Plot(args) => picture::plot(args),
         Command::View(args) => picture::view(args),
         Command::Export(args) => export::run(args),
+        #[cfg(feature = "distributed")]
+        Command::Agent(args) => agent::run(*args),
     }
 }
 
@@ -358,7 +374,7 @@ pub fn load_tape_fit(
 }
 
 /// Options shared by the subcommands that evaluate robustness.
-#[derive(clap::Args, Clone, Copy)]
+#[derive(clap::Args, Clone, Copy, Debug)]
 pub struct SmoothArgs {
     /// Smoothing constant k of the smooth robustness (default: the file's `k`, else 50).
     #[arg(long, value_name = "K")]
@@ -370,7 +386,7 @@ pub struct SmoothArgs {
 }
 
 /// `--smoothing` values.
-#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, clap::ValueEnum)]
 pub enum SmoothingArg {
     /// Log-sum-exp soft-min and soft-max.
     Lse,

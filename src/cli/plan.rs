@@ -9,44 +9,18 @@ use std::time::{Duration, Instant};
 use stlc::plan::{self, Polish, Problem, Solver};
 use stlc::sema::print::num;
 
-/// Arguments of `stlc plan`.
-#[derive(clap::Args)]
-#[command(allow_negative_numbers = true)]
-#[command(after_long_help = "\
-Exit status: 0 when the plan satisfies the mission (exact robustness > 0), 3 when it does not \
-(the best plan found is still written with --out), 1 when the mission file is rejected, 2 for \
-usage and I/O errors or an infeasible request (a start outside the workspace, ...).
-
-The same seed gives the same plan whatever the thread count.")]
-pub struct Args {
+/// The mission and the planner's settings: what `stlc plan` and `stlc agent` share (an agent
+/// of a distributed plan must be given the same, to plan the same).
+#[derive(clap::Args, Clone, Debug)]
+pub struct SolveArgs {
     /// The mission file (`-` reads standard input).
-    file: String,
+    pub file: String,
     /// Override the size of the file's fleet.
     #[arg(long, value_name = "N", value_parser = super::fleet_size)]
     agents: Option<u64>,
     /// Seed of the random starts (default: the file's `seed`, else 1).
     #[arg(long, value_name = "S")]
     seed: Option<u64>,
-    /// Write the plan (waypoints, sampled p/v/a, history) to this JSON file.
-    #[arg(long, short, value_name = "FILE")]
-    out: Option<String>,
-    /// Also draw the plan as an SVG (what `stlc plot` draws).
-    #[arg(long, value_name = "FILE")]
-    plot: Option<String>,
-    /// Also export the plan (what `stlc export` writes): `crazyswarm:DIR`, `setpoints:DIR`
-    /// or `json:FILE`; may be repeated. An unsatisfied plan is not exported unless
-    /// --force-export.
-    #[arg(long, value_name = "FORMAT:PATH", value_parser = super::export::Target::parse)]
-    export: Vec<(super::export::Format, String)>,
-    /// Setpoints per second of `--export setpoints:DIR`.
-    #[arg(long, value_name = "HZ", default_value_t = super::export::DEFAULT_RATE)]
-    export_rate: f64,
-    /// Coordinate frame of `--export setpoints:DIR`.
-    #[arg(long, value_enum, value_name = "FRAME", default_value_t = super::export::FrameArg::Enu)]
-    export_frame: super::export::FrameArg,
-    /// Export even an unsatisfied plan.
-    #[arg(long)]
-    force_export: bool,
     /// Starts to use instead of the file's: `{"starts": [[x, y, z], ...]}`, one per agent in
     /// the mission's order.
     #[arg(long, value_name = "FILE")]
@@ -110,13 +84,172 @@ pub struct Args {
     block: usize,
     /// Threads for the agents of a group (default: all cores). Does not change the result.
     #[arg(long, value_name = "T", value_parser = stlc::plan::parse_threads)]
-    threads: Option<usize>,
+    pub threads: Option<usize>,
+    /// Colour diagnostics.
+    #[arg(long, value_enum, default_value_t = Color::Auto)]
+    pub color: Color,
+}
+
+impl SolveArgs {
+    /// The command-line flags that give these settings (the file aside; `--threads` and
+    /// `--color` left out): how the launcher of a distributed plan passes them on.
+    pub fn flags(&self) -> Vec<String> {
+        use clap::ValueEnum;
+        fn name<T: ValueEnum>(v: &T) -> String {
+            v.to_possible_value()
+                .expect("no skipped values")
+                .get_name()
+                .to_string()
+        }
+        let mut f: Vec<String> = Vec::new();
+        let mut put = |flag: &str, v: String| {
+            f.push(format!("--{flag}"));
+            f.push(v);
+        };
+        if let Some(n) = self.agents {
+            put("agents", n.to_string());
+        }
+        if let Some(n) = self.seed {
+            put("seed", n.to_string());
+        }
+        if let Some(s) = &self.starts {
+            put("starts", s.clone());
+        }
+        put("solver", name(&self.solver));
+        if let Some(n) = self.max_iter {
+            put("max-iter", n.to_string());
+        }
+        put("patience", self.patience.to_string());
+        put("threshold", self.threshold.to_string());
+        put("alpha", self.alpha.to_string());
+        put("restarts", self.restarts.to_string());
+        put("k-steps", self.k_steps.to_string());
+        put("polish", name(&self.polish));
+        put("budget", self.budget.to_string());
+        put("projection", name(&self.projection));
+        if let Some(t) = self.time_budget {
+            put("time-budget", format!("{t}s"));
+        }
+        if let Some(g) = self.gamma {
+            put("gamma", g.to_string());
+        }
+        if let Some(k) = self.smooth.k {
+            put("k", k.to_string());
+        }
+        put("smoothing", name(&self.smooth.smoothing));
+        if let Some(g) = self.groups {
+            put("groups", g.to_string());
+        }
+        put("block", self.block.to_string());
+        f
+    }
+}
+
+/// Arguments of `stlc plan`.
+#[derive(clap::Args)]
+#[command(allow_negative_numbers = true)]
+#[command(after_long_help = "\
+Exit status: 0 when the plan satisfies the mission (exact robustness > 0), 3 when it does not \
+(the best plan found is still written with --out), 1 when the mission file is rejected, 2 for \
+usage and I/O errors or an infeasible request (a start outside the workspace, ...), 4 when \
+--distributed lost an agent (the best plan the others knew is written, marked incomplete).
+
+The same seed gives the same plan whatever the thread count, in one process or with \
+--distributed.")]
+pub struct Args {
+    #[command(flatten)]
+    pub solve: SolveArgs,
+    /// Write the plan (waypoints, sampled p/v/a, history) to this JSON file.
+    #[arg(long, short, value_name = "FILE")]
+    pub out: Option<String>,
+    /// Also draw the plan as an SVG (what `stlc plot` draws).
+    #[arg(long, value_name = "FILE")]
+    pub plot: Option<String>,
+    /// Also export the plan (what `stlc export` writes): `crazyswarm:DIR`, `setpoints:DIR`
+    /// or `json:FILE`; may be repeated. An unsatisfied plan is not exported unless
+    /// --force-export.
+    #[arg(long, value_name = "FORMAT:PATH", value_parser = super::export::Target::parse)]
+    export: Vec<(super::export::Format, String)>,
+    /// Setpoints per second of `--export setpoints:DIR`.
+    #[arg(long, value_name = "HZ", default_value_t = super::export::DEFAULT_RATE)]
+    export_rate: f64,
+    /// Coordinate frame of `--export setpoints:DIR`.
+    #[arg(long, value_enum, value_name = "FRAME", default_value_t = super::export::FrameArg::Enu)]
+    export_frame: super::export::FrameArg,
+    /// Export even an unsatisfied plan.
+    #[arg(long)]
+    force_export: bool,
+    /// One process per vehicle: start one `stlc agent` per agent on loopback (Zenoh over
+    /// TCP), each owning its own waypoints and hearing only the agents it is coupled with;
+    /// the plan is the same as without. Needs stlc built with `--features distributed`.
+    #[arg(long)]
+    pub distributed: bool,
+    /// With --distributed: how long an agent waits for a peer (to show up, or for its next
+    /// message) before giving up on it.
+    #[arg(long, value_name = "DURATION", value_parser = super::values::duration,
+          default_value = "10s")]
+    pub peer_timeout: f64,
     /// No progress line (it is only drawn when stderr is a terminal anyway).
     #[arg(long)]
     no_progress: bool,
-    /// Colour diagnostics.
-    #[arg(long, value_enum, default_value_t = Color::Auto)]
-    color: Color,
+}
+
+/// A checked request: the mission, its tape, the method and the starts.
+pub struct Setup {
+    pub src: super::Source,
+    pub mission: stlc::sema::Mission,
+    pub tape: stlc::ir::Tape,
+    pub method: plan::Method,
+    pub seed: u64,
+    pub starts: Vec<nalgebra::Vector3<f64>>,
+}
+
+/// Checks the settings, reads and lowers the mission, resolves the method and the starts.
+pub fn setup(a: &SolveArgs) -> Result<Setup, Exit> {
+    // Every setting is checked before anything is read; `k` follows from the mission.
+    let mut request = plan::Request {
+        solver: a.solver.0,
+        seed: a.seed,
+        max_iter: a.max_iter,
+        patience: a.patience,
+        threshold: a.threshold,
+        alpha: a.alpha,
+        restarts: a.restarts,
+        k_steps: a.k_steps,
+        polish: a.polish.0,
+        budget: a.budget,
+        projector: a.projection.0,
+        gamma: a.gamma,
+        k: None,
+        groups: a.groups,
+        block: a.block,
+        threads: a.threads,
+        time_budget: a.time_budget,
+    };
+    request.validate().map_err(|e| plan_error(e, a.color))?;
+    let super::Loaded {
+        src,
+        mission: m,
+        tape,
+        k,
+        ..
+    } = super::load_tape(&a.file, a.agents, a.color, &a.smooth)?;
+    request.k = Some(k);
+    let method = request.method(&m).map_err(|e| plan_error(e, a.color))?;
+    let seed = request.seed(&m);
+    let starts = match &a.starts {
+        Some(path) => read_starts(path, m.agents.len(), a.color)?,
+        None => plan::starts::resolve(&m, seed).map_err(|e| plan_error(e, a.color))?,
+    };
+    Problem::new(&m, &tape, starts.clone()).map_err(|e| plan_error(e, a.color))?;
+    Ok(Setup {
+        src,
+        mission: m,
+        tape,
+        method,
+        seed,
+        starts,
+    })
 }
 
 fn usage(msg: impl std::fmt::Display) -> Exit {
@@ -126,29 +259,7 @@ fn usage(msg: impl std::fmt::Display) -> Exit {
 
 /// Runs `stlc plan`.
 pub fn run(args: Args) -> Exit {
-    // Every setting is checked before anything is read; `k` follows from the mission.
-    let mut request = plan::Request {
-        solver: args.solver.0,
-        seed: args.seed,
-        max_iter: args.max_iter,
-        patience: args.patience,
-        threshold: args.threshold,
-        alpha: args.alpha,
-        restarts: args.restarts,
-        k_steps: args.k_steps,
-        polish: args.polish.0,
-        budget: args.budget,
-        projector: args.projection.0,
-        gamma: args.gamma,
-        k: None,
-        groups: args.groups,
-        block: args.block,
-        threads: args.threads,
-        time_budget: args.time_budget,
-    };
-    if let Err(e) = request.validate() {
-        return plan_error(e, args.color);
-    }
+    let color = args.solve.color;
     let exports: Vec<super::export::Target> = args
         .export
         .iter()
@@ -165,7 +276,7 @@ pub fn run(args: Args) -> Exit {
     {
         if let Err(e) = stlc::export::setpoint_rows(0.0, args.export_rate) {
             let d = [e.diagnostic()];
-            super::report_plain(&d, args.color);
+            super::report_plain(&d, color);
             return super::exit_for(&d);
         }
     }
@@ -179,37 +290,26 @@ pub fn run(args: Args) -> Exit {
             return usage(e);
         }
     }
-    let super::Loaded {
+    if args.distributed && !cfg!(feature = "distributed") {
+        return usage(
+            "--distributed needs stlc built with the `distributed` feature: \
+             `cargo build --release --features distributed` (see docs/distributed.md)",
+        );
+    }
+    let setup = match setup(&args.solve) {
+        Ok(s) => s,
+        Err(e) => return e,
+    };
+    let Setup {
         src,
         mission: m,
         tape,
-        k,
-        ..
-    } = match super::load_tape(&args.file, args.agents, args.color, &args.smooth) {
-        Ok(x) => x,
-        Err(e) => return e,
-    };
-    let agents = m.agents.len();
-    request.k = Some(k);
-    let method = match request.method(&m) {
-        Ok(method) => method,
-        Err(e) => return plan_error(e, args.color),
-    };
-    let seed = request.seed(&m);
-    let starts = match &args.starts {
-        Some(path) => match read_starts(path, agents, args.color) {
-            Ok(s) => s,
-            Err(e) => return e,
-        },
-        None => match plan::starts::resolve(&m, seed) {
-            Ok(s) => s,
-            Err(e) => return plan_error(e, args.color),
-        },
-    };
-    let problem = match Problem::new(&m, &tape, starts) {
-        Ok(p) => p,
-        Err(e) => return plan_error(e, args.color),
-    };
+        method,
+        seed,
+        starts,
+    } = &setup;
+    let problem = Problem::new(m, tape, starts.clone()).expect("checked by setup");
+    let (src, m, method, seed) = (src, m, method, *seed);
 
     let show = !args.no_progress && std::io::stderr().is_terminal();
     let bar = if show {
@@ -236,21 +336,41 @@ pub fn run(args: Args) -> Exit {
         }
         std::ops::ControlFlow::Continue(())
     };
-    let result = plan::solve(&problem, &method, &mut on_progress);
-    bar.finish_and_clear();
-    let result = match result {
-        Ok(r) => r,
-        Err(e) => return plan_error(e, args.color),
+    let (result, distributed) = if args.distributed {
+        match super::launch::run(&args, &setup, &problem, &mut on_progress) {
+            Ok((r, d)) => (r, Some(d)),
+            Err(e) => {
+                bar.finish_and_clear();
+                return e;
+            }
+        }
+    } else {
+        match plan::solve(&problem, method, &mut on_progress) {
+            Ok(r) => (r, None),
+            Err(e) => {
+                bar.finish_and_clear();
+                return plan_error(e, color);
+            }
+        }
     };
+    bar.finish_and_clear();
 
-    let doc = (args.out.is_some() || args.plot.is_some() || !exports.is_empty())
-        .then(|| plan::file::plan_file(&src.name, seed, &m, &problem, &method, &result));
+    let doc = (args.out.is_some() || args.plot.is_some() || !exports.is_empty()).then(|| {
+        let mut doc = plan::file::plan_file(&src.name, seed, m, &problem, method, &result);
+        if let Some(d) = &distributed {
+            d.annotate(&mut doc);
+        }
+        doc
+    });
     // The lowest terms: plan.json's when it is written (one evaluation either way).
     let lowest = match doc.as_ref().and_then(|d| d.lowest.clone()) {
         Some(l) => l,
         None => plan::file::lowest_terms(&problem, &result, plan::file::LOWEST_TERMS),
     };
-    let mut text = summary(&src.name, &m, &problem, &method, seed, &result, &lowest);
+    let mut text = summary(&src.name, m, &problem, method, seed, &result, &lowest);
+    if let Some(d) = &distributed {
+        text.push_str(&d.summary());
+    }
     if let (Some(path), Some(doc)) = (&args.out, &doc) {
         let body = serde_json::to_string(doc).expect("JSON of finite numbers") + "\n";
         if let Err(e) = super::write_output(path, &body) {
@@ -264,7 +384,7 @@ pub fn run(args: Args) -> Exit {
     if let (Some(path), Some(read_back)) = (&args.plot, &read_back) {
         let drawn = read_back
             .as_ref()
-            .and_then(|d| super::picture::svg(d, &m).ok());
+            .and_then(|d| super::picture::svg(d, m).ok());
         match drawn.map(|svg| super::write_output(path, &svg)) {
             Some(Ok(())) => writeln!(text, "wrote {path}").unwrap(),
             Some(Err(e)) => {
@@ -290,6 +410,11 @@ pub fn run(args: Args) -> Exit {
         }
     }
     super::out(&text);
+    if let Some(d) = &distributed
+        && let Some(e) = d.exit()
+    {
+        return e;
+    }
     if let Some(e) = export_failed.filter(|_| result.satisfied()) {
         return e;
     }

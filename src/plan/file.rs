@@ -54,6 +54,7 @@ pub fn plan_file(
         best_iteration: Some(plan.best_iter),
         complete: None,
         delta: Some(plan.delta),
+        distributed: None,
         dt: m.planner.dt,
         history: plan
             .history

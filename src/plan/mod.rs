@@ -182,21 +182,34 @@ pub fn solve(
             sqp,
         } => {
             let first = fbdl::plan(p, settings, schedule, progress)?;
-            let left = sqp.time_budget.map(|b| b - first.t_term);
-            if polish.wanted(first.robustness)
-                && first.stop != StopReason::Interrupted
-                && left.is_none_or(|l| l > 0.0)
-            {
-                let sqp = SqpSettings {
-                    time_budget: left,
-                    ..sqp.clone()
-                };
-                central::polish(p, first, &sqp, progress)
-            } else {
-                Ok(first)
-            }
+            after_fbdl(p, *polish, sqp, first, progress)
         }
         Method::Centralized(s) => central::plan(p, s, progress),
+    }
+}
+
+/// What follows FBDL's plan `first` in [`solve`] (and in a distributed plan, once the
+/// agents' parts are put together): the centralized polish when `polish` wants it, the run
+/// was neither interrupted nor lost an agent, and time is left.
+pub fn after_fbdl(
+    p: &Problem,
+    polish: Polish,
+    sqp: &SqpSettings,
+    first: Plan,
+    progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
+) -> Result<Plan, PlanError> {
+    let left = sqp.time_budget.map(|b| b - first.t_term);
+    if polish.wanted(first.robustness)
+        && !matches!(first.stop, StopReason::Interrupted | StopReason::PeerLost)
+        && left.is_none_or(|l| l > 0.0)
+    {
+        let sqp = SqpSettings {
+            time_budget: left,
+            ..sqp.clone()
+        };
+        central::polish(p, first, &sqp, progress)
+    } else {
+        Ok(first)
     }
 }
 

@@ -285,6 +285,9 @@ pub struct Report {
     pub history: Vec<(usize, f64, f64, f64)>,
     /// This agent's waypoints in the best iterate, `[j] = [x, y, z]`.
     pub waypoints: Vec<[f64; 3]>,
+    /// Its neighbours' waypoints in the best iterate, as it knew them (what a plan that lost
+    /// one of them falls back on).
+    pub known: Vec<(usize, Vec<[f64; 3]>)>,
     /// Failed projections, by status.
     pub qp_failures: BTreeMap<String, usize>,
     /// Projections: inside, active set, clarabel, and fallbacks by failure.
@@ -332,14 +335,18 @@ pub fn run(
     record.failures.merge(&failures);
     record.projections.merge(&projections);
     let per = 3 * p.n1();
+    let neighbours: Vec<usize> = coupling.neighbours[me].iter().map(|a| a.0).collect();
     // (A run that lost a peer before its first iterate knew the hover point only.)
     let best = if best.len() == per * p.agents() {
         best
     } else {
         p.hover()
     };
-    let mine = &best[me * per..(me + 1) * per];
     let n1 = p.n1();
+    let rows = |a: usize| -> Vec<[f64; 3]> {
+        let y = &best[a * per..(a + 1) * per];
+        (0..n1).map(|j| [y[j], y[n1 + j], y[2 * n1 + j]]).collect()
+    };
     Ok(Report {
         mission: opts.mission,
         agent: me,
@@ -357,9 +364,8 @@ pub fn run(
             .iter()
             .map(|h| (h.iter, h.robustness, h.smooth_robustness, h.time_s))
             .collect(),
-        waypoints: (0..n1)
-            .map(|j| [mine[j], mine[n1 + j], mine[2 * n1 + j]])
-            .collect(),
+        waypoints: rows(me),
+        known: neighbours.iter().map(|&b| (b, rows(b))).collect(),
         qp_failures: record.failures.0,
         projections: (
             record.projections.inside,
@@ -370,14 +376,17 @@ pub fn run(
         qp_s,
         tape_s,
         traffic: peer.traffic,
-        neighbours: coupling.neighbours[me].iter().map(|a| a.0).collect(),
+        neighbours,
     })
 }
 
 /// The plan of a distributed run: every agent's report (in any order) put together, the best
 /// iterate evaluated once more with `k`. The record (history, iterations, stop) is the
-/// coordinator's; every agent's must agree with it, bit for bit, or the run was not one plan.
-pub fn assemble(p: &Problem, k: f64, reports: &[Report]) -> Result<Plan, PlanError> {
+/// coordinator's (the lowest-index agent that reported); every agent's must agree with it,
+/// bit for bit, or the run was not one plan. When a run lost an agent, the agents that did not
+/// report take the waypoints a neighbour knew for them, else their hover point: the second
+/// value lists those.
+pub fn assemble(p: &Problem, k: f64, reports: &[Report]) -> Result<(Plan, Vec<usize>), PlanError> {
     let agents = p.agents();
     let mut by: Vec<Option<&Report>> = vec![None; agents];
     for r in reports {
@@ -387,35 +396,11 @@ pub fn assemble(p: &Problem, k: f64, reports: &[Report]) -> Result<Plan, PlanErr
                 r.agent
             )));
         }
-        by[r.agent] = Some(r);
-    }
-    let missing: Vec<&str> = (0..agents)
-        .filter(|&a| by[a].is_none())
-        .map(|a| p.names[a].as_str())
-        .collect();
-    if !missing.is_empty() {
-        return Err(PlanError::Setting(format!(
-            "no report from {}",
-            missing.join(", ")
-        )));
-    }
-    let by: Vec<&Report> = by.into_iter().map(|r| r.expect("checked")).collect();
-    let lead = by[0];
-    for r in &by {
-        let same = r.mission == lead.mission
-            && r.history.len() == lead.history.len()
-            && r.history
+        if r.waypoints.len() != p.n1()
+            || r.known
                 .iter()
-                .zip(&lead.history)
-                .all(|(a, b)| a.1.to_bits() == b.1.to_bits() && a.2.to_bits() == b.2.to_bits());
-        // An agent that lost a peer stopped at its own step; the others' records may be longer.
-        if !same && lead.lost.is_none() && r.lost.is_none() {
-            return Err(PlanError::Setting(format!(
-                "agent {} disagrees with agent {} on the run's history",
-                r.name, lead.name
-            )));
-        }
-        if r.waypoints.len() != p.n1() {
+                .any(|(b, w)| *b >= agents || w.len() != p.n1())
+        {
             return Err(PlanError::Setting(format!(
                 "agent {} reports {} waypoints, expected {}",
                 r.name,
@@ -423,16 +408,59 @@ pub fn assemble(p: &Problem, k: f64, reports: &[Report]) -> Result<Plan, PlanErr
                 p.n1()
             )));
         }
+        by[r.agent] = Some(r);
+    }
+    let lost = reports.iter().any(|r| r.lost.is_some());
+    let missing: Vec<usize> = (0..agents).filter(|&a| by[a].is_none()).collect();
+    if !missing.is_empty() && !lost {
+        let names: Vec<&str> = missing.iter().map(|&a| p.names[a].as_str()).collect();
+        return Err(PlanError::Setting(format!(
+            "no report from {}",
+            names.join(", ")
+        )));
+    }
+    let Some(lead) = by.iter().flatten().next().copied() else {
+        return Err(PlanError::Setting("no agent reported".into()));
+    };
+    for r in by.iter().flatten() {
+        let same = r.mission == lead.mission
+            && r.history.len() == lead.history.len()
+            && r.history
+                .iter()
+                .zip(&lead.history)
+                .all(|(a, b)| a.1.to_bits() == b.1.to_bits() && a.2.to_bits() == b.2.to_bits());
+        // Agents that lost a peer may have stopped a step apart.
+        if !same && !lost {
+            return Err(PlanError::Setting(format!(
+                "agent {} disagrees with agent {} on the run's history",
+                r.name, lead.name
+            )));
+        }
     }
     let n1 = p.n1();
-    let mut best = vec![0.0; agents * 3 * n1];
-    let (mut failures, mut projections) = (QpFailures::default(), Projections::default());
-    for r in &by {
-        for (j, w) in r.waypoints.iter().enumerate() {
+    let mut best = p.hover();
+    let put = |best: &mut [f64], a: usize, w: &[[f64; 3]]| {
+        for (j, w) in w.iter().enumerate() {
             for l in 0..3 {
-                best[r.agent * 3 * n1 + l * n1 + j] = w[l];
+                best[a * 3 * n1 + l * n1 + j] = w[l];
             }
         }
+    };
+    let mut guessed = Vec::new();
+    for &a in &missing {
+        let told = by
+            .iter()
+            .flatten()
+            .find_map(|r| r.known.iter().find(|(b, _)| *b == a));
+        match told {
+            Some((_, w)) => put(&mut best, a, w),
+            None => {}
+        }
+        guessed.push(a);
+    }
+    let (mut failures, mut projections) = (QpFailures::default(), Projections::default());
+    for r in by.iter().flatten() {
+        put(&mut best, r.agent, &r.waypoints);
         failures.merge(&QpFailures(r.qp_failures.clone()));
         projections.merge(&Projections {
             inside: r.projections.0,
@@ -441,10 +469,11 @@ pub fn assemble(p: &Problem, k: f64, reports: &[Report]) -> Result<Plan, PlanErr
             fallbacks: r.projections.3.clone(),
         });
     }
-    let stop = by
-        .iter()
-        .find(|r| r.lost.is_some())
-        .map_or(lead.stop.as_str(), |r| r.stop.as_str());
+    let stop = if lost {
+        StopReason::PeerLost.name()
+    } else {
+        lead.stop.as_str()
+    };
     let stop = StopReason::from_name(stop)
         .ok_or_else(|| PlanError::Setting(format!("unknown stop reason {stop}")))?;
     let record = Record {
@@ -472,7 +501,10 @@ pub fn assemble(p: &Problem, k: f64, reports: &[Report]) -> Result<Plan, PlanErr
         projections,
     };
     let mut ev = Evaluator::new(p.tape);
-    Ok(record.into_plan(p, &best, &mut ev, k, "fbdl", stop))
+    Ok((
+        record.into_plan(p, &best, &mut ev, k, "fbdl", stop),
+        guessed,
+    ))
 }
 
 /// One agent of a distributed plan as a [`Fleet`] of one.
@@ -482,6 +514,8 @@ struct Peer<'a, 'p, 't> {
     agent: Agent,
     ev: Evaluator<'t>,
     sig: Signals,
+    /// The neighbours' waypoints as last received, laid out as [`Problem::hover`].
+    theirs: Vec<f64>,
     grad: Signals,
     g: Vec<f64>,
     want: Vec<bool>,
@@ -534,6 +568,7 @@ impl<'a, 'p, 't> Peer<'a, 'p, 't> {
             agent,
             ev,
             sig: p.signals(&hover),
+            theirs: hover.clone(),
             grad: Signals::zeros(agents, p.map.samples),
             g: vec![0.0; 3 * p.n1()],
             want,
@@ -687,6 +722,8 @@ impl<'a, 'p, 't> Peer<'a, 'p, 't> {
             if moved.binary_search(&b).is_ok() {
                 let m = self.wait(Kind::Waypoints, b, seq)?;
                 self.p.fill_signals(b, &m.values, &mut self.sig);
+                let per = m.values.len();
+                self.theirs[b * per..(b + 1) * per].copy_from_slice(&m.values);
             }
         }
         let (mine, others) = self.owners(moved);
@@ -787,6 +824,9 @@ impl Fleet for Peer<'_, '_, '_> {
     fn write(&self, best: &mut [f64]) {
         let per = 3 * self.p.n1();
         best[self.me * per..(self.me + 1) * per].copy_from_slice(self.agent.waypoints());
+        for &b in &self.neighbours {
+            best[b * per..(b + 1) * per].copy_from_slice(&self.theirs[b * per..(b + 1) * per]);
+        }
     }
 
     fn agree(&mut self, local: Option<StopReason>) -> Result<Option<StopReason>, Lost> {

@@ -193,6 +193,48 @@ pub struct PhaseRecord {
     pub time_s: f64,
 }
 
+/// What the agents of a distributed plan said to each other (`distributed` in plan.json).
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+pub struct Distributed {
+    /// Per agent, in the mission's order.
+    pub agents: Vec<AgentTraffic>,
+    /// `conjunction` (agents hear the agents they share a term with) or `whole mission` (the
+    /// top level is not a conjunction: everyone it mentions hears everyone).
+    pub coupling: String,
+    /// The agent that was lost and why, when one was.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lost: Option<String>,
+    /// The mission id in the key expressions (16 hex digits).
+    pub mission: String,
+    /// Messages and bytes per agent per iteration, averaged over agents and iterations.
+    pub per_agent_per_iteration: Traffic,
+}
+
+/// Messages and bytes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Deserialize, Serialize)]
+pub struct Traffic {
+    /// Bytes (encoded messages).
+    pub bytes: f64,
+    /// Messages.
+    pub messages: f64,
+}
+
+/// One agent's messages in a distributed plan.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+pub struct AgentTraffic {
+    /// Messages dropped: not decodable, another mission's, from an agent it is not coupled
+    /// with.
+    pub dropped: std::collections::BTreeMap<String, u64>,
+    /// The agents whose waypoints it received (it is coupled with them).
+    pub heard: Vec<String>,
+    /// The agent.
+    pub name: String,
+    /// Received and used, by kind (`waypoints`, `terms`, `halt`).
+    pub received: std::collections::BTreeMap<String, Traffic>,
+    /// Sent, by kind.
+    pub sent: std::collections::BTreeMap<String, Traffic>,
+}
+
 /// How FBDL's projections were solved (see [`crate::plan::Projections`]).
 #[derive(Clone, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
 pub struct ProjectionCounts {
@@ -229,6 +271,9 @@ pub struct PlanFile {
     /// The bound `δ` at the plan's `k`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub delta: Option<f64>,
+    /// How a distributed plan (`stlc plan --distributed`) communicated.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub distributed: Option<Distributed>,
     /// Sampling time, s.
     pub dt: f64,
     /// Every iterate's robustness.

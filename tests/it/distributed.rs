@@ -114,7 +114,7 @@ fn agents_in_threads_make_the_in_process_plan_bit_for_bit() {
             let what = format!("{name} {agents:?} {:?} {:?}", s.k_steps, sched.groups);
             let local = plan::fbdl::plan(&p, &s, &sched, &mut plan::quiet).unwrap();
             let reports = run_threads(&p, &s, &sched);
-            let joined = peer::assemble(&p, s.k, &reports).unwrap();
+            let joined = peer::assemble(&p, s.k, &reports).unwrap().0;
             same_plan(&joined, &local, &what);
             for r in &reports {
                 assert!(r.complete(), "{what}");
@@ -151,7 +151,7 @@ fn sub_fleets_that_share_no_term_exchange_no_waypoints() {
     let reports = run_threads(&p, &s, &sched);
     let local = plan::fbdl::plan(&p, &s, &sched, &mut plan::quiet).unwrap();
     same_plan(
-        &peer::assemble(&p, s.k, &reports).unwrap(),
+        &peer::assemble(&p, s.k, &reports).unwrap().0,
         &local,
         "sub-fleets",
     );
@@ -201,7 +201,7 @@ fn a_mission_that_is_no_conjunction_couples_everyone_it_reads() {
     let reports = run_threads(&p, &s, &sched);
     let local = plan::fbdl::plan(&p, &s, &sched, &mut plan::quiet).unwrap();
     same_plan(
-        &peer::assemble(&p, s.k, &reports).unwrap(),
+        &peer::assemble(&p, s.k, &reports).unwrap().0,
         &local,
         "disjunction",
     );
@@ -293,7 +293,7 @@ fn junk_other_missions_and_uncoupled_senders_are_dropped_and_counted() {
     );
     assert!(c.traffic.heard.is_empty(), "c is coupled with no one");
     same_plan(
-        &peer::assemble(&p, s.k, &reports).unwrap(),
+        &peer::assemble(&p, s.k, &reports).unwrap().0,
         &local,
         "with junk",
     );
