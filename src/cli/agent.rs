@@ -287,8 +287,15 @@ struct ZenohLink {
     names: Vec<String>,
     up: Vec<bool>,
     done: Vec<bool>,
+    /// Messages that came while it waited for its peers.
+    early: std::collections::VecDeque<Vec<u8>>,
+    /// Since when each agent's liveliness token is gone.
+    down: Vec<Option<Instant>>,
     me: usize,
 }
+
+/// How long a liveliness token may be gone before its agent counts as lost.
+const FLAP: Duration = Duration::from_millis(300);
 
 fn index_of(key: &str) -> Option<usize> {
     key.rsplit('/').next()?.parse().ok()
@@ -316,7 +323,11 @@ impl ZenohLink {
                 .map_err(|e| format!("Zenoh configuration `{key}`: {e}"))
         };
         set(&mut c, "mode", "\"peer\"")?;
-        set(&mut c, "scouting/multicast/enabled", "false")?;
+        if config.is_none() {
+            // No discovery: the launcher (or the user) connects every pair explicitly.
+            set(&mut c, "scouting/multicast/enabled", "false")?;
+            set(&mut c, "scouting/gossip/enabled", "false")?;
+        }
         if !listen.is_empty() {
             set(&mut c, "listen/endpoints", &json(listen))?;
         }
@@ -409,23 +420,41 @@ impl ZenohLink {
             names: p.names.clone(),
             up: vec![false; n],
             done: vec![false; n],
+            down: vec![None; n],
+            early: std::collections::VecDeque::new(),
             me,
         })
     }
 
-    fn note(&mut self, e: &Event) -> Option<Lost> {
+    /// Takes note of a liveliness event. A token that went away and did not come back within
+    /// [`FLAP`] means its agent is lost (a connection replaced by another may remove and
+    /// restore a token at once).
+    fn note(&mut self, e: &Event) {
         match *e {
-            Event::Up(i) if i < self.up.len() => self.up[i] = true,
+            Event::Up(i) if i < self.up.len() => {
+                self.up[i] = true;
+                self.down[i] = None;
+            }
             Event::Done(i) if i < self.done.len() => self.done[i] = true,
-            Event::Down(i) if i < self.up.len() && i != self.me && !self.done[i] => {
-                return Some(Lost(format!(
-                    "{} is gone (its liveliness token went away: the process ended or its link broke)",
-                    self.names[i]
-                )));
+            Event::Down(i) if i < self.up.len() && i != self.me => {
+                self.down[i].get_or_insert_with(Instant::now);
             }
             _ => {}
         }
-        None
+    }
+
+    /// The first agent lost for good, if any.
+    fn lost(&self) -> Option<Lost> {
+        let i = (0..self.down.len())
+            .find(|&i| !self.done[i] && self.down[i].is_some_and(|t| t.elapsed() >= FLAP))?;
+        Some(Lost(format!(
+            "{} is gone (its liveliness token went away: the process ended or its link broke)",
+            self.names[i]
+        )))
+    }
+
+    fn gone(&self, i: usize) -> bool {
+        self.down[i].is_some_and(|t| t.elapsed() >= FLAP)
     }
 
     /// Waits until every other agent has shown up.
@@ -448,10 +477,10 @@ impl ZenohLink {
                 ));
             }
             match self.rx.recv_timeout(left.min(Duration::from_millis(100))) {
-                Ok(Event::Message(_)) | Err(_) => {}
-                Ok(e) => {
-                    let _ = self.note(&e);
-                }
+                // Peers that are ready already may be planning: keep what they send.
+                Ok(Event::Message(b)) => self.early.push_back(b),
+                Err(_) => {}
+                Ok(e) => self.note(&e),
             }
         }
     }
@@ -465,17 +494,11 @@ impl ZenohLink {
             .declare_token(format!("{}/done/{}", self.prefix, self.me))
             .wait();
         let t0 = Instant::now();
-        let mut gone = vec![false; self.up.len()];
-        while (0..self.up.len()).any(|i| i != self.me && !self.done[i] && !gone[i])
+        while (0..self.up.len()).any(|i| i != self.me && !self.done[i] && !self.gone(i))
             && t0.elapsed() < timeout
         {
             if let Ok(e) = self.rx.recv_timeout(Duration::from_millis(50)) {
-                if let Event::Down(i) = e
-                    && i < gone.len()
-                {
-                    gone[i] = true;
-                }
-                let _ = self.note(&e);
+                self.note(&e);
             }
         }
         drop(done);
@@ -496,12 +519,18 @@ impl Link for ZenohLink {
     }
 
     fn recv(&mut self) -> Result<Option<Vec<u8>>, Lost> {
-        match self.rx.recv_timeout(Duration::from_millis(100)) {
+        if let Some(b) = self.early.pop_front() {
+            return Ok(Some(b));
+        }
+        if let Some(lost) = self.lost() {
+            return Err(lost);
+        }
+        match self.rx.recv_timeout(Duration::from_millis(50)) {
             Ok(Event::Message(b)) => Ok(Some(b)),
-            Ok(e) => match self.note(&e) {
-                Some(lost) => Err(lost),
-                None => Ok(None),
-            },
+            Ok(e) => {
+                self.note(&e);
+                Ok(None)
+            }
             Err(_) => Ok(None),
         }
     }

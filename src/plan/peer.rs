@@ -270,6 +270,10 @@ pub struct Report {
     /// The lost peer, when the run lost one.
     pub lost: Option<String>,
     /// The best exact robustness of the run (every agent knows it).
+    #[serde(
+        serialize_with = "crate::traj::plan_file::extended::write",
+        deserialize_with = "crate::traj::plan_file::extended::f64"
+    )]
     pub robustness: f64,
     /// Iterations, the best one, and the first satisfying one (with its time).
     pub iterations: usize,
@@ -281,8 +285,8 @@ pub struct Report {
     pub t_sat: Option<f64>,
     /// Wall-clock time of the run, s.
     pub t_term: f64,
-    /// Every iterate: iteration, exact and smooth robustness, time (s).
-    pub history: Vec<(usize, f64, f64, f64)>,
+    /// Every iterate.
+    pub history: Vec<Row>,
     /// This agent's waypoints in the best iterate, `[j] = [x, y, z]`.
     pub waypoints: Vec<[f64; 3]>,
     /// Its neighbours' waypoints in the best iterate, as it knew them (what a plan that lost
@@ -300,6 +304,27 @@ pub struct Report {
     pub traffic: Traffic,
     /// The agents it is coupled with.
     pub neighbours: Vec<usize>,
+}
+
+/// One iterate of a [`Report`]'s history.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Row {
+    /// Iteration (0: the initial point).
+    pub iter: usize,
+    /// Exact robustness.
+    #[serde(
+        serialize_with = "crate::traj::plan_file::extended::write",
+        deserialize_with = "crate::traj::plan_file::extended::f64"
+    )]
+    pub robustness: f64,
+    /// Smooth robustness.
+    #[serde(
+        serialize_with = "crate::traj::plan_file::extended::write",
+        deserialize_with = "crate::traj::plan_file::extended::f64"
+    )]
+    pub smooth_robustness: f64,
+    /// Time since the start, s.
+    pub time_s: f64,
 }
 
 impl Report {
@@ -362,7 +387,12 @@ pub fn run(
         history: record
             .history
             .iter()
-            .map(|h| (h.iter, h.robustness, h.smooth_robustness, h.time_s))
+            .map(|h| Row {
+                iter: h.iter,
+                robustness: h.robustness,
+                smooth_robustness: h.smooth_robustness,
+                time_s: h.time_s,
+            })
             .collect(),
         waypoints: rows(me),
         known: neighbours.iter().map(|&b| (b, rows(b))).collect(),
@@ -425,10 +455,10 @@ pub fn assemble(p: &Problem, k: f64, reports: &[Report]) -> Result<(Plan, Vec<us
     for r in by.iter().flatten() {
         let same = r.mission == lead.mission
             && r.history.len() == lead.history.len()
-            && r.history
-                .iter()
-                .zip(&lead.history)
-                .all(|(a, b)| a.1.to_bits() == b.1.to_bits() && a.2.to_bits() == b.2.to_bits());
+            && r.history.iter().zip(&lead.history).all(|(a, b)| {
+                a.robustness.to_bits() == b.robustness.to_bits()
+                    && a.smooth_robustness.to_bits() == b.smooth_robustness.to_bits()
+            });
         // Agents that lost a peer may have stopped a step apart.
         if !same && !lost {
             return Err(PlanError::Setting(format!(
@@ -480,14 +510,12 @@ pub fn assemble(p: &Problem, k: f64, reports: &[Report]) -> Result<(Plan, Vec<us
         history: lead
             .history
             .iter()
-            .map(
-                |&(iter, robustness, smooth_robustness, time_s)| HistoryEntry {
-                    iter,
-                    robustness,
-                    smooth_robustness,
-                    time_s,
-                },
-            )
+            .map(|h| HistoryEntry {
+                iter: h.iter,
+                robustness: h.robustness,
+                smooth_robustness: h.smooth_robustness,
+                time_s: h.time_s,
+            })
             .collect(),
         best_r: lead.robustness,
         best_iter: lead.best_iter,

@@ -16,6 +16,7 @@ mod ir;
 mod layering;
 mod plan;
 mod planfile;
+mod processes;
 mod projection;
 mod properties;
 mod specs;
