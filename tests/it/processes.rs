@@ -296,4 +296,145 @@ mod with_zenoh {
         assert_eq!(v["agents"].as_array().unwrap().len(), 4);
         assert!(v["iterations"].as_u64().unwrap() > 10);
     }
+
+    #[test]
+    fn ctrl_c_stops_every_agent_at_the_same_iteration_with_the_best_plan_so_far() {
+        let dir = tmpdir("distributed-interrupt");
+        let out = dir.join("p.json");
+        let mut launcher = Command::new(env!("CARGO_BIN_EXE_stlc"))
+            .args([
+                "plan",
+                "specs/reach_avoid.stl",
+                "--agents",
+                "3",
+                "--distributed",
+                "--max-iter",
+                "1000000",
+                "--budget",
+                "1000000",
+                "--patience",
+                "1000000",
+                "--out",
+            ])
+            .arg(&out)
+            .current_dir(root(""))
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let t0 = Instant::now();
+        while children(launcher.id()).len() < 3 {
+            assert!(
+                t0.elapsed() < Duration::from_secs(30),
+                "the agents did not start"
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        std::thread::sleep(Duration::from_secs(2));
+        assert!(
+            Command::new("kill")
+                .args(["-INT", &launcher.id().to_string()])
+                .status()
+                .unwrap()
+                .success()
+        );
+        let status = launcher.wait().unwrap();
+        assert_eq!(status.code(), Some(130));
+        let v = read(&out);
+        assert_eq!(v["complete"], false);
+        assert_eq!(v["stop"], "Interrupted");
+        assert!(v["distributed"].get("lost").is_none(), "nobody was lost");
+    }
+
+    #[test]
+    fn agents_started_by_hand_several_per_process_agree_with_the_in_process_plan() {
+        let dir = tmpdir("distributed-by-hand");
+        let ports: Vec<u16> = (0..2)
+            .map(|_| {
+                std::net::TcpListener::bind("127.0.0.1:0")
+                    .unwrap()
+                    .local_addr()
+                    .unwrap()
+                    .port()
+            })
+            .collect();
+        let ep = |i: usize| format!("tcp/127.0.0.1:{}", ports[i]);
+        let spawn = |args: Vec<String>| {
+            Command::new(env!("CARGO_BIN_EXE_stlc"))
+                .arg("agent")
+                .args(["specs/reach_avoid.stl", "--agents", "3"])
+                .args(args)
+                .current_dir(root(""))
+                .stdout(Stdio::piped())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap()
+        };
+        let pattern = dir.join("{id}.json").to_str().unwrap().to_string();
+        let two = spawn(vec![
+            "--ids".into(),
+            "uav[1],uav[2]".into(),
+            "--listen".into(),
+            ep(0),
+            "--listen".into(),
+            ep(1),
+            "--out".into(),
+            pattern.clone(),
+        ]);
+        let one = spawn(vec![
+            "--id".into(),
+            "uav[3]".into(),
+            "--connect".into(),
+            ep(0),
+            "--connect".into(),
+            ep(1),
+            "--out".into(),
+            pattern.replace("{id}", "third"),
+        ]);
+        let (two, one) = (
+            two.wait_with_output().unwrap(),
+            one.wait_with_output().unwrap(),
+        );
+        assert_eq!(
+            two.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&two.stderr)
+        );
+        assert_eq!(
+            one.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&one.stderr)
+        );
+        let local = dir.join("local.json");
+        stlc_cli(&[
+            "plan",
+            "specs/reach_avoid.stl",
+            "--agents",
+            "3",
+            "--out",
+            local.to_str().unwrap(),
+        ]);
+        let local = read(&local);
+        for file in ["uav[1].json", "uav[2].json", "third.json"] {
+            let r = read(&dir.join(file));
+            assert_eq!(
+                r["robustness"], local["robustness"],
+                "{file}: every agent knows the final robustness"
+            );
+            assert_eq!(r["iterations"], local["iterations"], "{file}");
+            let me = r["agent"].as_u64().unwrap() as usize;
+            assert_eq!(
+                r["waypoints"], local["agents"][me]["waypoints"],
+                "{file}: its own part of the plan"
+            );
+        }
+        let text = String::from_utf8_lossy(&two.stdout);
+        assert!(
+            text.contains("agent uav[1] (1 of 3): best robustness")
+                && text.contains("agent uav[2] (2 of 3)"),
+            "{text}"
+        );
+    }
 }
