@@ -158,7 +158,7 @@ pub fn run(args: Args) -> Exit {
         }
     };
     // Agents of this process connect to the ones it started before them.
-    let runs: Vec<Result<Report, (Exit, Option<Report>)>> = std::thread::scope(|scope| {
+    let runs: Vec<Result<Report, Exit>> = std::thread::scope(|scope| {
         let handles: Vec<_> = index
             .iter()
             .enumerate()
@@ -189,7 +189,7 @@ pub fn run(args: Args) -> Exit {
             .collect();
         handles
             .into_iter()
-            .map(|h| h.join().unwrap_or(Err((Exit::Usage, None))))
+            .map(|h| h.join().unwrap_or(Err(Exit::Usage)))
             .collect()
     });
     let mut worst = Exit::Ok;
@@ -210,9 +210,9 @@ pub fn run(args: Args) -> Exit {
                 };
                 (Some(rep), exit)
             }
-            Err((e, rep)) => {
-                lost |= rep.as_ref().is_some_and(|r| r.lost.is_some());
-                (rep, e)
+            Err(e) => {
+                lost |= e == Exit::Lost;
+                (None, e)
             }
         };
         if let Some(rep) = &report {
@@ -550,7 +550,7 @@ fn one(
     progress_lines: bool,
     stop: &AtomicBool,
     color: Color,
-) -> Result<Report, (Exit, Option<Report>)> {
+) -> Result<Report, Exit> {
     let mut link = ZenohLink::open(
         p,
         me,
@@ -562,12 +562,12 @@ fn one(
     )
     .map_err(|e| {
         eprintln!("error: agent {}: {e}", p.names[me]);
-        (Exit::Usage, None)
+        Exit::Usage
     })?;
     if let Err(e) = link.wait_for_peers(opts.peer_timeout) {
         eprintln!("error: agent {}: {e}", p.names[me]);
         link.finish(Duration::ZERO);
-        return Err((Exit::Lost, None));
+        return Err(Exit::Lost);
     }
     let mut last = Instant::now() - Duration::from_secs(1);
     let mut on_progress = |pr: &plan::Progress| {
@@ -588,6 +588,6 @@ fn one(
     link.finish(opts.peer_timeout);
     match r {
         Ok(rep) => Ok(rep),
-        Err(e) => Err((plan_error(e, color), None)),
+        Err(e) => Err(plan_error(e, color)),
     }
 }

@@ -239,10 +239,7 @@ impl<'t> Evaluator<'t> {
     /// The terms of the mission's top-level conjunction (the root's operands when it is a
     /// `min`, else the root alone), in tape order: what [`crate::ir::Coupling::terms`] lists.
     pub fn terms(&self) -> Vec<SlotId> {
-        match &self.tape.get(self.tape.root).op {
-            Op::Min(xs, _) => xs.clone(),
-            _ => vec![self.tape.root],
-        }
+        self.tape.terms().1
     }
 
     /// Whether this evaluator computes instruction `s` itself (always, unless

@@ -285,11 +285,10 @@ impl Tape {
         deps
     }
 
-    /// Which agents the mission couples ([`Coupling`]).
-    pub fn coupling(&self) -> Coupling {
-        let deps = self.reads();
-        let root = self.get(self.root);
-        let (conjunction, slots) = match &root.op {
+    /// The terms of the mission's top-level conjunction: the root's operands when it is a
+    /// `min` (`true`), else the root alone (`false`).
+    pub fn terms(&self) -> (bool, Vec<SlotId>) {
+        match &self.get(self.root).op {
             Op::Min(xs, _) => (true, xs.clone()),
             Op::Load { .. }
             | Op::Const(_)
@@ -300,7 +299,13 @@ impl Tape {
             | Op::WinMax { .. }
             | Op::Until { .. }
             | Op::Release { .. } => (false, vec![self.root]),
-        };
+        }
+    }
+
+    /// Which agents the mission couples ([`Coupling`]).
+    pub fn coupling(&self) -> Coupling {
+        let deps = self.reads();
+        let (conjunction, slots) = self.terms();
         let terms: Vec<(SlotId, Vec<AgentId>)> = slots
             .into_iter()
             .map(|s| {

@@ -482,9 +482,8 @@ pub fn assemble(p: &Problem, k: f64, reports: &[Report]) -> Result<(Plan, Vec<us
             .iter()
             .flatten()
             .find_map(|r| r.known.iter().find(|(b, _)| *b == a));
-        match told {
-            Some((_, w)) => put(&mut best, a, w),
-            None => {}
+        if let Some((_, w)) = told {
+            put(&mut best, a, w);
         }
         guessed.push(a);
     }

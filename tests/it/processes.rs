@@ -1,7 +1,7 @@
 //! `stlc plan --distributed` and `stlc agent` for real: agent processes over Zenoh on
 //! loopback (built with `--features distributed`), and the clear refusal without it.
 
-use crate::common::{root, stlc_cli, tmpdir};
+use crate::common::stlc_cli;
 
 #[cfg(not(feature = "distributed"))]
 #[test]
@@ -17,6 +17,7 @@ fn without_the_feature_distributed_is_refused_with_the_way_to_get_it() {
 #[cfg(feature = "distributed")]
 mod with_zenoh {
     use super::*;
+    use crate::common::{root, tmpdir};
     use std::process::{Command, Stdio};
     use std::time::{Duration, Instant};
 
