@@ -56,7 +56,8 @@ impl From<Exit> for ExitCode {
         A mission file (.stl) declares regions, agents or fleets, planner settings and one \
         `mission` formula; see docs/language.md.\n\n\
         Exit status: 0 success, 1 input rejected (diagnostics on stderr), 2 usage or I/O error, \
-        3 evaluated or planned and the mission is not satisfied."
+        3 evaluated or planned and the mission is not satisfied, 4 a distributed plan lost an agent, \
+        130 interrupted."
 )]
 struct Cli {
     #[command(subcommand)]

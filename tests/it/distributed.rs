@@ -372,3 +372,24 @@ fn a_restricted_evaluator_told_its_foreign_terms_is_the_whole_evaluator() {
         "agent c's gradient"
     );
 }
+
+proptest::proptest! {
+    #[test]
+    fn any_bytes_decode_or_are_refused_never_a_panic(bytes in proptest::collection::vec(proptest::num::u8::ANY, 0..200)) {
+        let _ = Message::decode(&bytes);
+        // With a valid header in front, too.
+        let mut b = b"STLC\x01\x02\0\0".to_vec();
+        b.extend_from_slice(&bytes);
+        let _ = Message::decode(&b);
+    }
+
+    #[test]
+    fn messages_round_trip(from in 0u32..1000, seq in 0u64..u64::MAX, ints in proptest::collection::vec(0u32..u32::MAX, 0..10),
+                           values in proptest::collection::vec(proptest::num::f64::ANY, 0..10)) {
+        let m = Message { kind: Kind::Waypoints, mission: 9, from, seq, ints, values };
+        let back = Message::decode(&m.encode()).unwrap();
+        proptest::prop_assert_eq!(back.values.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                                  m.values.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
+        proptest::prop_assert_eq!((back.from, back.seq, back.ints), (m.from, m.seq, m.ints));
+    }
+}
