@@ -29,7 +29,16 @@ fn opts() -> PeerOptions {
 
 /// Every agent of `p` in its own thread over loopback links; their reports.
 fn run_threads(p: &Problem, s: &Settings, sched: &Schedule) -> Vec<Report> {
-    let links = peer::loopback(&p.tape.coupling(), p.agents());
+    run_over(p, s, sched, peer::loopback(&p.tape.coupling(), p.agents()))
+}
+
+/// Every agent of `p` in its own thread over `links`; their reports.
+fn run_over(
+    p: &Problem,
+    s: &Settings,
+    sched: &Schedule,
+    links: Vec<peer::Loopback>,
+) -> Vec<Report> {
     std::thread::scope(|scope| {
         let handles: Vec<_> = links
             .into_iter()
@@ -267,21 +276,7 @@ fn junk_other_missions_and_uncoupled_senders_are_dropped_and_counted() {
     links[0].inject(2, wp(7, 0).encode());
     links[0].inject(2, wp(42, 0).encode());
     links[0].inject(2, wp(42, 9).encode());
-    let reports = std::thread::scope(|scope| {
-        let hs: Vec<_> = links
-            .into_iter()
-            .enumerate()
-            .map(|(me, mut link)| {
-                let (p, s, sched) = (&p, &s, &sched);
-                scope.spawn(move || {
-                    peer::run(p, s, sched, me, &mut link, &opts(), &mut plan::quiet).unwrap()
-                })
-            })
-            .collect();
-        hs.into_iter()
-            .map(|h| h.join().unwrap())
-            .collect::<Vec<_>>()
-    });
+    let reports = run_over(&p, &s, &sched, links);
     let c = &reports[2];
     assert_eq!(
         (

@@ -209,46 +209,56 @@ mod with_zenoh {
         out
     }
 
-    #[test]
-    fn killing_one_agent_ends_the_others_cleanly_with_the_best_plan_they_knew() {
-        let dir = tmpdir("distributed-kill");
-        let out = dir.join("p.json");
-        // A run that would go on for minutes.
-        let mut launcher = Command::new(env!("CARGO_BIN_EXE_stlc"))
+    /// A launcher of `agents` agents planning for minutes (until stopped), once every agent
+    /// has started; and the agents' process ids.
+    fn long_run(
+        agents: usize,
+        out: &std::path::Path,
+        stdout: Stdio,
+    ) -> (std::process::Child, Vec<u32>) {
+        let n = agents.to_string();
+        let launcher = Command::new(env!("CARGO_BIN_EXE_stlc"))
             .args([
                 "plan",
                 "specs/reach_avoid.stl",
                 "--agents",
-                "4",
+                &n,
                 "--distributed",
+            ])
+            .args([
                 "--max-iter",
                 "1000000",
                 "--budget",
                 "1000000",
                 "--patience",
                 "1000000",
-                "--peer-timeout",
-                "60s",
-                "--out",
             ])
-            .arg(&out)
+            .args(["--peer-timeout", "60s", "--out"])
+            .arg(out)
             .current_dir(root(""))
-            .stdout(Stdio::piped())
+            .stdout(stdout)
             .stderr(Stdio::piped())
             .spawn()
             .unwrap();
         let t0 = Instant::now();
-        let agents = loop {
+        loop {
             let c = children(launcher.id());
-            if c.len() == 4 {
-                break c;
+            if c.len() == agents {
+                return (launcher, c);
             }
             assert!(
                 t0.elapsed() < Duration::from_secs(30),
                 "the agents did not start"
             );
             std::thread::sleep(Duration::from_millis(50));
-        };
+        }
+    }
+
+    #[test]
+    fn killing_one_agent_ends_the_others_cleanly_with_the_best_plan_they_knew() {
+        let dir = tmpdir("distributed-kill");
+        let out = dir.join("p.json");
+        let (mut launcher, agents) = long_run(4, &out, Stdio::piped());
         // Let them plan for a while, then kill the third.
         std::thread::sleep(Duration::from_secs(3));
         assert!(launcher.try_wait().unwrap().is_none(), "still planning");
@@ -302,35 +312,7 @@ mod with_zenoh {
     fn ctrl_c_stops_every_agent_at_the_same_iteration_with_the_best_plan_so_far() {
         let dir = tmpdir("distributed-interrupt");
         let out = dir.join("p.json");
-        let mut launcher = Command::new(env!("CARGO_BIN_EXE_stlc"))
-            .args([
-                "plan",
-                "specs/reach_avoid.stl",
-                "--agents",
-                "3",
-                "--distributed",
-                "--max-iter",
-                "1000000",
-                "--budget",
-                "1000000",
-                "--patience",
-                "1000000",
-                "--out",
-            ])
-            .arg(&out)
-            .current_dir(root(""))
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap();
-        let t0 = Instant::now();
-        while children(launcher.id()).len() < 3 {
-            assert!(
-                t0.elapsed() < Duration::from_secs(30),
-                "the agents did not start"
-            );
-            std::thread::sleep(Duration::from_millis(50));
-        }
+        let (mut launcher, _) = long_run(3, &out, Stdio::null());
         std::thread::sleep(Duration::from_secs(2));
         assert!(
             Command::new("kill")
