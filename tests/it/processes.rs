@@ -211,13 +211,15 @@ mod with_zenoh {
 
     /// A launcher of `agents` agents planning for minutes (until stopped), once every agent
     /// has started; and the agents' process ids.
+    // (The caller waits for the launcher it gets.)
+    #[allow(clippy::zombie_processes)]
     fn long_run(
         agents: usize,
         out: &std::path::Path,
         stdout: Stdio,
     ) -> (std::process::Child, Vec<u32>) {
         let n = agents.to_string();
-        let launcher = Command::new(env!("CARGO_BIN_EXE_stlc"))
+        let mut launcher = Command::new(env!("CARGO_BIN_EXE_stlc"))
             .args([
                 "plan",
                 "specs/reach_avoid.stl",
@@ -246,10 +248,11 @@ mod with_zenoh {
             if c.len() == agents {
                 return (launcher, c);
             }
-            assert!(
-                t0.elapsed() < Duration::from_secs(30),
-                "the agents did not start"
-            );
+            if t0.elapsed() > Duration::from_secs(30) {
+                let _ = launcher.kill();
+                let _ = launcher.wait();
+                panic!("the agents did not start");
+            }
             std::thread::sleep(Duration::from_millis(50));
         }
     }
