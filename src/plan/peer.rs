@@ -289,6 +289,9 @@ pub struct Report {
     pub history: Vec<Row>,
     /// This agent's waypoints in the best iterate, `[j] = [x, y, z]`.
     pub waypoints: Vec<[f64; 3]>,
+    /// Its own trajectory in the best iterate, as plan.json's `agents` entry: start,
+    /// waypoints, and p, v, a sampled every `dt`.
+    pub track: crate::traj::plan_file::Track,
     /// Its neighbours' waypoints in the best iterate, as it knew them (what a plan that lost
     /// one of them falls back on).
     pub known: Vec<(usize, Vec<[f64; 3]>)>,
@@ -395,6 +398,7 @@ pub fn run(
             })
             .collect(),
         waypoints: rows(me),
+        track: track(p, me, &best[me * per..(me + 1) * per]),
         known: neighbours.iter().map(|&b| (b, rows(b))).collect(),
         qp_failures: record.failures.0,
         projections: (
@@ -408,6 +412,29 @@ pub fn run(
         traffic: peer.traffic,
         neighbours,
     })
+}
+
+/// Agent `a`'s trajectory for waypoints `y` (laid out as one agent of [`Problem::hover`]).
+fn track(p: &Problem, a: usize, y: &[f64]) -> crate::traj::plan_file::Track {
+    use crate::sema::{AgentId, Axis, Signal};
+    let mut sig = Signals::zeros(p.agents(), p.map.samples);
+    p.fill_signals(a, y, &mut sig);
+    let points = |signal: Signal| -> Vec<[f64; 3]> {
+        let c = [Axis::X, Axis::Y, Axis::Z].map(|ax| sig.component(AgentId(a), signal, ax));
+        (0..p.map.samples)
+            .map(|k| [c[0][k], c[1][k], c[2][k]])
+            .collect()
+    };
+    let n1 = p.n1();
+    let st = p.starts[a];
+    crate::traj::plan_file::Track {
+        a: points(Signal::Acc),
+        name: p.names[a].clone(),
+        p: points(Signal::Pos),
+        start: Some([st[0], st[1], st[2]]),
+        v: points(Signal::Vel),
+        waypoints: (0..n1).map(|j| [y[j], y[n1 + j], y[2 * n1 + j]]).collect(),
+    }
 }
 
 /// The plan of a distributed run: every agent's report (in any order) put together, the best

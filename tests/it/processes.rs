@@ -415,6 +415,10 @@ mod with_zenoh {
                 r["waypoints"], local["agents"][me]["waypoints"],
                 "{file}: its own part of the plan"
             );
+            assert_eq!(
+                r["track"], local["agents"][me],
+                "{file}: its trajectory, sampled as in plan.json"
+            );
         }
         let text = String::from_utf8_lossy(&two.stdout);
         assert!(
