@@ -93,7 +93,7 @@ impl Key {
 /// The state of incremental passes: `Evaluator::val` holds the values of the pass `key`
 /// computed from the signals `sig`; `other_*` is the previous pass of the other kind.
 struct Incremental {
-    deps: Vec<Box<[u32]>>,
+    deps: Deps,
     key: Option<Key>,
     sig: Vec<f64>,
     other: Vec<f64>,
@@ -112,6 +112,31 @@ struct Incremental {
     culling: bool,
     /// Root operands culled by the last smooth pass.
     culled: usize,
+}
+
+/// The agents each instruction reads, in one array (instruction `i`'s are
+/// `agents[start[i]..start[i + 1]]`): the incremental passes scan them for every instruction,
+/// and one contiguous array keeps that scan in cache.
+struct Deps {
+    start: Vec<usize>,
+    agents: Vec<u32>,
+}
+
+impl Deps {
+    fn of(reads: &[Box<[u32]>]) -> Deps {
+        let mut start = Vec::with_capacity(reads.len() + 1);
+        let mut agents = Vec::new();
+        start.push(0);
+        for r in reads {
+            agents.extend_from_slice(r);
+            start.push(agents.len());
+        }
+        Deps { start, agents }
+    }
+
+    fn get(&self, i: usize) -> &[u32] {
+        &self.agents[self.start[i]..self.start[i + 1]]
+    }
 }
 
 /// A term of the root's soft-min is left out when the bounds of the exact pass show that its
@@ -278,7 +303,7 @@ impl<'t> Evaluator<'t> {
     pub fn incremental(tape: &'t Tape) -> Self {
         let mut ev = Evaluator::new(tape);
         ev.inc = Some(Incremental {
-            deps: tape.reads(),
+            deps: Deps::of(&tape.reads()),
             key: None,
             sig: Vec::new(),
             other: Vec::new(),
@@ -489,7 +514,7 @@ impl<'t> Evaluator<'t> {
         let stale_any = inc.stale.iter().any(|x| *x);
         if any || culling || stale_any {
             for idx in 0..self.tape.instrs.len() {
-                let dirty = whole || inc.deps[idx].iter().any(|&a| inc.moved[a as usize]);
+                let dirty = whole || inc.deps.get(idx).iter().any(|&a| inc.moved[a as usize]);
                 let live = !culling || inc.live[idx];
                 if !live {
                     inc.stale[idx] |= dirty;
@@ -696,7 +721,7 @@ impl<'t> Evaluator<'t> {
         let culling = inc.as_ref().is_some_and(|i| i.culling);
         let need = |idx: usize| match (want, &inc) {
             (Some(w), Some(inc)) => {
-                (!culling || inc.live[idx]) && inc.deps[idx].iter().any(|&a| w[a as usize])
+                (!culling || inc.live[idx]) && inc.deps.get(idx).iter().any(|&a| w[a as usize])
             }
             (None, Some(inc)) => !culling || inc.live[idx],
             _ => true,
