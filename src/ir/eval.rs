@@ -110,6 +110,18 @@ struct Incremental {
     live: Vec<bool>,
     /// Whether the last smooth pass culled (then `kept` and `live` apply to it and its adjoint).
     culling: bool,
+    /// Bounds on each instruction's exact values over its samples, from the signals' ranges
+    /// (see [`Evaluator::plan_skipping`]).
+    blo: Vec<f64>,
+    bhi: Vec<f64>,
+    /// Of the next exact pass: the root operands it skips (certainly above the minimum), and
+    /// the instructions it needs.
+    skip: Vec<bool>,
+    elive: Vec<bool>,
+    /// Whether the next (or last) exact pass skips (then `skip` and `elive` apply to it).
+    skipping: bool,
+    /// Root operands the last planned exact pass skipped.
+    skipped: usize,
     /// Root operands culled by the last smooth pass.
     culled: usize,
 }
@@ -316,6 +328,12 @@ impl<'t> Evaluator<'t> {
             live: vec![true; tape.instrs.len()],
             culling: false,
             culled: 0,
+            blo: vec![0.0; tape.instrs.len()],
+            bhi: vec![0.0; tape.instrs.len()],
+            skip: Vec::new(),
+            elive: vec![true; tape.instrs.len()],
+            skipping: false,
+            skipped: 0,
         });
         ev
     }
@@ -327,6 +345,9 @@ impl<'t> Evaluator<'t> {
     /// smoothing bound exceeds the smallest exact value plus its bound by more than 60/k) is
     /// not evaluated at all, smooth or adjoint. Such a term contributes exactly 0 to the sum
     /// and to the gradient in a whole pass, so the result is bit-identical (docs/performance.md).
+    /// Before that, its exact pass skips the terms whose interval bound is certainly above
+    /// the minimum ([`Evaluator::skipped`]): the minimum of the others is the same, bit for
+    /// bit, and culling counts a skipped term with its lower bound.
     pub fn exact_and_gradient(
         &mut self,
         sig: &Signals,
@@ -334,13 +355,132 @@ impl<'t> Evaluator<'t> {
         grad: &mut Signals,
         want: &[bool],
     ) -> (f64, f64) {
+        self.plan_skipping(sig);
         let exact = self.exact(sig);
         self.plan_culling(k);
         let smooth = self.gradient_for(sig, k, grad, want);
         if let Some(inc) = self.inc.as_mut() {
             inc.culling = false;
+            inc.skipping = false;
         }
         (exact, smooth)
+    }
+
+    /// Bounds every instruction's exact values from the ranges of the signals it reads
+    /// (interval arithmetic, one pass over the instructions instead of their samples), and
+    /// decides which terms of the top-level conjunction the next exact pass may skip: those
+    /// whose lower bound exceeds the least upper bound of any term (`M`). Such a term is above
+    /// the minimum, so the minimum over the others is the mission's exact robustness, bit
+    /// for bit. The bounds are rigorous in floating point: each is computed with the same
+    /// operations, in the same order, as the value it bounds, and rounding is monotone.
+    fn plan_skipping(&mut self, sig: &Signals) {
+        let tape = self.tape;
+        let Some(mut inc) = self.inc.take() else {
+            return;
+        };
+        inc.skipping = false;
+        let Op::Min(xs, _) = &tape.get(tape.root).op else {
+            self.inc = Some(inc);
+            return;
+        };
+        for (idx, ins) in tape.instrs.iter().enumerate() {
+            let (lo, hi) = (&inc.blo, &inc.bhi);
+            let b = match &ins.op {
+                Op::Load {
+                    agent,
+                    signal,
+                    axis,
+                } => sig.component(*agent, *signal, *axis)[ins.lo..ins.hi]
+                    .iter()
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| {
+                        (l.min(x), h.max(x))
+                    }),
+                Op::Const(c) => (*c, *c),
+                Op::Affine { c, terms } => {
+                    let (mut l, mut h) = (*c, *c);
+                    for (s, w) in terms {
+                        let (sl, sh) = (lo[s.index()], hi[s.index()]);
+                        if *w >= 0.0 {
+                            l += w * sl;
+                            h += w * sh;
+                        } else {
+                            l += w * sh;
+                            h += w * sl;
+                        }
+                    }
+                    (l, h)
+                }
+                Op::Norm(v) => {
+                    let sq = |s: SlotId| {
+                        let (l, h) = (lo[s.index()], hi[s.index()]);
+                        let (a, b) = (l.abs(), h.abs());
+                        let least = if l <= 0.0 && h >= 0.0 { 0.0 } else { a.min(b) };
+                        (least, a.max(b))
+                    };
+                    let (a, b, c) = (sq(v[0]), sq(v[1]), sq(v[2]));
+                    (
+                        (a.0 * a.0 + b.0 * b.0 + c.0 * c.0).sqrt(),
+                        (a.1 * a.1 + b.1 * b.1 + c.1 * c.1).sqrt(),
+                    )
+                }
+                Op::Min(ops, _) => ops
+                    .iter()
+                    .fold((f64::INFINITY, f64::INFINITY), |(l, h), s| {
+                        (l.min(lo[s.index()]), h.min(hi[s.index()]))
+                    }),
+                Op::Max(ops, _) => ops
+                    .iter()
+                    .fold((f64::NEG_INFINITY, f64::NEG_INFINITY), |(l, h), s| {
+                        (l.max(lo[s.index()]), h.max(hi[s.index()]))
+                    }),
+                Op::WinMin { x, .. } | Op::WinMax { x, .. } => (lo[x.index()], hi[x.index()]),
+                // The value is one of the operands' (a min of maxes, or a max of mins).
+                Op::Until { l, r, .. } | Op::Release { l, r, .. } => (
+                    lo[l.index()].min(lo[r.index()]),
+                    hi[l.index()].max(hi[r.index()]),
+                ),
+            };
+            // (NaN, from 0 × inf: no bound at all)
+            let (l, h) = if b.0.is_nan() || b.1.is_nan() {
+                (f64::NEG_INFINITY, f64::INFINITY)
+            } else {
+                b
+            };
+            inc.blo[idx] = l;
+            inc.bhi[idx] = h;
+        }
+        let m = xs
+            .iter()
+            .map(|s| inc.bhi[s.index()])
+            .fold(f64::INFINITY, f64::min);
+        inc.skip.clear();
+        inc.skip.extend(xs.iter().map(|s| inc.blo[s.index()] > m));
+        inc.skipped = inc.skip.iter().filter(|x| **x).count();
+        if inc.skip.iter().any(|x| *x) {
+            let root_idx = tape.root.index();
+            inc.elive.iter_mut().for_each(|x| *x = false);
+            inc.elive[root_idx] = true;
+            for (s, &skip) in xs.iter().zip(&inc.skip) {
+                if !skip {
+                    inc.elive[s.index()] = true;
+                }
+            }
+            for idx in (0..root_idx).rev() {
+                if inc.elive[idx] {
+                    tape.instrs[idx]
+                        .op
+                        .visit_operands(|s| inc.elive[s.index()] = true);
+                }
+            }
+            inc.skipping = true;
+        }
+        self.inc = Some(inc);
+    }
+
+    /// Root operands the exact pass of the last [`Evaluator::exact_and_gradient`] skipped:
+    /// their lower bound was above another term's upper bound.
+    pub fn skipped(&self) -> usize {
+        self.inc.as_ref().map_or(0, |i| i.skipped)
     }
 
     /// Root operands the last [`Evaluator::exact_and_gradient`] culled.
@@ -362,14 +502,24 @@ impl<'t> Evaluator<'t> {
             // A term is kept when at some sample of the root it is not certainly negligible.
             inc.kept.clear();
             inc.kept.resize(xs.len(), false);
+            // A term the exact pass skipped has no exact value: it counts with its lower
+            // bound, and not in U* (a min over fewer terms is still at least m).
+            let skipped = |j: usize| inc.skipping && inc.skip[j];
             for sample in root.lo..root.hi {
                 // U* = min over the terms of (exact + up/k): at least the smooth minimum m.
                 let ustar = xs
                     .iter()
-                    .map(|s| self.value(*s, sample) + tape.get(*s).up / k)
+                    .enumerate()
+                    .filter(|(j, _)| !skipped(*j))
+                    .map(|(_, s)| self.value(*s, sample) + tape.get(*s).up / k)
                     .fold(f64::INFINITY, f64::min);
                 for (j, s) in xs.iter().enumerate() {
-                    let low = self.value(*s, sample) - tape.get(*s).down / k;
+                    let exact = if skipped(j) {
+                        inc.blo[s.index()]
+                    } else {
+                        self.value(*s, sample)
+                    };
+                    let low = exact - tape.get(*s).down / k;
                     // (NaN compares false: kept)
                     let negligible = k * (low - ustar) > CULL_EXPONENT;
                     inc.kept[j] |= !negligible;
@@ -495,8 +645,9 @@ impl<'t> Evaluator<'t> {
                 inc.key = None;
             }
         }
-        // Culling applies to the smooth pass it was planned for.
+        // Culling applies to the smooth pass it was planned for, skipping to the exact one.
         let culling = inc.culling && matches!(mode, Mode::Smooth(_));
+        let skipping = inc.skipping && mode == Mode::Exact;
         let per = sig.data.len() / sig.agents.max(1);
         let whole = inc.key.is_none() || inc.sig.len() != sig.data.len();
         let mut any = whole;
@@ -512,15 +663,18 @@ impl<'t> Evaluator<'t> {
         }
         let root = self.tape.root.index();
         let stale_any = inc.stale.iter().any(|x| *x);
-        if any || culling || stale_any {
+        if any || culling || skipping || stale_any {
             for idx in 0..self.tape.instrs.len() {
                 let dirty = whole || inc.deps.get(idx).iter().any(|&a| inc.moved[a as usize]);
-                let live = !culling || inc.live[idx];
+                let live = (!culling || inc.live[idx]) && (!skipping || inc.elive[idx]);
                 if !live {
                     inc.stale[idx] |= dirty;
-                } else if dirty || inc.stale[idx] || (culling && idx == root) {
+                } else if dirty || inc.stale[idx] || ((culling || skipping) && idx == root) {
                     if culling && idx == root {
                         self.root_culled(&inc.kept, mode);
+                    } else if skipping && idx == root {
+                        let kept: Vec<bool> = inc.skip.iter().map(|s| !s).collect();
+                        self.root_culled(&kept, mode);
                     } else {
                         self.forward_one(idx, sig, mode);
                     }
@@ -540,8 +694,8 @@ impl<'t> Evaluator<'t> {
             }
         }
         // A root computed over the kept terms only must be recomputed over all of them by
-        // the next pass that does not cull.
-        inc.stale[root] |= culling;
+        // the next pass that does not cull (or skip).
+        inc.stale[root] |= culling || skipping;
         inc.key = Some(key);
         self.inc = Some(inc);
     }
@@ -552,21 +706,22 @@ impl<'t> Evaluator<'t> {
         let tape = self.tape;
         let idx = tape.root.index();
         let ins = &tape.instrs[idx];
-        let (Op::Min(xs, Soft::Lse), Mode::Smooth(kk)) = (&ins.op, mode) else {
-            unreachable!("culling is planned for an LSE soft-min root only");
-        };
         let o = self.offset[idx];
+        let xs = match (&ins.op, mode) {
+            (Op::Min(xs, Soft::Lse), Mode::Smooth(_)) | (Op::Min(xs, _), Mode::Exact) => xs,
+            _ => unreachable!("culling is planned for an LSE soft-min root only"),
+        };
         for i in 0..ins.hi - ins.lo {
             let k = ins.lo + i;
-            let v = {
-                let it = xs
-                    .iter()
-                    .zip(kept)
-                    .filter(|(_, kept)| **kept)
-                    .map(|(s, _)| self.value(*s, k));
-                lse_min(it, kk)
+            let it = xs
+                .iter()
+                .zip(kept)
+                .filter(|(_, kept)| **kept)
+                .map(|(s, _)| self.value(*s, k));
+            self.val[o + i] = match mode {
+                Mode::Smooth(kk) => lse_min(it, kk),
+                Mode::Exact => it.fold(f64::INFINITY, f64::min),
             };
-            self.val[o + i] = v;
         }
     }
 

@@ -507,7 +507,7 @@ fn culled_terms_change_no_bit() {
         [1.9, 0.0, 1.8],
     ];
     let mut inc = Evaluator::incremental(&tape);
-    let mut culled = 0;
+    let (mut culled, mut skipped) = (0, 0);
     for step in 0..4u64 {
         let mut s = random_signals(&m, 10 + step, 0.05);
         let per = s.data.len() / s.agents;
@@ -521,6 +521,7 @@ fn culled_terms_change_no_bit() {
         let (mut g, mut gw) = (s.clone(), s.clone());
         let (e, v) = inc.exact_and_gradient(&s, 50.0, &mut gw, &want);
         culled = culled.max(inc.culled());
+        skipped = skipped.max(inc.skipped());
         let mut whole = Evaluator::new(&tape);
         assert_eq!(e.to_bits(), whole.exact(&s).to_bits());
         assert_eq!(v.to_bits(), whole.gradient(&s, 50.0, &mut g).to_bits());
@@ -533,10 +534,15 @@ fn culled_terms_change_no_bit() {
                 assert!(x.iter().zip(y).all(|(x, y)| x.to_bits() == y.to_bits()));
             }
         }
-        // A plain smooth pass afterwards sees every term again.
+        // A plain smooth pass afterwards sees every term again, and so does an exact one.
         assert_eq!(inc.smooth(&s, 50.0).to_bits(), v.to_bits());
+        assert_eq!(inc.exact(&s).to_bits(), e.to_bits());
     }
-    eprintln!("culled {culled} of 44 terms");
+    eprintln!("culled {culled}, skipped {skipped} of 44 terms");
+    assert!(
+        skipped >= 10,
+        "{skipped} of 44 terms skipped by the exact pass"
+    );
     assert!(culled >= 20, "{culled} of 44 terms culled");
 }
 
