@@ -20,6 +20,20 @@ fn spec(name: &str, agents: Option<usize>) -> (stlc::sema::Mission, stlc::ir::Ta
     compile(&src, agents)
 }
 
+/// Three agents, each with its own goal, and a separation between the two named in `pair`.
+fn three_agents(pair: &str) -> (stlc::sema::Mission, stlc::ir::Tape) {
+    let src = format!(
+        "region G = box([1.5, 1.5, 0.5], [2, 2, 1]);
+         planner {{ tau = 1s; dt = 50ms; vel = [-0.75, 0.75]; acc = [-1, 1]; }}
+         agent a {{ start = [0, 0, 1]; }}
+         agent b {{ start = [0, 1, 1]; }}
+         agent c {{ start = [1, 0, 1]; }}
+         mission (eventually[0, 6] (a in G)) && (eventually[0, 6] (b in G))
+             && (eventually[0, 6] (c in G)) && always[0, 6] dist_inf({pair}) >= 0.2;"
+    );
+    compile(&src, None)
+}
+
 fn opts() -> PeerOptions {
     PeerOptions {
         mission: 42,
@@ -244,15 +258,7 @@ fn messages_round_trip_and_bad_bytes_are_refused() {
 
 #[test]
 fn junk_other_missions_and_uncoupled_senders_are_dropped_and_counted() {
-    let src = "
-        region G = box([1.5, 1.5, 0.5], [2, 2, 1]);
-        planner { tau = 1s; dt = 50ms; vel = [-0.75, 0.75]; acc = [-1, 1]; }
-        agent a { start = [0, 0, 1]; }
-        agent b { start = [0, 1, 1]; }
-        agent c { start = [1, 0, 1]; }
-        mission (eventually[0, 6] (a in G)) && (eventually[0, 6] (b in G))
-            && (eventually[0, 6] (c in G)) && always[0, 6] dist_inf(a, b) >= 0.2;";
-    let (m, t) = compile(src, None);
+    let (m, t) = three_agents("a, b");
     let p = Problem::new(&m, &t, plan::starts::resolve(&m, 1).unwrap()).unwrap();
     let s = Settings {
         max_iter: 30,
@@ -329,15 +335,7 @@ fn a_silent_peer_ends_the_run_with_the_best_plan_so_far() {
 
 #[test]
 fn a_restricted_evaluator_told_its_foreign_terms_is_the_whole_evaluator() {
-    let src = "
-        region G = box([1.5, 1.5, 0.5], [2, 2, 1]);
-        planner { tau = 1s; dt = 50ms; vel = [-0.75, 0.75]; acc = [-1, 1]; }
-        agent a { start = [0, 0, 1]; }
-        agent b { start = [0, 1, 1]; }
-        agent c { start = [1, 0, 1]; }
-        mission (eventually[0, 6] (a in G)) && (eventually[0, 6] (b in G))
-            && (eventually[0, 6] (c in G)) && always[0, 6] dist_inf(a, c) >= 0.2;";
-    let (m, t) = compile(src, None);
+    let (m, t) = three_agents("a, c");
     let p = Problem::new(&m, &t, plan::starts::resolve(&m, 1).unwrap()).unwrap();
     let sig = p.signals(&p.hover());
     let k = 10.0;
