@@ -131,8 +131,7 @@ pub fn run(args: Args) -> Exit {
             }
         }
     }
-    let tape_text = stlc::ir::print::dump(&s.tape, &s.src.text, s.method.k());
-    let mission = peer::mission_id(&tape_text, &problem, settings, schedule);
+    let mission = s.mission_id(&problem, settings, schedule);
     let stop = Arc::new(AtomicBool::new(false));
     if args.stop_on_stdin {
         let stop = stop.clone();
@@ -192,51 +191,46 @@ pub fn run(args: Args) -> Exit {
             .map(|h| h.join().unwrap_or(Err(Exit::Usage)))
             .collect()
     });
-    let mut worst = Exit::Ok;
-    let mut lost = false;
+    let mut exits = Vec::new();
     let mut text = String::new();
     for (k, r) in runs.into_iter().enumerate() {
-        let (report, exit) = match r {
-            Ok(rep) => {
-                let exit = if rep.lost.is_some() {
-                    lost = true;
-                    Exit::Usage
-                } else if rep.stop == plan::StopReason::Interrupted.name() {
-                    Exit::Interrupted
-                } else if plan::satisfies(rep.robustness) {
-                    Exit::Ok
-                } else {
-                    Exit::Unsatisfied
-                };
-                (Some(rep), exit)
-            }
+        let rep = match r {
+            Ok(rep) => rep,
             Err(e) => {
-                lost |= e == Exit::Lost;
-                (None, e)
+                exits.push(e);
+                continue;
             }
         };
-        if let Some(rep) = &report {
-            text.push_str(&line(rep, &problem));
-            if let Some(path) = &outs[k] {
-                let body = serde_json::to_string(rep).expect("JSON of a report") + "\n";
-                match super::write_output(path, &body) {
-                    Ok(()) => text.push_str(&format!("wrote {path}\n")),
-                    Err(e) => {
-                        eprintln!("error: cannot write `{path}`: {e}");
-                        worst = Exit::Usage;
-                    }
+        exits.push(if rep.lost.is_some() {
+            Exit::Lost
+        } else if rep.stop == plan::StopReason::Interrupted.name() {
+            Exit::Interrupted
+        } else if plan::satisfies(rep.robustness) {
+            Exit::Ok
+        } else {
+            Exit::Unsatisfied
+        });
+        text.push_str(&line(&rep, &problem));
+        if let Some(path) = &outs[k] {
+            let body = serde_json::to_string(&rep).expect("JSON of a report") + "\n";
+            match super::write_output(path, &body) {
+                Ok(()) => text.push_str(&format!("wrote {path}\n")),
+                Err(e) => {
+                    eprintln!("error: cannot write `{path}`: {e}");
+                    exits.push(Exit::Usage);
                 }
             }
         }
-        if exit as u8 > worst as u8 || exit == Exit::Interrupted {
-            worst = exit;
-        }
     }
     super::out(&text);
-    if lost {
+    // A lost peer decides; otherwise the highest status.
+    if exits.contains(&Exit::Lost) {
         return Exit::Lost;
     }
-    worst
+    exits
+        .into_iter()
+        .max_by_key(|e| *e as u8)
+        .unwrap_or(Exit::Ok)
 }
 
 fn list(names: &[String]) -> String {

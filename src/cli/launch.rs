@@ -317,7 +317,6 @@ pub fn run(
     let record = traffic_record(
         p,
         &reports,
-        &result,
         lost,
         coupling.conjunction,
         settings,
@@ -359,7 +358,6 @@ fn read_report(path: &Path) -> Result<Option<Report>, Exit> {
 fn traffic_record(
     p: &Problem,
     reports: &[Report],
-    plan: &Plan,
     lost: Option<String>,
     conjunction: bool,
     settings: &plan::Settings,
@@ -405,8 +403,6 @@ fn traffic_record(
     agents.sort_by_key(|a| p.names.iter().position(|n| *n == a.name));
     let iters = reports.first().map_or(0, |r| r.iterations).max(1) as f64;
     let per = (reports.len().max(1) as f64) * iters;
-    let tape_text = stlc::ir::print::dump(p.tape, &s.src.text, s.method.k());
-    let _ = plan;
     Record {
         agents,
         coupling: if conjunction {
@@ -415,10 +411,7 @@ fn traffic_record(
             "whole mission".into()
         },
         lost,
-        mission: format!(
-            "{:016x}",
-            stlc::plan::peer::mission_id(&tape_text, p, settings, schedule)
-        ),
+        mission: format!("{:016x}", s.mission_id(p, settings, schedule)),
         per_agent_per_iteration: Traffic {
             messages: messages as f64 / per,
             bytes: bytes as f64 / per,

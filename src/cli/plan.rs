@@ -204,6 +204,15 @@ pub struct Setup {
     pub starts: Vec<nalgebra::Vector3<f64>>,
 }
 
+impl Setup {
+    /// The id of the distributed plan of `p` with these FBDL settings (`plan::peer::mission_id`
+    /// of the tape as `stlc dump-ir` prints it): what `stlc agent` and the launcher key on.
+    pub fn mission_id(&self, p: &Problem, s: &plan::Settings, sched: &plan::Schedule) -> u64 {
+        let tape = stlc::ir::print::dump(&self.tape, &self.src.text, self.method.k());
+        plan::peer::mission_id(&tape, p, s, sched)
+    }
+}
+
 /// Checks the settings, reads and lowers the mission, resolves the method and the starts.
 pub fn setup(a: &SolveArgs) -> Result<Setup, Exit> {
     // Every setting is checked before anything is read; `k` follows from the mission.

@@ -68,6 +68,8 @@ struct Foreign {
     computable: Vec<bool>,
     /// Per instruction: the root operand it is, if it is one (its first position).
     term_of: Vec<Option<usize>>,
+    /// The root operands ([`Evaluator::terms`]).
+    terms: Vec<SlotId>,
     /// Per root operand: its given exact and smooth values at sample 0.
     exact: Vec<f64>,
     smooth: Vec<f64>,
@@ -114,9 +116,9 @@ struct Incremental {
     /// (see [`Evaluator::plan_skipping`]).
     blo: Vec<f64>,
     bhi: Vec<f64>,
-    /// Of the next exact pass: the root operands it skips (certainly above the minimum), and
-    /// the instructions it needs.
-    skip: Vec<bool>,
+    /// Of the next exact pass: the root operands it keeps (the others are certainly above the
+    /// minimum), and the instructions it needs.
+    ekept: Vec<bool>,
     elive: Vec<bool>,
     /// Whether the next (or last) exact pass skips (then `skip` and `elive` apply to it).
     skipping: bool,
@@ -266,6 +268,7 @@ impl<'t> Evaluator<'t> {
             term_of,
             exact: vec![f64::NAN; terms.len()],
             smooth: vec![f64::NAN; terms.len()],
+            terms,
         });
         if let Some(inc) = self.inc.as_mut() {
             inc.key = None;
@@ -299,7 +302,7 @@ impl<'t> Evaluator<'t> {
         }
         f.exact[j] = exact;
         f.smooth[j] = smooth;
-        let slot = self.terms()[j].index();
+        let slot = f.terms[j].index();
         let root = self.tape.root.index();
         if let Some(inc) = self.inc.as_mut() {
             for stale in [&mut inc.stale, &mut inc.other_stale] {
@@ -330,7 +333,7 @@ impl<'t> Evaluator<'t> {
             culled: 0,
             blo: vec![0.0; tape.instrs.len()],
             bhi: vec![0.0; tape.instrs.len()],
-            skip: Vec::new(),
+            ekept: Vec::new(),
             elive: vec![true; tape.instrs.len()],
             skipping: false,
             skipped: 0,
@@ -453,15 +456,19 @@ impl<'t> Evaluator<'t> {
             .iter()
             .map(|s| inc.bhi[s.index()])
             .fold(f64::INFINITY, f64::min);
-        inc.skip.clear();
-        inc.skip.extend(xs.iter().map(|s| inc.blo[s.index()] > m));
-        inc.skipped = inc.skip.iter().filter(|x| **x).count();
-        if inc.skip.iter().any(|x| *x) {
+        inc.ekept.clear();
+        inc.ekept.extend(xs.iter().map(|s| {
+            // Skipped when certainly above (a NaN bound never is).
+            let skip = inc.blo[s.index()] > m;
+            !skip
+        }));
+        inc.skipped = inc.ekept.iter().filter(|x| !**x).count();
+        if inc.skipped > 0 {
             let root_idx = tape.root.index();
             inc.elive.iter_mut().for_each(|x| *x = false);
             inc.elive[root_idx] = true;
-            for (s, &skip) in xs.iter().zip(&inc.skip) {
-                if !skip {
+            for (s, &kept) in xs.iter().zip(&inc.ekept) {
+                if kept {
                     inc.elive[s.index()] = true;
                 }
             }
@@ -504,7 +511,7 @@ impl<'t> Evaluator<'t> {
             inc.kept.resize(xs.len(), false);
             // A term the exact pass skipped has no exact value: it counts with its lower
             // bound, and not in U* (a min over fewer terms is still at least m).
-            let skipped = |j: usize| inc.skipping && inc.skip[j];
+            let skipped = |j: usize| inc.skipping && !inc.ekept[j];
             for sample in root.lo..root.hi {
                 // U* = min over the terms of (exact + up/k): at least the smooth minimum m.
                 let ustar = xs
@@ -673,8 +680,7 @@ impl<'t> Evaluator<'t> {
                     if culling && idx == root {
                         self.root_culled(&inc.kept, mode);
                     } else if skipping && idx == root {
-                        let kept: Vec<bool> = inc.skip.iter().map(|s| !s).collect();
-                        self.root_culled(&kept, mode);
+                        self.root_culled(&inc.ekept, mode);
                     } else {
                         self.forward_one(idx, sig, mode);
                     }

@@ -48,6 +48,7 @@ use crate::ir::{Coupling, Evaluator, Signals, SlotId};
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, HashMap};
 use std::ops::ControlFlow;
+use std::rc::Rc;
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
@@ -172,9 +173,14 @@ impl Message {
 /// Whether agent `me` subscribes to the messages of `kind` sent by `from`: waypoints of its
 /// neighbours, everyone's term values, the coordinator's halt.
 pub fn subscribes(c: &Coupling, me: usize, kind: Kind, from: usize) -> bool {
+    wants(kind, me, from, c.neighbours[me].iter().any(|b| b.0 == from))
+}
+
+/// [`subscribes`], given whether `from` is a neighbour of `me`.
+fn wants(kind: Kind, me: usize, from: usize, neighbour: bool) -> bool {
     from != me
         && match kind {
-            Kind::Waypoints => c.neighbours[me].iter().any(|b| b.0 == from),
+            Kind::Waypoints => neighbour,
             Kind::Terms => true,
             Kind::Halt => from == 0,
         }
@@ -561,6 +567,12 @@ pub fn assemble(p: &Problem, k: f64, reports: &[Report]) -> Result<(Plan, Vec<us
     ))
 }
 
+/// For one moved group: the terms an agent owns this step, and the other owners.
+struct Owners {
+    mine: Vec<usize>,
+    others: Vec<usize>,
+}
+
 /// One agent of a distributed plan as a [`Fleet`] of one.
 struct Peer<'a, 'p, 't> {
     p: &'p Problem<'t>,
@@ -587,7 +599,7 @@ struct Peer<'a, 'p, 't> {
     inbox: HashMap<(Kind, u32, u64), Message>,
     /// Per moved group (its first agent and size): the terms this agent owns, and the other
     /// owners.
-    owners: HashMap<(usize, usize), (Vec<usize>, Vec<usize>)>,
+    owners: HashMap<(usize, usize), Rc<Owners>>,
     traffic: Traffic,
     qp_s: f64,
     tape_s: f64,
@@ -723,19 +735,14 @@ impl<'a, 'p, 't> Peer<'a, 'p, 't> {
     }
 
     fn subscribed(&self, kind: Kind, from: usize) -> bool {
-        from != self.me
-            && match kind {
-                Kind::Waypoints => self.is_neighbour[from],
-                Kind::Terms => true,
-                Kind::Halt => from == 0,
-            }
+        wants(kind, self.me, from, self.is_neighbour[from])
     }
 
     /// The terms this agent owns when `moved` moves, and the other owners.
-    fn owners(&mut self, moved: &[usize]) -> (Vec<usize>, Vec<usize>) {
+    fn owners(&mut self, moved: &[usize]) -> Rc<Owners> {
         let key = (moved.first().copied().unwrap_or(0), moved.len());
         if let Some(o) = self.owners.get(&key) {
-            return o.clone();
+            return Rc::clone(o);
         }
         let agents = self.p.agents();
         let mut is_moved = vec![false; agents];
@@ -753,8 +760,9 @@ impl<'a, 'p, 't> Peer<'a, 'p, 't> {
             }
         }
         let others: Vec<usize> = (0..agents).filter(|&a| others[a]).collect();
-        self.owners.insert(key, (mine.clone(), others.clone()));
-        (mine, others)
+        let o = Rc::new(Owners { mine, others });
+        self.owners.insert(key, Rc::clone(&o));
+        o
     }
 
     /// One step: the agents `moved` (sorted) have new waypoints; afterwards this agent knows
@@ -780,25 +788,25 @@ impl<'a, 'p, 't> Peer<'a, 'p, 't> {
                 self.theirs[b * per..(b + 1) * per].copy_from_slice(&m.values);
             }
         }
-        let (mine, others) = self.owners(moved);
+        let owners = self.owners(moved);
+        let (mine, others) = (&owners.mine, &owners.others);
         let tt = Instant::now();
         if !mine.is_empty() {
+            // (exact, smooth) per term
+            let mut values = vec![0.0; 2 * mine.len()];
             self.ev.exact(&self.sig);
-            let exact: Vec<f64> = mine
-                .iter()
-                .map(|&j| self.ev.value(self.terms[j].0, 0))
-                .collect();
+            for (v, &j) in values.iter_mut().step_by(2).zip(mine) {
+                *v = self.ev.value(self.terms[j].0, 0);
+            }
             self.ev.smooth(&self.sig, k);
-            let mut values = Vec::with_capacity(2 * mine.len());
-            for (i, &j) in mine.iter().enumerate() {
-                values.push(exact[i]);
-                values.push(self.ev.value(self.terms[j].0, 0));
+            for (v, &j) in values.iter_mut().skip(1).step_by(2).zip(mine) {
+                *v = self.ev.value(self.terms[j].0, 0);
             }
             let ints = mine.iter().map(|&j| j as u32).collect();
             self.tape_s += tt.elapsed().as_secs_f64();
             self.send(Kind::Terms, seq, ints, values)?;
         }
-        for o in others {
+        for &o in others {
             let m = self.wait(Kind::Terms, o, seq)?;
             for (i, &j) in m.ints.iter().enumerate() {
                 let j = j as usize;
