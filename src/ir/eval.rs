@@ -101,23 +101,30 @@ struct Incremental {
     other: Vec<f64>,
     other_key: Option<Key>,
     other_sig: Vec<f64>,
-    /// Scratch: agents whose signals changed; agents whose gradient is wanted.
+    /// The instructions by the term of the top-level conjunction that alone reads them.
+    groups: Groups,
+    /// Scratch: agents whose signals changed.
     moved: Vec<bool>,
-    /// Instructions of `val` (`other`) left out of a pass while their inputs changed (culled):
-    /// recomputed when next needed.
-    stale: Vec<bool>,
-    other_stale: Vec<bool>,
-    /// Of the last culled pass: which root operands it kept, and which instructions it needed.
+    /// Scratch: groups to visit, and which are listed.
+    visit: Vec<u32>,
+    listed: Vec<bool>,
+    /// Scratch: the instructions an adjoint pass visits.
+    order: Vec<u32>,
+    /// What of `val` (`other`) was left out of a pass while its inputs changed (culled).
+    stale: Stale,
+    other_stale: Stale,
+    /// Of the last culled pass: which root operands it kept, and which groups it needed.
     kept: Vec<bool>,
     live: Vec<bool>,
     /// Whether the last smooth pass culled (then `kept` and `live` apply to it and its adjoint).
     culling: bool,
     /// Bounds on each instruction's exact values over its samples, from the signals' ranges
-    /// (see [`Evaluator::plan_skipping`]).
+    /// (see [`Evaluator::plan_skipping`]), and the signals they are of.
     blo: Vec<f64>,
     bhi: Vec<f64>,
+    bsig: Vec<f64>,
     /// Of the next exact pass: the root operands it keeps (the others are certainly above the
-    /// minimum), and the instructions it needs.
+    /// minimum), and the groups it needs.
     ekept: Vec<bool>,
     elive: Vec<bool>,
     /// Whether the next (or last) exact pass skips (then `skip` and `elive` apply to it).
@@ -150,6 +157,196 @@ impl Deps {
 
     fn get(&self, i: usize) -> &[u32] {
         &self.agents[self.start[i]..self.start[i + 1]]
+    }
+}
+
+/// An instruction in no group ([`Groups::of`]).
+const SHARED: u32 = u32::MAX;
+
+/// The instructions grouped by term, so that a pass visits only the terms that read an agent
+/// that moved (or that it needs) instead of every instruction. An instruction belongs to the
+/// group of a term of the top-level conjunction when that term's subtree alone holds it; one
+/// that several terms read (a load, a shared subexpression) is *shared*, and so are its
+/// operands. A group's instructions read only its own and shared ones, so any order that
+/// computes the shared instructions first, then the groups one by one (each in tape order),
+/// then the root computes what tape order does. A mission whose top level is not a
+/// conjunction is one group that holds the root.
+struct Groups {
+    /// Per instruction: its group, or [`SHARED`] (the root of a conjunction too).
+    of: Vec<u32>,
+    /// Group `g`'s instructions, ascending: `instrs[start[g]..start[g + 1]]`.
+    start: Vec<usize>,
+    instrs: Vec<u32>,
+    /// The shared instructions, ascending (not the root).
+    shared: Vec<u32>,
+    /// Per operand position of the root (a conjunction): the group of that term.
+    pos: Vec<u32>,
+    /// The groups reading agent `a`: `agroups[astart[a]..astart[a + 1]]`.
+    astart: Vec<usize>,
+    agroups: Vec<u32>,
+    /// Whether the root is a conjunction, apart from the groups.
+    conj: bool,
+}
+
+impl Groups {
+    fn of(tape: &Tape, deps: &Deps) -> Groups {
+        const NONE: u32 = u32::MAX - 1;
+        let n = tape.instrs.len();
+        let root = tape.root.index();
+        let (conj, tops) = tape.terms();
+        let mut of = vec![NONE; n];
+        let mut top = Vec::new();
+        let mut pos = Vec::with_capacity(tops.len());
+        for s in &tops {
+            if of[s.index()] == NONE {
+                of[s.index()] = top.len() as u32;
+                top.push(s.index());
+            }
+            pos.push(of[s.index()]);
+        }
+        let merge = |a: u32, b: u32| if a == NONE || a == b { b } else { SHARED };
+        for idx in (0..n).rev() {
+            let g = of[idx];
+            if g == NONE || (conj && idx == root) {
+                continue;
+            }
+            tape.instrs[idx].op.visit_operands(|s| {
+                let o = &mut of[s.index()];
+                *o = merge(*o, g);
+            });
+        }
+        for o in &mut of {
+            if *o == NONE {
+                *o = SHARED;
+            }
+        }
+        let ng = top.len();
+        let mut start = vec![0usize; ng + 1];
+        let mut shared = Vec::new();
+        for (idx, &g) in of.iter().enumerate() {
+            if g == SHARED {
+                if !(conj && idx == root) {
+                    shared.push(idx as u32);
+                }
+            } else {
+                start[g as usize + 1] += 1;
+            }
+        }
+        for g in 0..ng {
+            start[g + 1] += start[g];
+        }
+        let mut fill = start.clone();
+        let mut instrs = vec![0u32; start[ng]];
+        for (idx, &g) in of.iter().enumerate() {
+            if g != SHARED {
+                instrs[fill[g as usize]] = idx as u32;
+                fill[g as usize] += 1;
+            }
+        }
+        // A group reads what its term reads.
+        let mut astart = vec![0usize; tape.agents + 1];
+        for &t in &top {
+            for &a in deps.get(t) {
+                astart[a as usize + 1] += 1;
+            }
+        }
+        for a in 0..tape.agents {
+            astart[a + 1] += astart[a];
+        }
+        let mut fill = astart.clone();
+        let mut agroups = vec![0u32; astart[tape.agents]];
+        for (g, &t) in top.iter().enumerate() {
+            for &a in deps.get(t) {
+                agroups[fill[a as usize]] = g as u32;
+                fill[a as usize] += 1;
+            }
+        }
+        Groups {
+            of,
+            start,
+            instrs,
+            shared,
+            pos,
+            astart,
+            agroups,
+            conj,
+        }
+    }
+
+    fn count(&self) -> usize {
+        self.start.len() - 1
+    }
+
+    fn instrs(&self, g: u32) -> &[u32] {
+        &self.instrs[self.start[g as usize]..self.start[g as usize + 1]]
+    }
+
+    fn reading(&self, a: usize) -> &[u32] {
+        &self.agroups[self.astart[a]..self.astart[a + 1]]
+    }
+
+    /// Lists in `visit` (once each, marked in `listed`) the groups reading an agent flagged in
+    /// `agents`, or every group when `all`.
+    fn list(&self, all: bool, agents: &[bool], visit: &mut Vec<u32>, listed: &mut [bool]) {
+        if all {
+            visit.extend(0..self.count() as u32);
+            listed.iter_mut().for_each(|x| *x = true);
+            return;
+        }
+        for (a, _) in agents.iter().enumerate().filter(|(_, m)| **m) {
+            for &g in self.reading(a) {
+                if !listed[g as usize] {
+                    listed[g as usize] = true;
+                    visit.push(g);
+                }
+            }
+        }
+    }
+
+    /// Per group: whether any root operand position of it is flagged in `kept`.
+    fn live_from(&self, kept: &[bool], live: &mut Vec<bool>) {
+        live.clear();
+        live.resize(self.count(), false);
+        for (&g, &k) in self.pos.iter().zip(kept) {
+            live[g as usize] |= k;
+        }
+    }
+}
+
+/// What a pass left out while its inputs changed (by culling or skipping, or a foreign term
+/// given a new value), to be recomputed when next needed: whole groups, and shared
+/// instructions (or the root) one by one.
+struct Stale {
+    instr: Vec<bool>,
+    group: Vec<bool>,
+    /// The groups flagged in `group`.
+    groups: Vec<u32>,
+    /// Whether a shared instruction (or the root) is stale.
+    shared: bool,
+}
+
+impl Stale {
+    fn new(instrs: usize, groups: usize) -> Stale {
+        Stale {
+            instr: vec![false; instrs],
+            group: vec![false; groups],
+            groups: Vec::new(),
+            shared: false,
+        }
+    }
+
+    fn mark(&mut self, idx: usize, of: u32) {
+        if of == SHARED {
+            self.instr[idx] = true;
+            self.shared = true;
+        } else if !self.group[of as usize] {
+            self.group[of as usize] = true;
+            self.groups.push(of);
+        }
+    }
+
+    fn any(&self) -> bool {
+        self.shared || !self.groups.is_empty()
     }
 }
 
@@ -305,9 +502,10 @@ impl<'t> Evaluator<'t> {
         let slot = f.terms[j].index();
         let root = self.tape.root.index();
         if let Some(inc) = self.inc.as_mut() {
+            let (g, gr) = (inc.groups.of[slot], inc.groups.of[root]);
             for stale in [&mut inc.stale, &mut inc.other_stale] {
-                stale[slot] = true;
-                stale[root] = true;
+                stale.mark(slot, g);
+                stale.mark(root, gr);
             }
         }
     }
@@ -317,24 +515,32 @@ impl<'t> Evaluator<'t> {
     /// buffer (one for the exact pass, one for the smooth), so it needs twice the memory.
     pub fn incremental(tape: &'t Tape) -> Self {
         let mut ev = Evaluator::new(tape);
+        let deps = Deps::of(&tape.reads());
+        let groups = Groups::of(tape, &deps);
+        let (n, ng) = (tape.instrs.len(), groups.count());
         ev.inc = Some(Incremental {
-            deps: Deps::of(&tape.reads()),
+            deps,
+            groups,
             key: None,
             sig: Vec::new(),
             other: Vec::new(),
             other_key: None,
             other_sig: Vec::new(),
             moved: vec![false; tape.agents],
-            stale: vec![false; tape.instrs.len()],
-            other_stale: vec![false; tape.instrs.len()],
+            visit: Vec::new(),
+            listed: vec![false; ng],
+            order: Vec::new(),
+            stale: Stale::new(n, ng),
+            other_stale: Stale::new(n, ng),
             kept: Vec::new(),
-            live: vec![true; tape.instrs.len()],
+            live: vec![true; ng],
             culling: false,
             culled: 0,
-            blo: vec![0.0; tape.instrs.len()],
-            bhi: vec![0.0; tape.instrs.len()],
+            blo: vec![0.0; n],
+            bhi: vec![0.0; n],
+            bsig: Vec::new(),
             ekept: Vec::new(),
-            elive: vec![true; tape.instrs.len()],
+            elive: vec![true; ng],
             skipping: false,
             skipped: 0,
         });
@@ -386,71 +592,65 @@ impl<'t> Evaluator<'t> {
             self.inc = Some(inc);
             return;
         };
-        for (idx, ins) in tape.instrs.iter().enumerate() {
-            let (lo, hi) = (&inc.blo, &inc.bhi);
-            let b = match &ins.op {
-                Op::Load {
-                    agent,
-                    signal,
-                    axis,
-                } => sig.component(*agent, *signal, *axis)[ins.lo..ins.hi]
-                    .iter()
-                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| {
-                        (l.min(x), h.max(x))
-                    }),
-                Op::Const(c) => (*c, *c),
-                Op::Affine { c, terms } => {
-                    let (mut l, mut h) = (*c, *c);
-                    for (s, w) in terms {
-                        let (sl, sh) = (lo[s.index()], hi[s.index()]);
-                        if *w >= 0.0 {
-                            l += w * sl;
-                            h += w * sh;
-                        } else {
-                            l += w * sh;
-                            h += w * sl;
+        // Only what reads an agent whose signals changed since the last bounds.
+        let per = sig.data.len() / sig.agents.max(1);
+        let whole = inc.bsig.len() != sig.data.len();
+        if !whole {
+            for (a, m) in inc.moved.iter_mut().enumerate() {
+                let (new, old) = (
+                    &sig.data[a * per..(a + 1) * per],
+                    &inc.bsig[a * per..(a + 1) * per],
+                );
+                *m = new.iter().zip(old).any(|(x, y)| x.to_bits() != y.to_bits());
+            }
+        }
+        {
+            let Incremental {
+                deps,
+                groups,
+                moved,
+                visit,
+                listed,
+                blo,
+                bhi,
+                ..
+            } = &mut inc;
+            let mut bound = |idx: usize| {
+                let (l, h) = bound_one(&tape.instrs[idx], sig, blo, bhi);
+                blo[idx] = l;
+                bhi[idx] = h;
+            };
+            if whole {
+                (0..tape.instrs.len()).for_each(&mut bound);
+            } else {
+                let dirty = |i: u32| deps.get(i as usize).iter().any(|&a| moved[a as usize]);
+                for &i in &groups.shared {
+                    if dirty(i) {
+                        bound(i as usize);
+                    }
+                }
+                visit.clear();
+                groups.list(false, moved, visit, listed);
+                for &g in visit.iter() {
+                    listed[g as usize] = false;
+                    for &i in groups.instrs(g) {
+                        if dirty(i) {
+                            bound(i as usize);
                         }
                     }
-                    (l, h)
                 }
-                Op::Norm(v) => {
-                    let sq = |s: SlotId| {
-                        let (l, h) = (lo[s.index()], hi[s.index()]);
-                        let (a, b) = (l.abs(), h.abs());
-                        let least = if l <= 0.0 && h >= 0.0 { 0.0 } else { a.min(b) };
-                        (least, a.max(b))
-                    };
-                    let (a, b, c) = (sq(v[0]), sq(v[1]), sq(v[2]));
-                    (
-                        (a.0 * a.0 + b.0 * b.0 + c.0 * c.0).sqrt(),
-                        (a.1 * a.1 + b.1 * b.1 + c.1 * c.1).sqrt(),
-                    )
+            }
+        }
+        if whole {
+            inc.bsig.clear();
+            inc.bsig.extend_from_slice(&sig.data);
+        } else {
+            for (a, &m) in inc.moved.iter().enumerate() {
+                if m {
+                    inc.bsig[a * per..(a + 1) * per]
+                        .copy_from_slice(&sig.data[a * per..(a + 1) * per]);
                 }
-                Op::Min(ops, _) => ops
-                    .iter()
-                    .fold((f64::INFINITY, f64::INFINITY), |(l, h), s| {
-                        (l.min(lo[s.index()]), h.min(hi[s.index()]))
-                    }),
-                Op::Max(ops, _) => ops
-                    .iter()
-                    .fold((f64::NEG_INFINITY, f64::NEG_INFINITY), |(l, h), s| {
-                        (l.max(lo[s.index()]), h.max(hi[s.index()]))
-                    }),
-                Op::WinMin { x, .. } | Op::WinMax { x, .. } => (lo[x.index()], hi[x.index()]),
-                // The value is one of the operands' (a min of maxes, or a max of mins).
-                Op::Until { l, r, .. } | Op::Release { l, r, .. } => (
-                    lo[l.index()].min(lo[r.index()]),
-                    hi[l.index()].max(hi[r.index()]),
-                ),
-            };
-            // (NaN, from 0 × inf: no bound at all)
-            let (l, h) = if b.0.is_nan() || b.1.is_nan() {
-                (f64::NEG_INFINITY, f64::INFINITY)
-            } else {
-                b
-            };
-            inc.blo[idx] = l;
-            inc.bhi[idx] = h;
+            }
         }
         let m = xs
             .iter()
@@ -464,21 +664,7 @@ impl<'t> Evaluator<'t> {
         }));
         inc.skipped = inc.ekept.iter().filter(|x| !**x).count();
         if inc.skipped > 0 {
-            let root_idx = tape.root.index();
-            inc.elive.iter_mut().for_each(|x| *x = false);
-            inc.elive[root_idx] = true;
-            for (s, &kept) in xs.iter().zip(&inc.ekept) {
-                if kept {
-                    inc.elive[s.index()] = true;
-                }
-            }
-            for idx in (0..root_idx).rev() {
-                if inc.elive[idx] {
-                    tape.instrs[idx]
-                        .op
-                        .visit_operands(|s| inc.elive[s.index()] = true);
-                }
-            }
+            inc.groups.live_from(&inc.ekept, &mut inc.elive);
             inc.skipping = true;
         }
         self.inc = Some(inc);
@@ -534,22 +720,7 @@ impl<'t> Evaluator<'t> {
             }
             inc.culled = inc.kept.iter().filter(|x| !**x).count();
             if inc.culled > 0 {
-                // The instructions the kept terms need.
-                let root_idx = tape.root.index();
-                inc.live.iter_mut().for_each(|x| *x = false);
-                inc.live[root_idx] = true;
-                for (s, &kept) in xs.iter().zip(&inc.kept) {
-                    if kept {
-                        inc.live[s.index()] = true;
-                    }
-                }
-                for idx in (0..root_idx).rev() {
-                    if inc.live[idx] {
-                        tape.instrs[idx]
-                            .op
-                            .visit_operands(|s| inc.live[s.index()] = true);
-                    }
-                }
+                inc.groups.live_from(&inc.kept, &mut inc.live);
                 inc.culling = true;
             }
         }
@@ -669,23 +840,66 @@ impl<'t> Evaluator<'t> {
             }
         }
         let root = self.tape.root.index();
-        let stale_any = inc.stale.iter().any(|x| *x);
-        if any || culling || skipping || stale_any {
-            for idx in 0..self.tape.instrs.len() {
-                let dirty = whole || inc.deps.get(idx).iter().any(|&a| inc.moved[a as usize]);
-                let live = (!culling || inc.live[idx]) && (!skipping || inc.elive[idx]);
-                if !live {
-                    inc.stale[idx] |= dirty;
-                } else if dirty || inc.stale[idx] || ((culling || skipping) && idx == root) {
-                    if culling && idx == root {
-                        self.root_culled(&inc.kept, mode);
-                    } else if skipping && idx == root {
-                        self.root_culled(&inc.ekept, mode);
-                    } else {
-                        self.forward_one(idx, sig, mode);
-                    }
-                    inc.stale[idx] = false;
+        if any || culling || skipping || inc.stale.any() {
+            let conj = inc.groups.conj;
+            // The shared instructions, then the groups that read an agent that moved or hold
+            // stale instructions, then the root (see [`Groups`]).
+            let mut visit = std::mem::take(&mut inc.visit);
+            let mut listed = std::mem::take(&mut inc.listed);
+            visit.clear();
+            inc.groups.list(whole, &inc.moved, &mut visit, &mut listed);
+            for &g in &inc.stale.groups {
+                if !listed[g as usize] {
+                    listed[g as usize] = true;
+                    visit.push(g);
                 }
+            }
+            let shared = std::mem::take(&mut inc.groups.shared);
+            for &i in &shared {
+                let i = i as usize;
+                let dirty = whole || inc.deps.get(i).iter().any(|&a| inc.moved[a as usize]);
+                if dirty || inc.stale.instr[i] {
+                    self.forward_one(i, sig, mode);
+                    inc.stale.instr[i] = false;
+                }
+            }
+            inc.groups.shared = shared;
+            inc.stale.shared = false;
+            for &g in &visit {
+                listed[g as usize] = false;
+                let gu = g as usize;
+                let live = (!culling || inc.live[gu]) && (!skipping || inc.elive[gu]);
+                if !live {
+                    // Listed, so it read an agent that moved (or was stale already).
+                    if !inc.stale.group[gu] {
+                        inc.stale.group[gu] = true;
+                        inc.stale.groups.push(g);
+                    }
+                    continue;
+                }
+                let all = whole || inc.stale.group[gu];
+                for j in inc.groups.start[gu]..inc.groups.start[gu + 1] {
+                    let i = inc.groups.instrs[j] as usize;
+                    if all || inc.deps.get(i).iter().any(|&a| inc.moved[a as usize]) {
+                        self.forward_one(i, sig, mode);
+                    }
+                }
+                inc.stale.group[gu] = false;
+            }
+            let flagged = &inc.stale.group;
+            inc.stale.groups.retain(|&g| flagged[g as usize]);
+            inc.visit = visit;
+            inc.listed = listed;
+            if conj {
+                let dirty = whole || inc.deps.get(root).iter().any(|&a| inc.moved[a as usize]);
+                if culling {
+                    self.root_culled(&inc.kept, mode);
+                } else if skipping {
+                    self.root_culled(&inc.ekept, mode);
+                } else if dirty || inc.stale.instr[root] {
+                    self.forward_one(root, sig, mode);
+                }
+                inc.stale.instr[root] = false;
             }
             if whole {
                 inc.sig.clear();
@@ -701,7 +915,10 @@ impl<'t> Evaluator<'t> {
         }
         // A root computed over the kept terms only must be recomputed over all of them by
         // the next pass that does not cull (or skip).
-        inc.stale[root] |= culling || skipping;
+        if culling || skipping {
+            let gr = inc.groups.of[root];
+            inc.stale.mark(root, gr);
+        }
         inc.key = Some(key);
         self.inc = Some(inc);
     }
@@ -878,40 +1095,63 @@ impl<'t> Evaluator<'t> {
         grad.clear();
         // Restricted to what reads a wanted agent (without the agents each instruction reads,
         // a plain evaluator computes every gradient).
-        let inc = self.inc.take();
-        let culling = inc.as_ref().is_some_and(|i| i.culling);
-        let need = |idx: usize| match (want, &inc) {
-            (Some(w), Some(inc)) => {
-                (!culling || inc.live[idx]) && inc.deps.get(idx).iter().any(|&a| w[a as usize])
-            }
-            (None, Some(inc)) => !culling || inc.live[idx],
-            _ => true,
-        };
-        let all = (want.is_none() || inc.is_none()) && !culling;
-        if all {
-            self.adj.iter_mut().for_each(|x| *x = 0.0);
-        } else {
-            for idx in 0..self.tape.instrs.len() {
-                if need(idx) {
-                    let o = self.offset[idx];
-                    let n = self.tape.instrs[idx].len();
-                    self.adj[o..o + n].iter_mut().for_each(|x| *x = 0.0);
-                }
-            }
-        }
+        let culling = self.inc.as_ref().is_some_and(|i| i.culling);
         let root = self.tape.root.index();
-        if need(root) {
+        let restricted = self.inc.is_some() && (want.is_some() || culling);
+        if !restricted {
+            self.adj.iter_mut().for_each(|x| *x = 0.0);
             self.adj[self.offset[root]] = 1.0;
             for idx in (0..self.tape.instrs.len()).rev() {
+                self.backward_one(idx, k, grad);
+            }
+            return;
+        }
+        let mut inc = self.inc.take().expect("restricted passes are incremental");
+        // What reads a wanted agent, of the groups the smooth pass computed, in reverse tape
+        // order: the shared instructions, the groups reading a wanted agent, the root.
+        let mut order = std::mem::take(&mut inc.order);
+        order.clear();
+        {
+            let Incremental {
+                deps,
+                groups,
+                visit,
+                listed,
+                live,
+                ..
+            } = &mut inc;
+            let reads = |i: usize| want.is_none_or(|w| deps.get(i).iter().any(|&a| w[a as usize]));
+            order.extend(groups.shared.iter().filter(|&&i| reads(i as usize)));
+            visit.clear();
+            groups.list(want.is_none(), want.unwrap_or(&[]), visit, listed);
+            for &g in visit.iter() {
+                listed[g as usize] = false;
+                if !culling || live[g as usize] {
+                    order.extend(groups.instrs(g).iter().filter(|&&i| reads(i as usize)));
+                }
+            }
+            if groups.conj && reads(root) {
+                order.push(root as u32);
+            }
+        }
+        order.sort_unstable();
+        for &idx in &order {
+            let (o, n) = (self.offset[idx as usize], self.tape.instrs[idx as usize].len());
+            self.adj[o..o + n].iter_mut().for_each(|x| *x = 0.0);
+        }
+        if order.last() == Some(&(root as u32)) {
+            self.adj[self.offset[root]] = 1.0;
+            for &idx in order.iter().rev() {
+                let idx = idx as usize;
                 if culling && idx == root {
-                    let kept = &inc.as_ref().expect("culling is incremental").kept;
-                    self.root_culled_backward(kept, k);
-                } else if all || need(idx) {
+                    self.root_culled_backward(&inc.kept, k);
+                } else {
                     self.backward_one(idx, k, grad);
                 }
             }
         }
-        self.inc = inc;
+        inc.order = order;
+        self.inc = Some(inc);
     }
 
     /// The root's adjoint to its `kept` operands only (the culled ones get exactly 0 from a
@@ -1175,6 +1415,72 @@ impl<'t> Evaluator<'t> {
                 }
             }
         }
+    }
+}
+
+/// Bounds on instruction `ins`'s exact values over its samples, from the ranges of the
+/// signals and the bounds `lo`, `hi` of its operands (see [`Evaluator::plan_skipping`]).
+fn bound_one(ins: &Instr, sig: &Signals, lo: &[f64], hi: &[f64]) -> (f64, f64) {
+    let b = match &ins.op {
+        Op::Load {
+            agent,
+            signal,
+            axis,
+        } => sig.component(*agent, *signal, *axis)[ins.lo..ins.hi]
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| {
+                (l.min(x), h.max(x))
+            }),
+        Op::Const(c) => (*c, *c),
+        Op::Affine { c, terms } => {
+            let (mut l, mut h) = (*c, *c);
+            for (s, w) in terms {
+                let (sl, sh) = (lo[s.index()], hi[s.index()]);
+                if *w >= 0.0 {
+                    l += w * sl;
+                    h += w * sh;
+                } else {
+                    l += w * sh;
+                    h += w * sl;
+                }
+            }
+            (l, h)
+        }
+        Op::Norm(v) => {
+            let sq = |s: SlotId| {
+                let (l, h) = (lo[s.index()], hi[s.index()]);
+                let (a, b) = (l.abs(), h.abs());
+                let least = if l <= 0.0 && h >= 0.0 { 0.0 } else { a.min(b) };
+                (least, a.max(b))
+            };
+            let (a, b, c) = (sq(v[0]), sq(v[1]), sq(v[2]));
+            (
+                (a.0 * a.0 + b.0 * b.0 + c.0 * c.0).sqrt(),
+                (a.1 * a.1 + b.1 * b.1 + c.1 * c.1).sqrt(),
+            )
+        }
+        Op::Min(ops, _) => ops
+            .iter()
+            .fold((f64::INFINITY, f64::INFINITY), |(l, h), s| {
+                (l.min(lo[s.index()]), h.min(hi[s.index()]))
+            }),
+        Op::Max(ops, _) => ops
+            .iter()
+            .fold((f64::NEG_INFINITY, f64::NEG_INFINITY), |(l, h), s| {
+                (l.max(lo[s.index()]), h.max(hi[s.index()]))
+            }),
+        Op::WinMin { x, .. } | Op::WinMax { x, .. } => (lo[x.index()], hi[x.index()]),
+        // The value is one of the operands' (a min of maxes, or a max of mins).
+        Op::Until { l, r, .. } | Op::Release { l, r, .. } => (
+            lo[l.index()].min(lo[r.index()]),
+            hi[l.index()].max(hi[r.index()]),
+        ),
+    };
+    // (NaN, from 0 × inf: no bound at all)
+    if b.0.is_nan() || b.1.is_nan() {
+        (f64::NEG_INFINITY, f64::INFINITY)
+    } else {
+        b
     }
 }
 
