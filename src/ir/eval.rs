@@ -123,6 +123,9 @@ struct Incremental {
     blo: Vec<f64>,
     bhi: Vec<f64>,
     bsig: Vec<f64>,
+    /// The loads, ascending; scratch: the agents some load's bound of changed.
+    loads: Vec<u32>,
+    widened: Vec<bool>,
     /// Of the next exact pass: the root operands it keeps (the others are certainly above the
     /// minimum), and the groups it needs.
     ekept: Vec<bool>,
@@ -179,8 +182,12 @@ struct Groups {
     instrs: Vec<u32>,
     /// The shared instructions, ascending (not the root).
     shared: Vec<u32>,
+    /// The instructions the root does not read, ascending (computed after the groups).
+    dead: Vec<u32>,
     /// Per operand position of the root (a conjunction): the group of that term.
     pos: Vec<u32>,
+    /// Per group: its term (an instruction of the group unless it is shared).
+    top: Vec<u32>,
     /// The groups reading agent `a`: `agroups[astart[a]..astart[a + 1]]`.
     astart: Vec<usize>,
     agroups: Vec<u32>,
@@ -215,9 +222,14 @@ impl Groups {
                 *o = merge(*o, g);
             });
         }
-        for o in &mut of {
+        // The root of a conjunction, and instructions the root does not read (dead).
+        let mut dead = Vec::new();
+        for (idx, o) in of.iter_mut().enumerate() {
             if *o == NONE {
                 *o = SHARED;
+                if !(conj && idx == root) {
+                    dead.push(idx as u32);
+                }
             }
         }
         let ng = top.len();
@@ -225,7 +237,7 @@ impl Groups {
         let mut shared = Vec::new();
         for (idx, &g) in of.iter().enumerate() {
             if g == SHARED {
-                if !(conj && idx == root) {
+                if !(conj && idx == root) && dead.binary_search(&(idx as u32)).is_err() {
                     shared.push(idx as u32);
                 }
             } else {
@@ -262,6 +274,8 @@ impl Groups {
             }
         }
         Groups {
+            dead,
+            top: top.iter().map(|&t| t as u32).collect(),
             of,
             start,
             instrs,
@@ -275,6 +289,43 @@ impl Groups {
 
     fn count(&self) -> usize {
         self.start.len() - 1
+    }
+
+    /// Where each instruction's values go in the value buffers: the shared instructions
+    /// first, then the groups one after the other with the terms themselves last (so that the
+    /// root and the culling read one contiguous run), then the root. Operands still come
+    /// before the instructions reading them, as in tape order.
+    fn layout(&self, tape: &Tape) -> Vec<usize> {
+        let n = tape.instrs.len();
+        let mut offset = vec![usize::MAX; n];
+        let mut total = 0;
+        let mut put = |i: usize, offset: &mut [usize]| {
+            if offset[i] == usize::MAX {
+                offset[i] = total;
+                total += tape.instrs[i].len();
+            }
+        };
+        let is_top = |i: usize, g: u32| self.conj && self.top[g as usize] as usize == i;
+        for &i in &self.shared {
+            put(i as usize, &mut offset);
+        }
+        for g in 0..self.count() as u32 {
+            for &i in self.instrs(g) {
+                if !is_top(i as usize, g) {
+                    put(i as usize, &mut offset);
+                }
+            }
+        }
+        for g in 0..self.count() as u32 {
+            for &i in self.instrs(g) {
+                put(i as usize, &mut offset);
+            }
+        }
+        for &i in &self.dead {
+            put(i as usize, &mut offset);
+        }
+        put(tape.root.index(), &mut offset);
+        offset
     }
 
     fn instrs(&self, g: u32) -> &[u32] {
@@ -518,6 +569,7 @@ impl<'t> Evaluator<'t> {
         let deps = Deps::of(&tape.reads());
         let groups = Groups::of(tape, &deps);
         let (n, ng) = (tape.instrs.len(), groups.count());
+        ev.offset = groups.layout(tape);
         ev.inc = Some(Incremental {
             deps,
             groups,
@@ -539,6 +591,10 @@ impl<'t> Evaluator<'t> {
             blo: vec![0.0; n],
             bhi: vec![0.0; n],
             bsig: Vec::new(),
+            loads: (0..n as u32)
+                .filter(|&i| matches!(tape.instrs[i as usize].op, Op::Load { .. }))
+                .collect(),
+            widened: vec![false; tape.agents],
             ekept: Vec::new(),
             elive: vec![true; ng],
             skipping: false,
@@ -613,24 +669,45 @@ impl<'t> Evaluator<'t> {
                 listed,
                 blo,
                 bhi,
+                loads,
+                widened,
                 ..
             } = &mut inc;
+            // A load's bound is its signal's range widened (`widen`); it changes only when the
+            // range leaves it, and then so do the bounds of what reads that agent.
+            widened.iter_mut().for_each(|x| *x = whole);
+            for &i in loads.iter() {
+                let ins = &tape.instrs[i as usize];
+                let Op::Load { agent, .. } = ins.op else {
+                    unreachable!("a load")
+                };
+                if whole || moved[agent.0] {
+                    let (l, h) = bound_one(ins, sig, blo, bhi);
+                    let i = i as usize;
+                    if whole || !(l >= blo[i] && h <= bhi[i]) {
+                        (blo[i], bhi[i]) = widen(l, h);
+                        widened[agent.0] = true;
+                    }
+                }
+            }
             let mut bound = |idx: usize| {
-                let (l, h) = bound_one(&tape.instrs[idx], sig, blo, bhi);
-                blo[idx] = l;
-                bhi[idx] = h;
+                if !matches!(tape.instrs[idx].op, Op::Load { .. }) {
+                    let (l, h) = bound_one(&tape.instrs[idx], sig, blo, bhi);
+                    blo[idx] = l;
+                    bhi[idx] = h;
+                }
             };
             if whole {
                 (0..tape.instrs.len()).for_each(&mut bound);
             } else {
-                let dirty = |i: u32| deps.get(i as usize).iter().any(|&a| moved[a as usize]);
+                let dirty = |i: u32| deps.get(i as usize).iter().any(|&a| widened[a as usize]);
                 for &i in &groups.shared {
                     if dirty(i) {
                         bound(i as usize);
                     }
                 }
                 visit.clear();
-                groups.list(false, moved, visit, listed);
+                groups.list(false, widened, visit, listed);
                 for &g in visit.iter() {
                     listed[g as usize] = false;
                     for &i in groups.instrs(g) {
@@ -888,6 +965,14 @@ impl<'t> Evaluator<'t> {
             }
             let flagged = &inc.stale.group;
             inc.stale.groups.retain(|&g| flagged[g as usize]);
+            let dead = std::mem::take(&mut inc.groups.dead);
+            for &i in &dead {
+                let i = i as usize;
+                if whole || inc.deps.get(i).iter().any(|&a| inc.moved[a as usize]) {
+                    self.forward_one(i, sig, mode);
+                }
+            }
+            inc.groups.dead = dead;
             inc.visit = visit;
             inc.listed = listed;
             if conj {
@@ -1415,6 +1500,22 @@ impl<'t> Evaluator<'t> {
                 }
             }
         }
+    }
+}
+
+/// A signal's range `[l, h]` widened by an eighth of its width and a thousandth of its size,
+/// so that the small steps of a planner rarely leave it: the bound of a load, which holds as
+/// long as the signal stays in it. Every other bound is monotone under inclusion (narrower
+/// operand bounds give narrower bounds, in floating point too: each operation is monotone in
+/// each operand and rounding is monotone), so the bounds computed from a widened range still
+/// hold for the signals inside it.
+fn widen(l: f64, h: f64) -> (f64, f64) {
+    let d = 0.125 * (h - l) + 1e-3 * (1.0 + l.abs().max(h.abs()));
+    let (l, h) = (l - d, h + d);
+    if l.is_nan() || h.is_nan() {
+        (f64::NEG_INFINITY, f64::INFINITY)
+    } else {
+        (l, h)
     }
 }
 
