@@ -34,6 +34,22 @@ pub struct Evaluator<'t> {
     offset: Vec<usize>,
     val: Vec<f64>,
     adj: Vec<f64>,
+    sc: Scratch,
+    /// Whether `val` holds a smooth forward pass (needed by the adjoint).
+    smooth_k: Option<f64>,
+    /// For incremental passes: the agents each instruction reads, and the second buffer.
+    inc: Option<Incremental>,
+    /// For one agent of a distributed plan: what it cannot compute ([`Evaluator::restrict`]).
+    foreign: Option<Foreign>,
+    /// Whether adjoint passes may use two threads ([`Evaluator::set_parallel`]), and the
+    /// second one's buffers.
+    parallel: bool,
+    second: Option<Box<Second>>,
+}
+
+/// Scratch of the window, until and release instructions (forward and adjoint).
+#[derive(Clone)]
+struct Scratch {
     pre: Vec<f64>,
     suf: Vec<f64>,
     bpre: Vec<Boltz>,
@@ -52,13 +68,99 @@ pub struct Evaluator<'t> {
     uc: Vec<f64>,
     ud: Vec<f64>,
     ubz: Vec<Boltz>,
-    /// Whether `val` holds a smooth forward pass (needed by the adjoint).
-    smooth_k: Option<f64>,
-    /// For incremental passes: the agents each instruction reads, and the second buffer.
-    inc: Option<Incremental>,
-    /// For one agent of a distributed plan: what it cannot compute ([`Evaluator::restrict`]).
-    foreign: Option<Foreign>,
 }
+
+impl Scratch {
+    fn new(win: usize, pad: usize, until: usize) -> Scratch {
+        Scratch {
+            pre: vec![0.0; win],
+            suf: vec![0.0; win],
+            bpre: vec![Boltz::EMPTY; win],
+            bsuf: vec![Boltz::EMPTY; win],
+            belems: vec![Boltz::EMPTY; win],
+            bout: vec![Boltz::EMPTY; win],
+            spad: vec![Shifted::ZERO; pad],
+            spad2: vec![Shifted::ZERO; pad],
+            sout: vec![Shifted::ZERO; pad],
+            sout2: vec![Shifted::ZERO; pad],
+            spre: vec![Shifted::ZERO; pad],
+            ssuf: vec![Shifted::ZERO; pad],
+            ua: vec![0.0; until],
+            ub: vec![0.0; until],
+            uc: vec![0.0; until],
+            ud: vec![0.0; until],
+            ubz: vec![Boltz::EMPTY; until],
+        }
+    }
+}
+
+/// What the adjoint reads: the tape, where values go, the forward pass's values.
+struct Ctx<'a> {
+    tape: &'a Tape,
+    offset: &'a [usize],
+    val: &'a [f64],
+    foreign: Option<&'a Foreign>,
+}
+
+/// What a forward pass reads besides the values.
+struct Fwd<'a> {
+    tape: &'a Tape,
+    offset: &'a [usize],
+    foreign: Option<&'a Foreign>,
+}
+
+/// Where a forward pass reads operands: offsets below `low.len()` in `low` (the buffer's
+/// start), the others in `high`, which starts at offset `base`.
+struct Src<'a> {
+    low: &'a [f64],
+    high: &'a [f64],
+    base: usize,
+}
+
+impl Src<'_> {
+    fn at(&self, off: usize, len: usize) -> &[f64] {
+        if off < self.low.len() {
+            &self.low[off..off + len]
+        } else {
+            &self.high[off - self.base..off - self.base + len]
+        }
+    }
+}
+
+/// The second thread's adjoint buffers ([`Evaluator::set_parallel`]).
+struct Second {
+    adj: Vec<f64>,
+    sc: Scratch,
+    grad: Signals,
+    /// Scratch: the wanted agents of each half, and the second half's instructions.
+    first: Vec<bool>,
+    want: Vec<bool>,
+    order: Vec<u32>,
+    /// Adjoint and forward passes run on two threads.
+    passes: usize,
+    forward: usize,
+}
+
+impl Second {
+    fn new(len: usize, sc: &Scratch, like: &Signals) -> Box<Second> {
+        Box::new(Second {
+            adj: vec![0.0; len],
+            sc: sc.clone(),
+            grad: Signals::zeros(like.agents, like.samples),
+            want: Vec::new(),
+            first: Vec::new(),
+            order: Vec::new(),
+            passes: 0,
+            forward: 0,
+        })
+    }
+}
+
+/// Instructions of the groups a forward pass computes from which it uses two threads.
+const PARALLEL_FORWARD: usize = 64;
+
+/// Instructions in both halves' adjoint passes from which the two run on two threads.
+const PARALLEL_ADJOINT: usize = 64;
 
 /// The part of the tape an agent of a distributed plan does not compute: the instructions that
 /// read an agent whose signals it does not know. The root operands among them (terms of the
@@ -108,8 +210,9 @@ struct Incremental {
     /// Scratch: groups to visit, and which are listed.
     visit: Vec<u32>,
     listed: Vec<bool>,
-    /// Scratch: the instructions an adjoint pass visits.
+    /// Scratch: the instructions an adjoint pass visits; the groups a forward pass computes.
     order: Vec<u32>,
+    work: Vec<(u32, bool)>,
     /// What of `val` (`other`) was left out of a pass while its inputs changed (culled).
     stale: Stale,
     other_stale: Stale,
@@ -188,6 +291,10 @@ struct Groups {
     pos: Vec<u32>,
     /// Per group: its term (an instruction of the group unless it is shared).
     top: Vec<u32>,
+    /// Where group `g`'s values start in the value buffers ([`Groups::layout`]): its body
+    /// (every instruction but the term) at `bstart[g]`, its term at `tstart[g]`.
+    bstart: Vec<usize>,
+    tstart: Vec<usize>,
     /// The groups reading agent `a`: `agroups[astart[a]..astart[a + 1]]`.
     astart: Vec<usize>,
     agroups: Vec<u32>,
@@ -274,6 +381,8 @@ impl Groups {
             }
         }
         Groups {
+            bstart: Vec::new(),
+            tstart: Vec::new(),
             dead,
             top: top.iter().map(|&t| t as u32).collect(),
             of,
@@ -295,36 +404,42 @@ impl Groups {
     /// first, then the groups one after the other with the terms themselves last (so that the
     /// root and the culling read one contiguous run), then the root. Operands still come
     /// before the instructions reading them, as in tape order.
-    fn layout(&self, tape: &Tape) -> Vec<usize> {
+    fn layout(&mut self, tape: &Tape) -> Vec<usize> {
         let n = tape.instrs.len();
         let mut offset = vec![usize::MAX; n];
         let mut total = 0;
-        let mut put = |i: usize, offset: &mut [usize]| {
+        let put = |i: usize, offset: &mut [usize], total: &mut usize| {
             if offset[i] == usize::MAX {
-                offset[i] = total;
-                total += tape.instrs[i].len();
+                offset[i] = *total;
+                *total += tape.instrs[i].len();
             }
         };
         let is_top = |i: usize, g: u32| self.conj && self.top[g as usize] as usize == i;
         for &i in &self.shared {
-            put(i as usize, &mut offset);
+            put(i as usize, &mut offset, &mut total);
         }
+        let (mut bstart, mut tstart) = (Vec::new(), Vec::new());
         for g in 0..self.count() as u32 {
+            bstart.push(total);
             for &i in self.instrs(g) {
                 if !is_top(i as usize, g) {
-                    put(i as usize, &mut offset);
+                    put(i as usize, &mut offset, &mut total);
                 }
             }
         }
+        bstart.push(total);
         for g in 0..self.count() as u32 {
+            tstart.push(total);
             for &i in self.instrs(g) {
-                put(i as usize, &mut offset);
+                put(i as usize, &mut offset, &mut total);
             }
         }
+        tstart.push(total);
+        (self.bstart, self.tstart) = (bstart, tstart);
         for &i in &self.dead {
-            put(i as usize, &mut offset);
+            put(i as usize, &mut offset, &mut total);
         }
-        put(tape.root.index(), &mut offset);
+        put(tape.root.index(), &mut offset, &mut total);
         offset
     }
 
@@ -467,26 +582,12 @@ impl<'t> Evaluator<'t> {
             offset,
             val: vec![0.0; total],
             adj: vec![0.0; total],
-            pre: vec![0.0; win],
-            suf: vec![0.0; win],
-            bpre: vec![Boltz::EMPTY; win],
-            bsuf: vec![Boltz::EMPTY; win],
-            belems: vec![Boltz::EMPTY; win],
-            bout: vec![Boltz::EMPTY; win],
-            spad: vec![Shifted::ZERO; pad],
-            spad2: vec![Shifted::ZERO; pad],
-            sout: vec![Shifted::ZERO; pad],
-            sout2: vec![Shifted::ZERO; pad],
-            spre: vec![Shifted::ZERO; pad],
-            ssuf: vec![Shifted::ZERO; pad],
-            ua: vec![0.0; until],
-            ub: vec![0.0; until],
-            uc: vec![0.0; until],
-            ud: vec![0.0; until],
-            ubz: vec![Boltz::EMPTY; until],
+            sc: Scratch::new(win, pad, until),
             smooth_k: None,
             inc: None,
             foreign: None,
+            parallel: false,
+            second: None,
         }
     }
 
@@ -522,6 +623,23 @@ impl<'t> Evaluator<'t> {
             inc.key = None;
             inc.other_key = None;
         }
+    }
+
+    /// Lets the adjoint of an incremental evaluator's restricted passes run on two threads
+    /// (rayon's, of the pool it is called in): the agents wanted in two halves, each with its
+    /// own adjoint buffer (as large as the value buffer). Same results, bit for bit.
+    pub fn set_parallel(&mut self, on: bool) {
+        self.parallel = on;
+        if !on {
+            self.second = None;
+        }
+    }
+
+    /// How many adjoint and forward passes ran on two threads ([`Evaluator::set_parallel`]).
+    pub fn parallel_passes(&self) -> (usize, usize) {
+        self.second
+            .as_ref()
+            .map_or((0, 0), |s| (s.passes, s.forward))
     }
 
     /// The terms of the mission's top-level conjunction (the root's operands when it is a
@@ -569,6 +687,7 @@ impl<'t> Evaluator<'t> {
         let deps = Deps::of(&tape.reads());
         let groups = Groups::of(tape, &deps);
         let (n, ng) = (tape.instrs.len(), groups.count());
+        let mut groups = groups;
         ev.offset = groups.layout(tape);
         ev.inc = Some(Incremental {
             deps,
@@ -582,6 +701,7 @@ impl<'t> Evaluator<'t> {
             visit: Vec::new(),
             listed: vec![false; ng],
             order: Vec::new(),
+            work: Vec::new(),
             stale: Stale::new(n, ng),
             other_stale: Stale::new(n, ng),
             kept: Vec::new(),
@@ -942,6 +1062,11 @@ impl<'t> Evaluator<'t> {
             }
             inc.groups.shared = shared;
             inc.stale.shared = false;
+            // The live groups to compute (and whether all of their instructions), the others
+            // stale as a whole.
+            let mut work = std::mem::take(&mut inc.work);
+            work.clear();
+            let mut size = 0;
             for &g in &visit {
                 listed[g as usize] = false;
                 let gu = g as usize;
@@ -954,15 +1079,23 @@ impl<'t> Evaluator<'t> {
                     }
                     continue;
                 }
-                let all = whole || inc.stale.group[gu];
-                for j in inc.groups.start[gu]..inc.groups.start[gu + 1] {
-                    let i = inc.groups.instrs[j] as usize;
-                    if all || inc.deps.get(i).iter().any(|&a| inc.moved[a as usize]) {
-                        self.forward_one(i, sig, mode);
-                    }
-                }
+                work.push((g, whole || inc.stale.group[gu]));
+                size += inc.groups.instrs(g).len();
                 inc.stale.group[gu] = false;
             }
+            if self.parallel && work.len() >= 2 && size >= PARALLEL_FORWARD {
+                self.forward_groups_parallel(&inc, &mut work, size, sig, mode);
+            } else {
+                for &(g, all) in &work {
+                    for &i in inc.groups.instrs(g) {
+                        let i = i as usize;
+                        if all || inc.deps.get(i).iter().any(|&a| inc.moved[a as usize]) {
+                            self.forward_one(i, sig, mode);
+                        }
+                    }
+                }
+            }
+            inc.work = work;
             let flagged = &inc.stale.group;
             inc.stale.groups.retain(|&g| flagged[g as usize]);
             let dead = std::mem::take(&mut inc.groups.dead);
@@ -1033,11 +1166,115 @@ impl<'t> Evaluator<'t> {
         }
     }
 
+    /// The groups `work` (with whether all their instructions or only what reads an agent
+    /// that moved) on two threads: the groups in two runs of the layout, each thread writing
+    /// its own (see [`Groups::layout`]) and reading the shared instructions'.
+    fn forward_groups_parallel(
+        &mut self,
+        inc: &Incremental,
+        work: &mut [(u32, bool)],
+        size: usize,
+        sig: &Signals,
+        mode: Mode,
+    ) {
+        let gr = &inc.groups;
+        work.sort_unstable_by_key(|w| w.0);
+        let (mut m, mut acc) = (0, 0);
+        while m < work.len() && 2 * acc < size {
+            acc += gr.instrs(work[m].0).len();
+            m += 1;
+        }
+        let m = m.clamp(1, work.len() - 1);
+        let gs = work[m].0 as usize;
+        let ng = gr.count();
+        let second = self
+            .second
+            .get_or_insert_with(|| Second::new(self.adj.len(), &self.sc, sig));
+        let (b0, bn, tn) = (gr.bstart[0], gr.bstart[ng], gr.tstart[ng]);
+        let (shared, rest) = self.val.split_at_mut(b0);
+        let (bodies, rest) = rest.split_at_mut(bn - b0);
+        let tops = &mut rest[..tn - bn];
+        let (b1, b2) = bodies.split_at_mut(gr.bstart[gs] - b0);
+        let (t1, t2) = tops.split_at_mut(gr.tstart[gs] - bn);
+        let shared = &*shared;
+        let cx = Fwd {
+            tape: self.tape,
+            offset: &self.offset,
+            foreign: self.foreign.as_ref(),
+        };
+        let run = |sc: &mut Scratch,
+                   work: &[(u32, bool)],
+                   body: &mut [f64],
+                   bbase: usize,
+                   tops: &mut [f64],
+                   tbase: usize| {
+            for &(g, all) in work {
+                for &i in gr.instrs(g) {
+                    let i = i as usize;
+                    if !(all || inc.deps.get(i).iter().any(|&a| inc.moved[a as usize])) {
+                        continue;
+                    }
+                    let o = cx.offset[i];
+                    if o >= bn {
+                        // A term: it reads its group's body.
+                        let src = Src {
+                            low: shared,
+                            high: body,
+                            base: bbase,
+                        };
+                        Self::forward_into(&cx, sc, &src, &mut tops[o - tbase..], i, sig, mode);
+                    } else {
+                        let (before, after) = body.split_at_mut(o - bbase);
+                        let src = Src {
+                            low: shared,
+                            high: before,
+                            base: bbase,
+                        };
+                        Self::forward_into(&cx, sc, &src, after, i, sig, mode);
+                    }
+                }
+            }
+        };
+        let (w1, w2) = work.split_at(m);
+        let (bs, ts) = (gr.bstart[gs], gr.tstart[gs]);
+        rayon::join(
+            || run(&mut self.sc, w1, b1, b0, t1, bn),
+            || run(&mut second.sc, w2, b2, bs, t2, ts),
+        );
+        second.forward += 1;
+    }
+
     fn forward_one(&mut self, idx: usize, sig: &Signals, mode: Mode) {
-        let tape = self.tape;
+        let o = self.offset[idx];
+        let (before, after) = self.val.split_at_mut(o);
+        let cx = Fwd {
+            tape: self.tape,
+            offset: &self.offset,
+            foreign: self.foreign.as_ref(),
+        };
+        let src = Src {
+            low: before,
+            high: &[],
+            base: o,
+        };
+        Self::forward_into(&cx, &mut self.sc, &src, after, idx, sig, mode);
+    }
+
+    /// Instruction `idx`'s values into `out` (which starts at its offset), its operands' read
+    /// from `src`.
+    fn forward_into(
+        cx: &Fwd,
+        sc: &mut Scratch,
+        src: &Src,
+        out: &mut [f64],
+        idx: usize,
+        sig: &Signals,
+        mode: Mode,
+    ) {
+        let tape = cx.tape;
         let ins = &tape.instrs[idx];
-        let (lo, hi, o) = (ins.lo, ins.hi, self.offset[idx]);
-        if let Some(f) = &self.foreign
+        let (lo, hi) = (ins.lo, ins.hi);
+        if let Some(f) = cx.foreign
             && !f.computable[idx]
         {
             // Only sample 0 of a term is read (by the root, which has that sample only).
@@ -1045,7 +1282,7 @@ impl<'t> Evaluator<'t> {
                 && lo == 0
                 && hi > 0
             {
-                self.val[o] = match mode {
+                out[0] = match mode {
                     Mode::Exact => f.exact[j],
                     Mode::Smooth(_) => f.smooth[j],
                 };
@@ -1053,15 +1290,11 @@ impl<'t> Evaluator<'t> {
             return;
         }
         let n = hi - lo;
-        // The output is written after the operands are read: split the buffer at this slot
-        // (operands always come first).
-        let (before, rest) = self.val.split_at_mut(o);
-        let out = &mut rest[..n];
-        let offs = &self.offset;
-        let read = |s: SlotId, k: usize| before[offs[s.index()] + k - tape.get(s).lo];
+        let out = &mut out[..n];
+        let offs = cx.offset;
+        let read = |s: SlotId, k: usize| src.at(offs[s.index()] + k - tape.get(s).lo, 1)[0];
         let slice = |s: SlotId, from: usize, len: usize| {
-            let b = offs[s.index()] + from - tape.get(s).lo;
-            &before[b..b + len]
+            src.at(offs[s.index()] + from - tape.get(s).lo, len)
         };
         match &ins.op {
             Op::Load {
@@ -1106,7 +1339,7 @@ impl<'t> Evaluator<'t> {
                 let max = matches!(ins.op, Op::WinMax { .. });
                 let w = b - a + 1;
                 let xs = slice(*x, lo + a, n + w - 1);
-                let (pre, suf) = (&mut self.pre[..xs.len()], &mut self.suf[..xs.len()]);
+                let (pre, suf) = (&mut sc.pre[..xs.len()], &mut sc.suf[..xs.len()]);
                 match (mode, soft) {
                     (Mode::Exact, _) => {
                         if max {
@@ -1136,17 +1369,17 @@ impl<'t> Evaluator<'t> {
                     }
                     (Mode::Smooth(kk), Soft::Mean) => {
                         let sgn = if max { 1.0 } else { -1.0 };
-                        let elems = &mut self.belems[..xs.len()];
+                        let elems = &mut sc.belems[..xs.len()];
                         for (e, &v) in elems.iter_mut().zip(xs) {
                             *e = boltz_of(sgn * v, kk);
                         }
-                        let bo = &mut self.bout[..n];
+                        let bo = &mut sc.bout[..n];
                         sliding(
                             elems,
                             w,
                             bo,
-                            &mut self.bpre[..xs.len()],
-                            &mut self.bsuf[..xs.len()],
+                            &mut sc.bpre[..xs.len()],
+                            &mut sc.bsuf[..xs.len()],
                             combine_boltz,
                         );
                         for (o, b) in out.iter_mut().zip(bo.iter()) {
@@ -1183,105 +1416,158 @@ impl<'t> Evaluator<'t> {
         let culling = self.inc.as_ref().is_some_and(|i| i.culling);
         let root = self.tape.root.index();
         let restricted = self.inc.is_some() && (want.is_some() || culling);
+        let cx = Ctx {
+            tape: self.tape,
+            offset: &self.offset,
+            val: &self.val,
+            foreign: self.foreign.as_ref(),
+        };
         if !restricted {
             self.adj.iter_mut().for_each(|x| *x = 0.0);
             self.adj[self.offset[root]] = 1.0;
             for idx in (0..self.tape.instrs.len()).rev() {
-                self.backward_one(idx, k, grad);
+                Self::backward_one(&cx, &mut self.adj, &mut self.sc, idx, k, grad);
             }
             return;
         }
         let mut inc = self.inc.take().expect("restricted passes are incremental");
-        // What reads a wanted agent, of the groups the smooth pass computed, in reverse tape
-        // order: the shared instructions, the groups reading a wanted agent, the root.
         let mut order = std::mem::take(&mut inc.order);
-        order.clear();
-        {
-            let Incremental {
-                deps,
-                groups,
-                visit,
-                listed,
-                live,
-                ..
-            } = &mut inc;
-            let reads = |i: usize| want.is_none_or(|w| deps.get(i).iter().any(|&a| w[a as usize]));
-            order.extend(groups.shared.iter().filter(|&&i| reads(i as usize)));
-            visit.clear();
-            groups.list(want.is_none(), want.unwrap_or(&[]), visit, listed);
-            for &g in visit.iter() {
-                listed[g as usize] = false;
-                if !culling || live[g as usize] {
-                    order.extend(groups.instrs(g).iter().filter(|&&i| reads(i as usize)));
+        // With threads, the wanted agents in two halves, each adjoint on a thread of its own
+        // with its own buffers: each half's gradient is what the whole pass computes for it
+        // (see the module doc), so the result is the same, bit for bit, however many threads.
+        let wanted = want.map_or(0, |w| w.iter().filter(|x| **x).count());
+        if let (Some(w), true) = (want, self.parallel && wanted >= 2) {
+            let second = self
+                .second
+                .get_or_insert_with(|| Second::new(self.adj.len(), &self.sc, grad));
+            let mut seen = 0;
+            second.first.clear();
+            second.want.clear();
+            for &x in w {
+                seen += usize::from(x);
+                let first = x && seen <= wanted / 2;
+                second.first.push(first);
+                second.want.push(x && !first);
+            }
+            adjoint_order(&mut inc, Some(&second.first), culling, root, &mut order);
+            adjoint_order(
+                &mut inc,
+                Some(&second.want),
+                culling,
+                root,
+                &mut second.order,
+            );
+            if order.len() + second.order.len() >= PARALLEL_ADJOINT {
+                let kept = culling.then_some(&inc.kept[..]);
+                second.grad.clear();
+                let Second {
+                    adj,
+                    sc,
+                    grad: g2,
+                    order: o2,
+                    ..
+                } = &mut **second;
+                let (adj1, sc1) = (&mut self.adj, &mut self.sc);
+                rayon::join(
+                    || Self::adjoint(&cx, adj1, sc1, &order, kept, k, grad),
+                    || Self::adjoint(&cx, adj, sc, o2, kept, k, g2),
+                );
+                second.passes += 1;
+                let per = grad.data.len() / grad.agents.max(1);
+                for (a, _) in second.want.iter().enumerate().filter(|(_, x)| **x) {
+                    grad.data[a * per..(a + 1) * per]
+                        .copy_from_slice(&second.grad.data[a * per..(a + 1) * per]);
                 }
-            }
-            if groups.conj && reads(root) {
-                order.push(root as u32);
-            }
-        }
-        order.sort_unstable();
-        for &idx in &order {
-            let (o, n) = (self.offset[idx as usize], self.tape.instrs[idx as usize].len());
-            self.adj[o..o + n].iter_mut().for_each(|x| *x = 0.0);
-        }
-        if order.last() == Some(&(root as u32)) {
-            self.adj[self.offset[root]] = 1.0;
-            for &idx in order.iter().rev() {
-                let idx = idx as usize;
-                if culling && idx == root {
-                    self.root_culled_backward(&inc.kept, k);
-                } else {
-                    self.backward_one(idx, k, grad);
-                }
+                inc.order = order;
+                self.inc = Some(inc);
+                return;
             }
         }
+        adjoint_order(&mut inc, want, culling, root, &mut order);
+        let kept = culling.then_some(&inc.kept[..]);
+        Self::adjoint(&cx, &mut self.adj, &mut self.sc, &order, kept, k, grad);
         inc.order = order;
         self.inc = Some(inc);
     }
 
+    /// The adjoint pass over the instructions `order` (ascending; visited in reverse), from
+    /// the root's adjoint 1, if the root is among them.
+    fn adjoint(
+        cx: &Ctx,
+        adj: &mut [f64],
+        sc: &mut Scratch,
+        order: &[u32],
+        kept: Option<&[bool]>,
+        k: f64,
+        grad: &mut Signals,
+    ) {
+        let root = cx.tape.root.index();
+        for &idx in order {
+            let (o, n) = (cx.offset[idx as usize], cx.tape.instrs[idx as usize].len());
+            adj[o..o + n].iter_mut().for_each(|x| *x = 0.0);
+        }
+        if order.last() == Some(&(root as u32)) {
+            adj[cx.offset[root]] = 1.0;
+            for &idx in order.iter().rev() {
+                let idx = idx as usize;
+                match kept {
+                    Some(kept) if idx == root => Self::root_culled_backward(cx, adj, kept, k),
+                    _ => Self::backward_one(cx, adj, sc, idx, k, grad),
+                }
+            }
+        }
+    }
+
     /// The root's adjoint to its `kept` operands only (the culled ones get exactly 0 from a
     /// whole pass): as [`Evaluator::backward_one`] for an LSE soft-min.
-    fn root_culled_backward(&mut self, kept: &[bool], kk: f64) {
-        let tape = self.tape;
+    fn root_culled_backward(cx: &Ctx, adj: &mut [f64], kept: &[bool], kk: f64) {
+        let tape = cx.tape;
         let idx = tape.root.index();
         let ins = &tape.instrs[idx];
         let Op::Min(xs, Soft::Lse) = &ins.op else {
             unreachable!("culling is planned for an LSE soft-min root only");
         };
-        let (lo, o) = (ins.lo, self.offset[idx]);
+        let (lo, o) = (ins.lo, cx.offset[idx]);
         let n = ins.hi - lo;
-        let (abefore, arest) = self.adj.split_at_mut(o);
+        let (abefore, arest) = adj.split_at_mut(o);
         let g = &arest[..n];
-        let offs = &self.offset;
+        let offs = &cx.offset;
         let at = |s: SlotId, k: usize| offs[s.index()] + k - tape.get(s).lo;
         for (i, &gi) in g.iter().enumerate() {
             if gi == 0.0 {
                 continue;
             }
             let k = lo + i;
-            let v = self.val[o + i];
+            let v = cx.val[o + i];
             for (s, _) in xs.iter().zip(kept).filter(|(_, kept)| **kept) {
                 let p = at(*s, k);
-                abefore[p] += gi * dlse_min(self.val[p], v, kk);
+                abefore[p] += gi * dlse_min(cx.val[p], v, kk);
             }
         }
     }
 
-    fn backward_one(&mut self, idx: usize, kk: f64, grad: &mut Signals) {
-        let tape = self.tape;
+    fn backward_one(
+        cx: &Ctx,
+        adj: &mut [f64],
+        sc: &mut Scratch,
+        idx: usize,
+        kk: f64,
+        grad: &mut Signals,
+    ) {
+        let tape = cx.tape;
         let ins = &tape.instrs[idx];
-        let (lo, hi, o) = (ins.lo, ins.hi, self.offset[idx]);
+        let (lo, hi, o) = (ins.lo, ins.hi, cx.offset[idx]);
         let n = hi - lo;
-        if self.foreign.as_ref().is_some_and(|f| !f.computable[idx]) {
+        if cx.foreign.as_ref().is_some_and(|f| !f.computable[idx]) {
             return;
         }
-        let (abefore, arest) = self.adj.split_at_mut(o);
+        let (abefore, arest) = adj.split_at_mut(o);
         let g = &arest[..n];
         if g.iter().all(|x| *x == 0.0) {
             return;
         }
-        let val = &self.val;
-        let offs = &self.offset;
+        let val = &cx.val;
+        let offs = &cx.offset;
         let at = |s: SlotId, k: usize| offs[s.index()] + k - tape.get(s).lo;
         let v = &val[o..o + n];
         match &ins.op {
@@ -1372,7 +1658,7 @@ impl<'t> Evaluator<'t> {
                     Soft::Lse => {
                         // x̄_j = Σ_{k: j in window k} ḡ_k e^{±k (x_j - v_k)}, as a sliding sum of
                         // shifted terms ḡ_k e^{∓k v_k}; every exponent stays <= 0.
-                        let elems = &mut self.spad[..pad];
+                        let elems = &mut sc.spad[..pad];
                         elems.iter_mut().for_each(|e| *e = Shifted::ZERO);
                         for i in 0..n {
                             if g[i] != 0.0 && v[i].is_finite() {
@@ -1382,13 +1668,13 @@ impl<'t> Evaluator<'t> {
                                 };
                             }
                         }
-                        let out = &mut self.sout[..nx];
+                        let out = &mut sc.sout[..nx];
                         sliding(
                             elems,
                             w,
                             out,
-                            &mut self.spre[..pad],
-                            &mut self.ssuf[..pad],
+                            &mut sc.spre[..pad],
+                            &mut sc.ssuf[..pad],
                             Shifted::sum,
                         );
                         for (j, r) in out.iter().enumerate() {
@@ -1402,20 +1688,20 @@ impl<'t> Evaluator<'t> {
                         // v_k = ±B(±x over window k); ∂v_k/∂x_j = e^{k y_j - m_k}/s0_k (1 + k (y_j - u_k))
                         // with y = ±x, u = ±v: two sliding sums of α_k e^{-m_k} and α_k u_k e^{-m_k}.
                         let xs = &val[xb..xb + nx];
-                        let belems = &mut self.belems[..nx];
+                        let belems = &mut sc.belems[..nx];
                         for (e, &xv) in belems.iter_mut().zip(xs) {
                             *e = boltz_of(sgn * xv, kk);
                         }
-                        let bo = &mut self.bout[..n];
+                        let bo = &mut sc.bout[..n];
                         sliding(
                             belems,
                             w,
                             bo,
-                            &mut self.bpre[..nx],
-                            &mut self.bsuf[..nx],
+                            &mut sc.bpre[..nx],
+                            &mut sc.bsuf[..nx],
                             combine_boltz,
                         );
-                        let (e1, e2) = (&mut self.spad[..pad], &mut self.spad2[..pad]);
+                        let (e1, e2) = (&mut sc.spad[..pad], &mut sc.spad2[..pad]);
                         e1.iter_mut()
                             .chain(e2.iter_mut())
                             .for_each(|e| *e = Shifted::ZERO);
@@ -1430,21 +1716,21 @@ impl<'t> Evaluator<'t> {
                                 };
                             }
                         }
-                        let (o1, o2) = (&mut self.sout[..nx], &mut self.sout2[..nx]);
+                        let (o1, o2) = (&mut sc.sout[..nx], &mut sc.sout2[..nx]);
                         sliding(
                             e1,
                             w,
                             o1,
-                            &mut self.spre[..pad],
-                            &mut self.ssuf[..pad],
+                            &mut sc.spre[..pad],
+                            &mut sc.ssuf[..pad],
                             Shifted::sum,
                         );
                         sliding(
                             e2,
                             w,
                             o2,
-                            &mut self.spre[..pad],
-                            &mut self.ssuf[..pad],
+                            &mut sc.spre[..pad],
+                            &mut sc.ssuf[..pad],
                             Shifted::sum,
                         );
                         for j in 0..nx {
@@ -1475,11 +1761,11 @@ impl<'t> Evaluator<'t> {
                     let k = lo + i;
                     let (lb, rb) = (at(*l, k), at(*r, k));
                     let scratch = UntilScratch {
-                        p: &mut self.ua[..b + 1],
-                        c: &mut self.ub[..b + 1],
-                        pbar: &mut self.uc[..b + 1],
-                        cbar: &mut self.ud[..b + 1],
-                        bz: &mut self.ubz[..b + 1],
+                        p: &mut sc.ua[..b + 1],
+                        c: &mut sc.ub[..b + 1],
+                        pbar: &mut sc.uc[..b + 1],
+                        cbar: &mut sc.ud[..b + 1],
+                        bz: &mut sc.ubz[..b + 1],
                     };
                     let (ls, rs) = (&val[lb..lb + b + 1], &val[rb..rb + b + 1]);
                     until_adjoint(
@@ -1517,6 +1803,41 @@ fn widen(l: f64, h: f64) -> (f64, f64) {
     } else {
         (l, h)
     }
+}
+
+/// The instructions an adjoint pass restricted to the agents `want` visits, ascending: what
+/// reads a wanted agent, of the shared instructions, of the groups reading one (those the
+/// smooth pass computed, when it culled) and the root.
+fn adjoint_order(
+    inc: &mut Incremental,
+    want: Option<&[bool]>,
+    culling: bool,
+    root: usize,
+    order: &mut Vec<u32>,
+) {
+    order.clear();
+    let Incremental {
+        deps,
+        groups,
+        visit,
+        listed,
+        live,
+        ..
+    } = inc;
+    let reads = |i: usize| want.is_none_or(|w| deps.get(i).iter().any(|&a| w[a as usize]));
+    order.extend(groups.shared.iter().filter(|&&i| reads(i as usize)));
+    visit.clear();
+    groups.list(want.is_none(), want.unwrap_or(&[]), visit, listed);
+    for &g in visit.iter() {
+        listed[g as usize] = false;
+        if !culling || live[g as usize] {
+            order.extend(groups.instrs(g).iter().filter(|&&i| reads(i as usize)));
+        }
+    }
+    if groups.conj && reads(root) {
+        order.push(root as u32);
+    }
+    order.sort_unstable();
 }
 
 /// Bounds on instruction `ins`'s exact values over its samples, from the ranges of the

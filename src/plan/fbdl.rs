@@ -304,7 +304,11 @@ impl<'p, 't> InProcess<'p, 't> {
             fleet,
             ex: Shared::new(hover.clone(), 3 * n1),
             grads: vec![vec![0.0; 3 * n1]; agents],
-            ev: Evaluator::incremental(p.tape),
+            ev: {
+                let mut ev = Evaluator::incremental(p.tape);
+                ev.set_parallel(s.threads > 1);
+                ev
+            },
             sig: p.signals(&hover),
             grad: Signals::zeros(agents, p.map.samples),
             want: vec![false; agents],
@@ -318,8 +322,10 @@ impl<'p, 't> InProcess<'p, 't> {
     /// The gradient for everyone and the exact robustness of the current signals.
     fn evaluate_all(&mut self, k: f64) -> (f64, f64) {
         let tt = Instant::now();
-        let smooth = self.ev.gradient(&self.sig, k, &mut self.grad);
-        let exact = self.ev.exact(&self.sig);
+        let (ev, sig, grad) = (&mut self.ev, &self.sig, &mut self.grad);
+        let (smooth, exact) = self
+            .pool
+            .install(|| (ev.gradient(sig, k, grad), ev.exact(sig)));
         self.tape_s += tt.elapsed().as_secs_f64();
         (exact, smooth)
     }
@@ -401,17 +407,38 @@ impl Fleet for InProcess<'_, '_> {
         }
         self.qp_s += tq.elapsed().as_secs_f64();
         let tt = Instant::now();
-        for &a in group {
-            p.fill_signals(a, self.ex.waypoints(a), &mut self.sig);
+        if self.threads == 1 || group.len() == 1 {
+            for &a in group {
+                p.fill_signals(a, self.ex.waypoints(a), &mut self.sig);
+            }
+        } else {
+            // Each agent's signals are its own run of the buffer.
+            let per = self.sig.data.len() / self.sig.agents.max(1);
+            let ex = &self.ex;
+            let runs: Vec<(usize, &mut [f64])> = self
+                .sig
+                .data
+                .chunks_mut(per)
+                .enumerate()
+                .filter(|(a, _)| in_group[*a])
+                .collect();
+            self.pool.install(|| {
+                runs.into_par_iter()
+                    .for_each(|(a, run)| p.fill_agent(ex.waypoints(a), run));
+            });
         }
         // The gradient is used next by the next group only.
         self.want.iter_mut().for_each(|x| *x = false);
         for &a in next {
             self.want[a] = true;
         }
-        let r = self
-            .ev
-            .exact_and_gradient(&self.sig, k, &mut self.grad, &self.want);
+        let (ev, sig, grad, want) = (&mut self.ev, &self.sig, &mut self.grad, &self.want);
+        let r = if self.threads == 1 {
+            ev.exact_and_gradient(sig, k, grad, want)
+        } else {
+            self.pool
+                .install(|| ev.exact_and_gradient(sig, k, grad, want))
+        };
         self.tape_s += tt.elapsed().as_secs_f64();
         Ok(r)
     }

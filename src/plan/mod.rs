@@ -573,11 +573,17 @@ impl<'t> Problem<'t> {
     /// Writes the sampled position, velocity and acceleration of agent `a` from its waypoints
     /// (`(N+1) × 3`, column-major: `y[(axis)(N+1) + j]`) into `sig`.
     pub fn fill_signals(&self, a: usize, y: &[f64], sig: &mut Signals) {
+        let per = sig_base(1, Signal::ALL[0], self.map.samples);
+        self.fill_agent(y, &mut sig.data[a * per..(a + 1) * per]);
+    }
+
+    /// As [`Problem::fill_signals`], into one agent's run of a signal buffer.
+    pub fn fill_agent(&self, y: &[f64], run: &mut [f64]) {
         let (n1, s) = (self.n1(), self.map.samples);
         for (i, signal) in Signal::ALL.into_iter().enumerate() {
-            let start = sig_base(a, signal, s);
+            let start = sig_base(0, signal, s);
             for l in 0..3 {
-                let out = &mut sig.data[start + l * s..start + (l + 1) * s];
+                let out = &mut run[start + l * s..start + (l + 1) * s];
                 self.map.apply(i, &y[l * n1..(l + 1) * n1], out);
             }
         }

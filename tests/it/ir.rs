@@ -417,36 +417,62 @@ fn reach_avoid(agents: usize) -> (Mission, stlc::ir::Tape) {
 
 #[test]
 fn incremental_passes_on_a_fleet_equal_whole_passes() {
-    // reach_avoid with 8 agents, moved in FBDL's halves, with the gradient for the other half.
+    // reach_avoid with 8 agents, moved in FBDL's halves, with the gradient for the other half;
+    // the adjoint on one thread and (`set_parallel`) on two, the planner's pass and the plain
+    // one.
     let (m, tape) = reach_avoid(8);
-    let mut inc = Evaluator::incremental(&tape);
-    let mut s = random_signals(&m, 1, 1.0);
-    let per = s.data.len() / s.agents;
-    let (mut g, mut gw) = (s.clone(), s.clone());
-    for step in 0..6 {
-        let moved = if step % 2 == 0 { 0..4 } else { 4..8 };
-        let fresh = random_signals(&m, 100 + step, 1.0);
-        for a in moved.clone() {
-            s.data[a * per..(a + 1) * per].copy_from_slice(&fresh.data[a * per..(a + 1) * per]);
-        }
-        let want: Vec<bool> = (0..8).map(|a| !moved.contains(&a)).collect();
-        let mut whole = Evaluator::new(&tape);
-        assert_eq!(
-            inc.gradient_for(&s, 50.0, &mut gw, &want).to_bits(),
-            whole.gradient(&s, 50.0, &mut g).to_bits()
-        );
-        assert_eq!(inc.exact(&s).to_bits(), whole.exact(&s).to_bits());
-        for (a, &wa) in want.iter().enumerate() {
-            let (x, y) = (
-                &gw.data[a * per..(a + 1) * per],
-                &g.data[a * per..(a + 1) * per],
-            );
-            if wa {
-                assert!(x.iter().zip(y).all(|(x, y)| x.to_bits() == y.to_bits()));
-            } else {
-                assert!(x.iter().all(|x| *x == 0.0));
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    for (parallel, planner) in [(false, false), (true, false), (false, true), (true, true)] {
+        let mut inc = Evaluator::incremental(&tape);
+        inc.set_parallel(parallel);
+        let mut s = random_signals(&m, 1, 1.0);
+        let per = s.data.len() / s.agents;
+        let (mut g, mut gw) = (s.clone(), s.clone());
+        for step in 0..6 {
+            let moved = if step % 2 == 0 { 0..4 } else { 4..8 };
+            let fresh = random_signals(&m, 100 + step, 1.0);
+            for a in moved.clone() {
+                s.data[a * per..(a + 1) * per].copy_from_slice(&fresh.data[a * per..(a + 1) * per]);
+            }
+            let want: Vec<bool> = (0..8).map(|a| !moved.contains(&a)).collect();
+            let mut whole = Evaluator::new(&tape);
+            let v = pool.install(|| {
+                if planner {
+                    let (e, v) = inc.exact_and_gradient(&s, 50.0, &mut gw, &want);
+                    assert_eq!(e.to_bits(), Evaluator::new(&tape).exact(&s).to_bits());
+                    v
+                } else {
+                    inc.gradient_for(&s, 50.0, &mut gw, &want)
+                }
+            });
+            assert_eq!(v.to_bits(), whole.gradient(&s, 50.0, &mut g).to_bits());
+            assert_eq!(inc.exact(&s).to_bits(), whole.exact(&s).to_bits());
+            for (a, &wa) in want.iter().enumerate() {
+                let (x, y) = (
+                    &gw.data[a * per..(a + 1) * per],
+                    &g.data[a * per..(a + 1) * per],
+                );
+                if wa {
+                    assert!(x.iter().zip(y).all(|(x, y)| x.to_bits() == y.to_bits()));
+                } else {
+                    assert!(x.iter().all(|x| *x == 0.0));
+                }
             }
         }
+        let (adjoints, forwards) = inc.parallel_passes();
+        assert_eq!(
+            adjoints > 0,
+            parallel,
+            "parallel {parallel}, planner {planner}"
+        );
+        assert_eq!(
+            forwards > 0,
+            parallel,
+            "parallel {parallel}, planner {planner}"
+        );
     }
 }
 

@@ -222,6 +222,31 @@ fn same_seed_same_plan_whatever_the_threads() {
 }
 
 #[test]
+fn swarm_plan_is_the_same_on_one_and_two_threads() {
+    // Two threads share the steps, the signals and the adjoint (each half of the wanted
+    // agents on a thread of its own): the whole run, every iteration, is the same.
+    let (m, t) = spec("swarm", Some(16));
+    let s1 = Settings {
+        threads: 1,
+        ..Settings::default()
+    };
+    let s2 = Settings {
+        threads: 2,
+        ..s1.clone()
+    };
+    let (a, _) = run(&m, &t, 1, &s1);
+    let (b, _) = run(&m, &t, 1, &s2);
+    assert!(a.robustness > 0.0);
+    assert_eq!(a.waypoints, b.waypoints);
+    assert_eq!(a.robustness.to_bits(), b.robustness.to_bits());
+    assert_eq!(a.history.len(), b.history.len());
+    for (x, y) in a.history.iter().zip(&b.history) {
+        assert_eq!(x.robustness.to_bits(), y.robustness.to_bits());
+        assert_eq!(x.smooth_robustness.to_bits(), y.smooth_robustness.to_bits());
+    }
+}
+
+#[test]
 fn every_projection_is_counted_by_how_it_was_solved() {
     // Algorithm 1 alone: each iteration projects 3 axes for each agent of its group (two of
     // the four).
