@@ -15,6 +15,17 @@
 //! ([`Evaluator::gradient_for`]): an instruction that reads none of them cannot reach their
 //! loads, and every user of one that does also does, so the wanted gradients are the whole
 //! pass's, bit for bit.
+//!
+//! **Visited by term.** So that a pass costs what it recomputes, not the size of the tape,
+//! the instructions are grouped by the term of the mission's top-level conjunction whose
+//! subtree alone holds them ([`Groups`]; what several terms read is *shared*). A pass visits
+//! the shared instructions and the groups that read an agent that moved, never the others; a
+//! group that a culled or skipped pass leaves out is stale as a whole and recomputed when next
+//! needed. The values are laid out shared first, then group by group (the terms themselves
+//! together), so that two threads can compute two runs of groups, each writing its own part
+//! ([`Evaluator::set_parallel`]); the adjoint of two threads splits the wanted agents in two
+//! halves instead, each with its own adjoint buffer: by the argument above each half's
+//! gradient is the whole pass's. So the results do not depend on the number of threads.
 
 use super::signals::Signals;
 use super::soft::*;

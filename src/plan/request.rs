@@ -48,7 +48,7 @@ pub struct Request {
     pub groups: Option<usize>,
     /// FBDL: consecutive iterations per group.
     pub block: usize,
-    /// FBDL: threads for the agents of a group (default: all cores); the plan does not
+    /// FBDL: threads for the agents of a group and the evaluation (default: all cores); the plan does not
     /// depend on it.
     pub threads: Option<usize>,
     /// Anytime planning: seconds to spend improving the plan ([`Settings::time_budget`]).
