@@ -1451,6 +1451,9 @@ impl<'t> Evaluator<'t> {
             let second = self
                 .second
                 .get_or_insert_with(|| Second::new(self.adj.len(), &self.sc, grad));
+            if (second.grad.agents, second.grad.samples) != (grad.agents, grad.samples) {
+                second.grad = Signals::zeros(grad.agents, grad.samples);
+            }
             let mut seen = 0;
             second.first.clear();
             second.want.clear();
