@@ -243,7 +243,7 @@ fn projections_match_clarabel() {
 }
 
 #[test]
-#[ignore = "10,000 points per polytope (about 3 minutes): run by .ci/run"]
+#[ignore = "10,000 points per polytope (7–10 minutes): run by .ci/run"]
 fn projections_match_clarabel_on_10000_points() {
     let w = check(10_000);
     eprintln!("{w:?}");
