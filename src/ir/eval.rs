@@ -296,7 +296,8 @@ struct Groups {
     instrs: Vec<u32>,
     /// The shared instructions, ascending (not the root).
     shared: Vec<u32>,
-    /// The instructions the root does not read, ascending (computed after the groups).
+    /// The instructions the root does not read, ascending (computed last: one may read the
+    /// root).
     dead: Vec<u32>,
     /// Per operand position of the root (a conjunction): the group of that term.
     pos: Vec<u32>,
@@ -413,8 +414,9 @@ impl Groups {
 
     /// Where each instruction's values go in the value buffers: the shared instructions
     /// first, then the groups one after the other with the terms themselves last (so that the
-    /// root and the culling read one contiguous run), then the root. Operands still come
-    /// before the instructions reading them, as in tape order.
+    /// root and the culling read one contiguous run), then the root, then the dead
+    /// instructions. Operands still come before the instructions reading them, as in tape
+    /// order.
     fn layout(&mut self, tape: &Tape) -> Vec<usize> {
         let n = tape.instrs.len();
         let mut offset = vec![usize::MAX; n];
@@ -447,10 +449,11 @@ impl Groups {
         }
         tstart.push(total);
         (self.bstart, self.tstart) = (bstart, tstart);
+        // The root before the dead instructions: one may read it.
+        put(tape.root.index(), &mut offset, &mut total);
         for &i in &self.dead {
             put(i as usize, &mut offset, &mut total);
         }
-        put(tape.root.index(), &mut offset, &mut total);
         offset
     }
 
@@ -1109,14 +1112,6 @@ impl<'t> Evaluator<'t> {
             inc.work = work;
             let flagged = &inc.stale.group;
             inc.stale.groups.retain(|&g| flagged[g as usize]);
-            let dead = std::mem::take(&mut inc.groups.dead);
-            for &i in &dead {
-                let i = i as usize;
-                if whole || inc.deps.get(i).iter().any(|&a| inc.moved[a as usize]) {
-                    self.forward_one(i, sig, mode);
-                }
-            }
-            inc.groups.dead = dead;
             inc.visit = visit;
             inc.listed = listed;
             if conj {
@@ -1130,6 +1125,15 @@ impl<'t> Evaluator<'t> {
                 }
                 inc.stale.instr[root] = false;
             }
+            // Last, what the root does not read (one may read the root).
+            let dead = std::mem::take(&mut inc.groups.dead);
+            for &i in &dead {
+                let i = i as usize;
+                if whole || inc.deps.get(i).iter().any(|&a| inc.moved[a as usize]) {
+                    self.forward_one(i, sig, mode);
+                }
+            }
+            inc.groups.dead = dead;
             if whole {
                 inc.sig.clear();
                 inc.sig.extend_from_slice(&sig.data);

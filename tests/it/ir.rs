@@ -636,3 +636,35 @@ fn dump_ir_of_every_spec() {
         );
     }
 }
+
+#[test]
+fn instructions_the_root_does_not_read_come_after_it() {
+    // Found by the `eval` fuzz target: `false -> …` folds away, leaving instructions the root
+    // does not read, one of which reads the root; the incremental layout put the root after
+    // it (an out-of-range read).
+    let src = "region R0 = box([-2, -2, 0], [0, -1, 1]);\n\
+               planner { dt = 0.5s; tau = 1s; k = 50; }\n\
+               fleet uav[2] { start = [[0, 0, 1], [1, 0, 1]]; }\n\
+               mission ((false -> (forall q0 in agents: ((((uav[1] in R0)) U[0, 0] ((q0.z <= -3))) \
+               && (uav[1] in R0)))) <-> (uav[1] in R0));\n";
+    let m = stlc::compile(src, &Default::default()).mission.unwrap();
+    let tape = stlc::ir::lower(&m, Smoothing::Lse).unwrap();
+    let mut inc = Evaluator::incremental(&tape);
+    let (mut g, mut gw) = (
+        Signals::zeros(m.agents.len(), m.samples),
+        Signals::zeros(m.agents.len(), m.samples),
+    );
+    for seed in 0..3 {
+        let s = random_signals(&m, seed, 1.0);
+        let (e, v) = inc.exact_and_gradient(&s, 50.0, &mut gw, &[true, true]);
+        let mut whole = Evaluator::new(&tape);
+        assert_eq!(e.to_bits(), whole.exact(&s).to_bits());
+        assert_eq!(v.to_bits(), whole.gradient(&s, 50.0, &mut g).to_bits());
+        assert!(
+            g.data
+                .iter()
+                .zip(&gw.data)
+                .all(|(x, y)| x.to_bits() == y.to_bits())
+        );
+    }
+}
