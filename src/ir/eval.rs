@@ -275,6 +275,41 @@ impl Deps {
     fn get(&self, i: usize) -> &[u32] {
         &self.agents[self.start[i]..self.start[i + 1]]
     }
+
+    /// Whether instruction `i` reads an agent flagged in `agents`.
+    fn any(&self, i: usize, agents: &[bool]) -> bool {
+        self.get(i).iter().any(|&a| agents[a as usize])
+    }
+}
+
+/// Flags in `moved` the agents whose signals in `new` differ from those in `old` (bit for bit,
+/// one run of the buffer per agent); whether any does.
+fn compare_agents(new: &[f64], old: &[f64], moved: &mut [bool]) -> bool {
+    let per = new.len() / moved.len().max(1);
+    let mut any = false;
+    for (a, m) in moved.iter_mut().enumerate() {
+        let run = a * per..(a + 1) * per;
+        *m = new[run.clone()]
+            .iter()
+            .zip(&old[run])
+            .any(|(x, y)| x.to_bits() != y.to_bits());
+        any |= *m;
+    }
+    any
+}
+
+/// Copies into `dst` the buffer `src` (one run per agent): all of it when `whole`, else the
+/// runs of the agents flagged in `agents`.
+fn copy_agents(dst: &mut Vec<f64>, src: &[f64], agents: &[bool], whole: bool) {
+    if whole {
+        dst.clear();
+        dst.extend_from_slice(src);
+        return;
+    }
+    let per = src.len() / agents.len().max(1);
+    for (a, _) in agents.iter().enumerate().filter(|(_, m)| **m) {
+        dst[a * per..(a + 1) * per].copy_from_slice(&src[a * per..(a + 1) * per]);
+    }
 }
 
 /// An instruction in no group ([`Groups::of`]).
@@ -783,16 +818,9 @@ impl<'t> Evaluator<'t> {
             return;
         };
         // Only what reads an agent whose signals changed since the last bounds.
-        let per = sig.data.len() / sig.agents.max(1);
         let whole = inc.bsig.len() != sig.data.len();
         if !whole {
-            for (a, m) in inc.moved.iter_mut().enumerate() {
-                let (new, old) = (
-                    &sig.data[a * per..(a + 1) * per],
-                    &inc.bsig[a * per..(a + 1) * per],
-                );
-                *m = new.iter().zip(old).any(|(x, y)| x.to_bits() != y.to_bits());
-            }
+            compare_agents(&sig.data, &inc.bsig, &mut inc.moved);
         }
         {
             let Incremental {
@@ -834,7 +862,7 @@ impl<'t> Evaluator<'t> {
             if whole {
                 (0..tape.instrs.len()).for_each(&mut bound);
             } else {
-                let dirty = |i: u32| deps.get(i as usize).iter().any(|&a| widened[a as usize]);
+                let dirty = |i: u32| deps.any(i as usize, widened);
                 for &i in &groups.shared {
                     if dirty(i) {
                         bound(i as usize);
@@ -852,17 +880,7 @@ impl<'t> Evaluator<'t> {
                 }
             }
         }
-        if whole {
-            inc.bsig.clear();
-            inc.bsig.extend_from_slice(&sig.data);
-        } else {
-            for (a, &m) in inc.moved.iter().enumerate() {
-                if m {
-                    inc.bsig[a * per..(a + 1) * per]
-                        .copy_from_slice(&sig.data[a * per..(a + 1) * per]);
-                }
-            }
-        }
+        copy_agents(&mut inc.bsig, &sig.data, &inc.moved, whole);
         let m = xs
             .iter()
             .map(|s| inc.bhi[s.index()])
@@ -1037,19 +1055,8 @@ impl<'t> Evaluator<'t> {
         // Culling applies to the smooth pass it was planned for, skipping to the exact one.
         let culling = inc.culling && matches!(mode, Mode::Smooth(_));
         let skipping = inc.skipping && mode == Mode::Exact;
-        let per = sig.data.len() / sig.agents.max(1);
         let whole = inc.key.is_none() || inc.sig.len() != sig.data.len();
-        let mut any = whole;
-        if !whole {
-            for (a, m) in inc.moved.iter_mut().enumerate() {
-                let (new, old) = (
-                    &sig.data[a * per..(a + 1) * per],
-                    &inc.sig[a * per..(a + 1) * per],
-                );
-                *m = new.iter().zip(old).any(|(x, y)| x.to_bits() != y.to_bits());
-                any |= *m;
-            }
-        }
+        let any = whole || compare_agents(&sig.data, &inc.sig, &mut inc.moved);
         let root = self.tape.root.index();
         if any || culling || skipping || inc.stale.any() {
             let conj = inc.groups.conj;
@@ -1068,7 +1075,7 @@ impl<'t> Evaluator<'t> {
             let shared = std::mem::take(&mut inc.groups.shared);
             for &i in &shared {
                 let i = i as usize;
-                let dirty = whole || inc.deps.get(i).iter().any(|&a| inc.moved[a as usize]);
+                let dirty = whole || inc.deps.any(i, &inc.moved);
                 if dirty || inc.stale.instr[i] {
                     self.forward_one(i, sig, mode);
                     inc.stale.instr[i] = false;
@@ -1103,7 +1110,7 @@ impl<'t> Evaluator<'t> {
                 for &(g, all) in &work {
                     for &i in inc.groups.instrs(g) {
                         let i = i as usize;
-                        if all || inc.deps.get(i).iter().any(|&a| inc.moved[a as usize]) {
+                        if all || inc.deps.any(i, &inc.moved) {
                             self.forward_one(i, sig, mode);
                         }
                     }
@@ -1115,7 +1122,7 @@ impl<'t> Evaluator<'t> {
             inc.visit = visit;
             inc.listed = listed;
             if conj {
-                let dirty = whole || inc.deps.get(root).iter().any(|&a| inc.moved[a as usize]);
+                let dirty = whole || inc.deps.any(root, &inc.moved);
                 if culling {
                     self.root_culled(&inc.kept, mode);
                 } else if skipping {
@@ -1129,22 +1136,12 @@ impl<'t> Evaluator<'t> {
             let dead = std::mem::take(&mut inc.groups.dead);
             for &i in &dead {
                 let i = i as usize;
-                if whole || inc.deps.get(i).iter().any(|&a| inc.moved[a as usize]) {
+                if whole || inc.deps.any(i, &inc.moved) {
                     self.forward_one(i, sig, mode);
                 }
             }
             inc.groups.dead = dead;
-            if whole {
-                inc.sig.clear();
-                inc.sig.extend_from_slice(&sig.data);
-            } else {
-                for (a, &m) in inc.moved.iter().enumerate() {
-                    if m {
-                        inc.sig[a * per..(a + 1) * per]
-                            .copy_from_slice(&sig.data[a * per..(a + 1) * per]);
-                    }
-                }
-            }
+            copy_agents(&mut inc.sig, &sig.data, &inc.moved, whole);
         }
         // A root computed over the kept terms only must be recomputed over all of them by
         // the next pass that does not cull (or skip).
@@ -1226,7 +1223,7 @@ impl<'t> Evaluator<'t> {
             for &(g, all) in work {
                 for &i in gr.instrs(g) {
                     let i = i as usize;
-                    if !(all || inc.deps.get(i).iter().any(|&a| inc.moved[a as usize])) {
+                    if !(all || inc.deps.any(i, &inc.moved)) {
                         continue;
                     }
                     let o = cx.offset[i];
@@ -1447,63 +1444,52 @@ impl<'t> Evaluator<'t> {
         }
         let mut inc = self.inc.take().expect("restricted passes are incremental");
         let mut order = std::mem::take(&mut inc.order);
+        adjoint_order(&mut inc, want, culling, root, &mut order);
+        let kept = culling.then_some(&inc.kept[..]);
         // With threads, the wanted agents in two halves, each adjoint on a thread of its own
         // with its own buffers: each half's gradient is what the whole pass computes for it
         // (see the module doc), so the result is the same, bit for bit, however many threads.
         let wanted = want.map_or(0, |w| w.iter().filter(|x| **x).count());
-        if let (Some(w), true) = (want, self.parallel && wanted >= 2) {
-            let second = self
-                .second
-                .get_or_insert_with(|| Second::new(self.adj.len(), &self.sc, grad));
-            if (second.grad.agents, second.grad.samples) != (grad.agents, grad.samples) {
-                second.grad = Signals::zeros(grad.agents, grad.samples);
-            }
-            let mut seen = 0;
-            second.first.clear();
-            second.want.clear();
-            for &x in w {
-                seen += usize::from(x);
-                let first = x && seen <= wanted / 2;
-                second.first.push(first);
-                second.want.push(x && !first);
-            }
-            adjoint_order(&mut inc, Some(&second.first), culling, root, &mut order);
-            adjoint_order(
-                &mut inc,
-                Some(&second.want),
-                culling,
-                root,
-                &mut second.order,
-            );
-            if order.len() + second.order.len() >= PARALLEL_ADJOINT {
-                let kept = culling.then_some(&inc.kept[..]);
-                second.grad.clear();
+        match want {
+            Some(w) if self.parallel && wanted >= 2 && order.len() >= PARALLEL_ADJOINT => {
+                let second = self
+                    .second
+                    .get_or_insert_with(|| Second::new(self.adj.len(), &self.sc, grad));
+                if (second.grad.agents, second.grad.samples) != (grad.agents, grad.samples) {
+                    second.grad = Signals::zeros(grad.agents, grad.samples);
+                }
+                let mut seen = 0;
+                second.first.clear();
+                second.want.clear();
+                for &x in w {
+                    seen += usize::from(x);
+                    let first = x && seen <= wanted / 2;
+                    second.first.push(first);
+                    second.want.push(x && !first);
+                }
+                adjoint_order(&mut inc, Some(&second.first), culling, root, &mut order);
                 let Second {
                     adj,
                     sc,
                     grad: g2,
+                    want: w2,
                     order: o2,
+                    passes,
                     ..
                 } = &mut **second;
+                adjoint_order(&mut inc, Some(w2), culling, root, o2);
+                let kept = culling.then_some(&inc.kept[..]);
+                g2.clear();
                 let (adj1, sc1) = (&mut self.adj, &mut self.sc);
                 rayon::join(
                     || Self::adjoint(&cx, adj1, sc1, &order, kept, k, grad),
                     || Self::adjoint(&cx, adj, sc, o2, kept, k, g2),
                 );
-                second.passes += 1;
-                let per = grad.data.len() / grad.agents.max(1);
-                for (a, _) in second.want.iter().enumerate().filter(|(_, x)| **x) {
-                    grad.data[a * per..(a + 1) * per]
-                        .copy_from_slice(&second.grad.data[a * per..(a + 1) * per]);
-                }
-                inc.order = order;
-                self.inc = Some(inc);
-                return;
+                *passes += 1;
+                copy_agents(&mut grad.data, &g2.data, w2, false);
             }
+            _ => Self::adjoint(&cx, &mut self.adj, &mut self.sc, &order, kept, k, grad),
         }
-        adjoint_order(&mut inc, want, culling, root, &mut order);
-        let kept = culling.then_some(&inc.kept[..]);
-        Self::adjoint(&cx, &mut self.adj, &mut self.sc, &order, kept, k, grad);
         inc.order = order;
         self.inc = Some(inc);
     }
@@ -1842,7 +1828,7 @@ fn adjoint_order(
         live,
         ..
     } = inc;
-    let reads = |i: usize| want.is_none_or(|w| deps.get(i).iter().any(|&a| w[a as usize]));
+    let reads = |i: usize| want.is_none_or(|w| deps.any(i, w));
     order.extend(groups.shared.iter().filter(|&&i| reads(i as usize)));
     visit.clear();
     groups.list(want.is_none(), want.unwrap_or(&[]), visit, listed);

@@ -262,6 +262,12 @@ fn drive_runs(
     Ok(stop)
 }
 
+/// Runs `f` in `pool` (so that what it parallelises uses that pool's threads), or here with
+/// one thread (no hand-over).
+fn on<R: Send>(pool: &rayon::ThreadPool, threads: usize, f: impl FnOnce() -> R + Send) -> R {
+    if threads == 1 { f() } else { pool.install(f) }
+}
+
 /// Every agent in this process, sharing one flat copy of the waypoints ([`Shared`]) and one
 /// incremental evaluator of the whole tape.
 pub(crate) struct InProcess<'p, 't> {
@@ -323,9 +329,9 @@ impl<'p, 't> InProcess<'p, 't> {
     fn evaluate_all(&mut self, k: f64) -> (f64, f64) {
         let tt = Instant::now();
         let (ev, sig, grad) = (&mut self.ev, &self.sig, &mut self.grad);
-        let (smooth, exact) = self
-            .pool
-            .install(|| (ev.gradient(sig, k, grad), ev.exact(sig)));
+        let (smooth, exact) = on(&self.pool, self.threads, || {
+            (ev.gradient(sig, k, grad), ev.exact(sig))
+        });
         self.tape_s += tt.elapsed().as_secs_f64();
         (exact, smooth)
     }
@@ -414,16 +420,11 @@ impl Fleet for InProcess<'_, '_> {
         } else {
             // Each agent's signals are its own run of the buffer.
             let per = self.sig.data.len() / self.sig.agents.max(1);
-            let ex = &self.ex;
-            let runs: Vec<(usize, &mut [f64])> = self
-                .sig
-                .data
-                .chunks_mut(per)
-                .enumerate()
-                .filter(|(a, _)| in_group[*a])
-                .collect();
+            let (ex, data) = (&self.ex, &mut self.sig.data);
             self.pool.install(|| {
-                runs.into_par_iter()
+                data.par_chunks_mut(per)
+                    .enumerate()
+                    .filter(|(a, _)| in_group[*a])
                     .for_each(|(a, run)| p.fill_agent(ex.waypoints(a), run));
             });
         }
@@ -433,12 +434,9 @@ impl Fleet for InProcess<'_, '_> {
             self.want[a] = true;
         }
         let (ev, sig, grad, want) = (&mut self.ev, &self.sig, &mut self.grad, &self.want);
-        let r = if self.threads == 1 {
+        let r = on(&self.pool, self.threads, || {
             ev.exact_and_gradient(sig, k, grad, want)
-        } else {
-            self.pool
-                .install(|| ev.exact_and_gradient(sig, k, grad, want))
-        };
+        });
         self.tape_s += tt.elapsed().as_secs_f64();
         Ok(r)
     }

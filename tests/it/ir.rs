@@ -415,6 +415,26 @@ fn reach_avoid(agents: usize) -> (Mission, stlc::ir::Tape) {
     (m, tape)
 }
 
+/// The restricted gradient `got` equals the whole pass's `whole` bit for bit for every agent
+/// flagged in `want`, and (with `others_zero`) is 0 for the others.
+fn assert_wanted_gradients(want: &[bool], got: &Signals, whole: &Signals, others_zero: bool) {
+    let per = got.data.len() / got.agents;
+    for (a, &wa) in want.iter().enumerate() {
+        let (x, y) = (
+            &got.data[a * per..(a + 1) * per],
+            &whole.data[a * per..(a + 1) * per],
+        );
+        if wa {
+            assert!(
+                x.iter().zip(y).all(|(x, y)| x.to_bits() == y.to_bits()),
+                "agent {a}"
+            );
+        } else if others_zero {
+            assert!(x.iter().all(|x| *x == 0.0), "agent {a}");
+        }
+    }
+}
+
 #[test]
 fn incremental_passes_on_a_fleet_equal_whole_passes() {
     // reach_avoid with 8 agents, moved in FBDL's halves, with the gradient for the other half;
@@ -450,17 +470,7 @@ fn incremental_passes_on_a_fleet_equal_whole_passes() {
             });
             assert_eq!(v.to_bits(), whole.gradient(&s, 50.0, &mut g).to_bits());
             assert_eq!(inc.exact(&s).to_bits(), whole.exact(&s).to_bits());
-            for (a, &wa) in want.iter().enumerate() {
-                let (x, y) = (
-                    &gw.data[a * per..(a + 1) * per],
-                    &g.data[a * per..(a + 1) * per],
-                );
-                if wa {
-                    assert!(x.iter().zip(y).all(|(x, y)| x.to_bits() == y.to_bits()));
-                } else {
-                    assert!(x.iter().all(|x| *x == 0.0));
-                }
-            }
+            assert_wanted_gradients(&want, &gw, &g, true);
         }
         let (adjoints, forwards) = inc.parallel_passes();
         assert_eq!(
@@ -551,15 +561,7 @@ fn culled_terms_change_no_bit() {
         let mut whole = Evaluator::new(&tape);
         assert_eq!(e.to_bits(), whole.exact(&s).to_bits());
         assert_eq!(v.to_bits(), whole.gradient(&s, 50.0, &mut g).to_bits());
-        for (a, &wa) in want.iter().enumerate() {
-            let (x, y) = (
-                &gw.data[a * per..(a + 1) * per],
-                &g.data[a * per..(a + 1) * per],
-            );
-            if wa {
-                assert!(x.iter().zip(y).all(|(x, y)| x.to_bits() == y.to_bits()));
-            }
-        }
+        assert_wanted_gradients(&want, &gw, &g, false);
         // A plain smooth pass afterwards sees every term again, and so does an exact one.
         assert_eq!(inc.smooth(&s, 50.0).to_bits(), v.to_bits());
         assert_eq!(inc.exact(&s).to_bits(), e.to_bits());

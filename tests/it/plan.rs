@@ -202,44 +202,49 @@ fn a_start_on_the_workspace_boundary_is_fine() {
     assert!(plan.robustness > 0.0, "{}", plan.robustness);
 }
 
-#[test]
-fn same_seed_same_plan_whatever_the_threads() {
-    let (m, t) = spec("reach_avoid", Some(4));
-    let s1 = Settings {
-        threads: 1,
-        max_iter: 40,
-        ..Settings::default()
-    };
-    let s2 = Settings {
-        threads: 3,
-        ..s1.clone()
-    };
-    let (a, _) = run(&m, &t, 7, &s1);
-    let (b, _) = run(&m, &t, 7, &s2);
+/// The plans of one seed on `threads[0]` and on `threads[1]` threads, settings `base`
+/// otherwise; the waypoints, the robustness and the length of the history must agree.
+fn plans_on_threads(
+    name: &str,
+    agents: usize,
+    seed: u64,
+    base: Settings,
+    threads: [usize; 2],
+) -> (plan::Plan, plan::Plan) {
+    let (m, t) = spec(name, Some(agents));
+    let [a, b] = threads.map(|threads| {
+        run(
+            &m,
+            &t,
+            seed,
+            &Settings {
+                threads,
+                ..base.clone()
+            },
+        )
+        .0
+    });
     assert_eq!(a.waypoints, b.waypoints);
     assert_eq!(a.robustness.to_bits(), b.robustness.to_bits());
     assert_eq!(a.history.len(), b.history.len());
+    (a, b)
+}
+
+#[test]
+fn same_seed_same_plan_whatever_the_threads() {
+    let base = Settings {
+        max_iter: 40,
+        ..Settings::default()
+    };
+    plans_on_threads("reach_avoid", 4, 7, base, [1, 3]);
 }
 
 #[test]
 fn swarm_plan_is_the_same_on_one_and_two_threads() {
     // Two threads share the steps, the signals and the adjoint (each half of the wanted
     // agents on a thread of its own): the whole run, every iteration, is the same.
-    let (m, t) = spec("swarm", Some(16));
-    let s1 = Settings {
-        threads: 1,
-        ..Settings::default()
-    };
-    let s2 = Settings {
-        threads: 2,
-        ..s1.clone()
-    };
-    let (a, _) = run(&m, &t, 1, &s1);
-    let (b, _) = run(&m, &t, 1, &s2);
+    let (a, b) = plans_on_threads("swarm", 16, 1, Settings::default(), [1, 2]);
     assert!(a.robustness > 0.0);
-    assert_eq!(a.waypoints, b.waypoints);
-    assert_eq!(a.robustness.to_bits(), b.robustness.to_bits());
-    assert_eq!(a.history.len(), b.history.len());
     for (x, y) in a.history.iter().zip(&b.history) {
         assert_eq!(x.robustness.to_bits(), y.robustness.to_bits());
         assert_eq!(x.smooth_robustness.to_bits(), y.smooth_robustness.to_bits());
