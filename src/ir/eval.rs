@@ -170,7 +170,7 @@ impl Second {
 /// Instructions of the groups a forward pass computes from which it uses two threads.
 const PARALLEL_FORWARD: usize = 64;
 
-/// Instructions in both halves' adjoint passes from which the two run on two threads.
+/// Instructions in an adjoint pass from which it runs in two halves on two threads.
 const PARALLEL_ADJOINT: usize = 64;
 
 /// The part of the tape an agent of a distributed plan does not compute: the instructions that
