@@ -250,6 +250,8 @@ pub struct Options {
     pub projector: crate::plan::qp::Projector,
     /// Anytime planning: seconds per run (`stlc plan --time-budget`), both solvers.
     pub time_budget: Option<f64>,
+    /// FBDL's improvement restarts after a satisfying run (`stlc plan --improve`).
+    pub improve: usize,
 }
 
 impl Default for Options {
@@ -259,6 +261,7 @@ impl Default for Options {
             threads: 0,
             projector: crate::plan::qp::Projector::ActiveSet,
             time_budget: None,
+            improve: plan::DEFAULT_IMPROVE,
         }
     }
 }
@@ -271,6 +274,7 @@ pub fn method(inst: &Instance, solver: Solver, seed: u64, opts: &Options) -> Met
         threads,
         projector,
         time_budget,
+        improve,
     } = *opts;
     let k = crate::ir::DEFAULT_K;
     let sqp = plan::SqpSettings {
@@ -286,6 +290,7 @@ pub fn method(inst: &Instance, solver: Solver, seed: u64, opts: &Options) -> Met
                 seed,
                 projector,
                 time_budget,
+                improve,
                 ..Settings::default()
             },
             schedule: Schedule::default_for(&inst.mission),
@@ -329,6 +334,12 @@ pub fn run(study: &Study, seed: u64, solver: Solver, opts: &Options) -> Result<R
         }
         _ => String::new(),
     };
+    let improve_flag = match &m {
+        Method::Fbdl { settings, .. } if settings.improve != plan::DEFAULT_IMPROVE => {
+            format!(" --improve {}", settings.improve)
+        }
+        _ => String::new(),
+    };
     let budget_flag = opts
         .time_budget
         .map_or(String::new(), |b| format!(" --time-budget {b}s"));
@@ -349,7 +360,7 @@ pub fn run(study: &Study, seed: u64, solver: Solver, opts: &Options) -> Result<R
         evaluation_s: r.tape_s,
         stop: r.stop.name().to_string(),
         replay: format!(
-            "stlc bench {suite} --seed {seed} --runs 1 --solver {}{polish_flag}{projection_flag}{budget_flag}",
+            "stlc bench {suite} --seed {seed} --runs 1 --solver {}{polish_flag}{projection_flag}{improve_flag}{budget_flag}",
             m.name()
         ),
     })

@@ -647,6 +647,7 @@ const SETTINGS: &[&str] = &[
     "threshold",
     "alpha",
     "restarts",
+    "improve",
     "k_steps",
     "polish",
     "budget",
@@ -891,6 +892,9 @@ impl Mission {
     ///     alpha: FBDL's proximal weight (default 0.01); smaller takes bolder steps.
     ///     restarts: FBDL multi-start: runs from random feasible points after an
     ///         unsatisfied run (default 10; 0 is the paper's Algorithm 1 alone).
+    ///     improve: FBDL improvement restarts: runs from random feasible points once the
+    ///         mission is satisfied, keeping the plan with the largest exact robustness
+    ///         (default 4; 0 stops at the first satisfying run).
     ///     k_steps: FBDL continuation on k (x 4 per step) after an unsatisfied run
     ///         (default 1).
     ///     polish: when the centralized solver polishes FBDL's plan: "unsatisfied" (the
@@ -1058,6 +1062,7 @@ fn set(
         "threshold" => r.threshold = real(value)?,
         "alpha" => r.alpha = real(value)?,
         "restarts" => r.restarts = count(value)?,
+        "improve" => r.improve = count(value)?,
         "k_steps" => r.k_steps = count(value)?,
         "budget" => r.budget = count(value)?,
         "gamma" => r.gamma = if none { None } else { Some(real(value)?) },

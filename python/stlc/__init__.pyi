@@ -188,6 +188,7 @@ class Mission:
         threshold: float = 1e-4,
         alpha: float = 0.01,
         restarts: int = 10,
+        improve: int = 4,
         k_steps: int = 1,
         polish: Union[Literal["never", "unsatisfied", "always"], bool] = "unsatisfied",
         budget: int = 10000,

@@ -26,8 +26,8 @@ reach_avoid:8 --seed 7 --runs 1 --solver fbdl`.
 Times are wall-clock times of the whole solve, gradients and robustness evaluations \
 included (the paper counted only the time spent in the optimizer). T_term is where each \
 solver's own stopping rule stops it (FBDL: the best robustness gained < 1e-4 in 150 \
-iterations or 2000 iterations, then continuation and restarts while unsatisfied, at most \
-10000 iterations in all; centralized: a local optimum, or 500 iterations). The \
+iterations or 2000 iterations, then continuation and restarts while unsatisfied, and \
+--improve restarts (default 4) once satisfied, at most 10000 iterations in all; centralized: a local optimum, or 500 iterations). The \
 missions run with the workspace of their spec files, [-2,2]x[-2,2]x[0,2].
 
 Exit status: 0 when every run's plan satisfies its mission, 3 when some do not (the table \
@@ -59,6 +59,10 @@ pub struct Args {
     /// `500ms`, `2min`); T_term is then the budget.
     #[arg(long, value_name = "DURATION", value_parser = super::values::duration)]
     time_budget: Option<f64>,
+    /// FBDL's improvement restarts after a satisfying run (as `stlc plan --improve`; 0 stops
+    /// at the first satisfying run, as the paper's algorithm).
+    #[arg(long, value_name = "N", default_value_t = stlc::plan::DEFAULT_IMPROVE)]
+    improve: usize,
     /// Write every run (seed, starts, figures) and the summary as JSON.
     #[arg(long, short, value_name = "FILE")]
     out: Option<String>,
@@ -154,6 +158,7 @@ pub fn run(args: Args) -> Exit {
         threads,
         projector: args.projection.0,
         time_budget: args.time_budget,
+        improve: args.improve,
     };
     let mut runs = Vec::new();
     for study in &studies {
@@ -187,7 +192,8 @@ pub fn run(args: Args) -> Exit {
          gradients and robustness evaluations included (the paper counted QP time only). \
          T_sat: over the runs that reached satisfaction. T_term: each solver's own stopping \
          rule (FBDL: best robustness gained < 1e-4 m in 150 iterations or 2000 iterations, then \
-         k continuation and up to 10 restarts while unsatisfied, at most 10000 iterations in all; \
+         k continuation and up to 10 restarts while unsatisfied, then up to {} restarts once \
+         satisfied, at most 10000 iterations in all; \
          centralized: local optimum, or 500 iterations). Workspace: the spec files' \
          [-2,2]×[-2,2]×[0,2]. `paper`: the paper's figure (and ours / paper).\n\n",
         names.join(" "),
@@ -198,7 +204,8 @@ pub fn run(args: Args) -> Exit {
             format!("all ({cores})")
         } else {
             threads.to_string()
-        }
+        },
+        args.improve,
     );
     let table = bench::table(&rows);
     super::out(&format!("{header}{table}"));

@@ -46,6 +46,11 @@ pub struct SolveArgs {
     /// Algorithm 1 alone.
     #[arg(long, value_name = "R", default_value_t = plan::DEFAULT_RESTARTS)]
     restarts: usize,
+    /// FBDL improvement restarts: once a run satisfies the mission, start again (up to N
+    /// times) from new random feasible initial points and keep the plan with the largest
+    /// exact robustness; 0 stops at the first satisfying run, as the paper's algorithm does.
+    #[arg(long, value_name = "N", default_value_t = plan::DEFAULT_IMPROVE)]
+    improve: usize,
     /// FBDL continuation on k: when a run ends unsatisfied, go on from its best iterate with
     /// k x 4, up to this many times (before any restart); 0 is the paper's algorithm.
     #[arg(long, value_name = "N", default_value_t = plan::DEFAULT_K_STEPS)]
@@ -124,6 +129,7 @@ impl SolveArgs {
         put("threshold", self.threshold.to_string());
         put("alpha", self.alpha.to_string());
         put("restarts", self.restarts.to_string());
+        put("improve", self.improve.to_string());
         put("k-steps", self.k_steps.to_string());
         put("polish", name(&self.polish));
         put("budget", self.budget.to_string());
@@ -225,6 +231,7 @@ pub fn setup(a: &SolveArgs) -> Result<Setup, Exit> {
         threshold: a.threshold,
         alpha: a.alpha,
         restarts: a.restarts,
+        improve: a.improve,
         k_steps: a.k_steps,
         polish: a.polish.0,
         budget: a.budget,

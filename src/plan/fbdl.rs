@@ -12,11 +12,12 @@
 //! 4. Stop at `max_iter`, or when the best exact robustness has not grown by more than
 //!    `threshold` in `patience` iterations.
 //!
-//! Two additions, both off with `k_steps = 0`, `restarts = 0` (the paper's algorithm), and
-//! both only while the mission is unsatisfied: continuation on `k` (the run goes on from its
-//! best iterate with `k × 4`, up to `k_steps` times), then multi-start (Algorithm 1 again
+//! Three additions, all off with `k_steps = 0`, `restarts = 0`, `improve = 0` (the paper's
+//! algorithm): while the mission is unsatisfied, continuation on `k` (the run goes on from
+//! its best iterate with `k × 4`, up to `k_steps` times), then multi-start (Algorithm 1 again
 //! from a random feasible point: every agent's projection of a uniform workspace point, up
-//! to `restarts` times). `budget` bounds the iterations of all of them together.
+//! to `restarts` times); once it is satisfied, up to `improve` more such restarts for a
+//! larger margin. `budget` bounds the iterations of all of them together.
 //!
 //! Each agent is an [`Agent`] (its waypoints, its projections, its step); they publish their
 //! waypoints through an [`Exchange`] (here [`Shared`], in memory). The agents of a group
@@ -189,20 +190,31 @@ fn drive_runs(
 ) -> Result<StopReason, Lost> {
     // Anytime: with a time budget, runs go on (restarts without limit) until it is used up,
     // satisfied or not; without, an unsatisfied run is followed by continuation, then restarts.
+    // Restarts: up to `restarts` while unsatisfied (a rescue), then up to `improve` once
+    // satisfied (for a larger margin), counted separately; every restart draws the targets
+    // of its attempt number.
     let anytime = s.time_budget.is_some();
-    let attempts = if anytime { usize::MAX } else { s.restarts };
     let (mut exact, smooth) = fleet.initial(s.k)?;
     rec.initial(&p.hover(), exact, smooth);
     let mut stop = StopReason::MaxIter;
+    let (mut rescues, mut improvements) = (0, 0);
 
-    'attempts: for attempt in 0..=attempts {
+    'attempts: for attempt in 0.. {
         if let Some(why) = fleet.agree(rec.halted())? {
             stop = why;
             break;
         }
         if attempt > 0 {
-            if satisfies(rec.best_robustness()) && !anytime {
-                break;
+            if !anytime {
+                let used = if satisfies(rec.best_robustness()) {
+                    (&mut improvements, s.improve)
+                } else {
+                    (&mut rescues, s.restarts)
+                };
+                if *used.0 >= used.1 {
+                    break;
+                }
+                *used.0 += 1;
             }
             // Multi-start: a new feasible initial point, each agent flying as fast as its
             // limits allow towards a random point of the workspace.

@@ -361,6 +361,11 @@ pub struct Settings {
     /// again (up to this many times) from a new random feasible initial point; the best plan
     /// over all runs is kept. 0 is the paper's algorithm.
     pub restarts: usize,
+    /// Improvement restarts: once the mission is satisfied, run Algorithm 1 again (up to
+    /// this many times) from new random feasible initial points, keeping the best plan by
+    /// exact robustness (other local optima have larger margins). 0 stops at the first
+    /// satisfying run, as the paper's algorithm does.
+    pub improve: usize,
     /// Seed of the restarts' initial points.
     pub seed: u64,
     /// Continuation on `k`: when a run ends unsatisfied, continue it from its best iterate
@@ -457,6 +462,7 @@ impl Default for Settings {
             threshold: DEFAULT_THRESHOLD,
             threads: 0,
             restarts: DEFAULT_RESTARTS,
+            improve: DEFAULT_IMPROVE,
             seed: 1,
             k_steps: DEFAULT_K_STEPS,
             projector: qp::Projector::ActiveSet,
@@ -477,6 +483,9 @@ pub const DEFAULT_BUDGET: usize = 10_000;
 pub const DEFAULT_PATIENCE: usize = 150;
 /// Default number of restarts (multi-start) after an unsatisfied run.
 pub const DEFAULT_RESTARTS: usize = 10;
+/// Default number of improvement restarts after a satisfying run (docs/performance.md,
+/// "Plan quality": what they add per study, and what they cost).
+pub const DEFAULT_IMPROVE: usize = 4;
 /// Default continuation steps on `k` after an unsatisfied run.
 pub const DEFAULT_K_STEPS: usize = 1;
 /// Default improvement threshold, m.

@@ -7,9 +7,9 @@
 use super::central::{self, Polish, SqpSettings};
 use super::qp::Projector;
 use super::{
-    DEFAULT_ALPHA, DEFAULT_BUDGET, DEFAULT_K_STEPS, DEFAULT_MAX_ITER, DEFAULT_PATIENCE,
-    DEFAULT_RESTARTS, DEFAULT_THRESHOLD, Method, PlanError, Schedule, Settings, Solver, StepRule,
-    invalid,
+    DEFAULT_ALPHA, DEFAULT_BUDGET, DEFAULT_IMPROVE, DEFAULT_K_STEPS, DEFAULT_MAX_ITER,
+    DEFAULT_PATIENCE, DEFAULT_RESTARTS, DEFAULT_THRESHOLD, Method, PlanError, Schedule, Settings,
+    Solver, StepRule, invalid,
 };
 use crate::sema::Mission;
 
@@ -31,6 +31,9 @@ pub struct Request {
     pub alpha: f64,
     /// FBDL multi-start: runs from random feasible points after an unsatisfied run.
     pub restarts: usize,
+    /// FBDL improvement restarts: runs from random feasible points after the mission is
+    /// satisfied, keeping the best plan ([`Settings::improve`]).
+    pub improve: usize,
     /// FBDL continuation on `k` (× 4 per step) after an unsatisfied run.
     pub k_steps: usize,
     /// When the centralized solver polishes FBDL's plan.
@@ -65,6 +68,7 @@ impl Default for Request {
             threshold: DEFAULT_THRESHOLD,
             alpha: DEFAULT_ALPHA,
             restarts: DEFAULT_RESTARTS,
+            improve: DEFAULT_IMPROVE,
             k_steps: DEFAULT_K_STEPS,
             polish: Polish::Unsatisfied,
             budget: DEFAULT_BUDGET,
@@ -158,6 +162,7 @@ impl Request {
             threshold: self.threshold,
             threads: self.threads.unwrap_or(0),
             restarts: self.restarts,
+            improve: self.improve,
             seed,
             k_steps: self.k_steps,
             projector: self.projector,

@@ -53,6 +53,7 @@ fn restarts_rescue_instances_the_plain_algorithm_misses() {
             alpha: 1e-3,
             restarts: 0,
             k_steps: 0,
+            improve: 0,
             seed,
             ..Settings::default()
         };
@@ -60,6 +61,7 @@ fn restarts_rescue_instances_the_plain_algorithm_misses() {
         let multi = Settings {
             alpha: 1e-3,
             seed,
+            improve: 0,
             ..Settings::default()
         };
         let b = plan::fbdl::plan(&p, &multi, &sched, &mut plan::quiet).unwrap();
@@ -85,6 +87,41 @@ fn restarts_rescue_instances_the_plain_algorithm_misses() {
         missed > 0,
         "Algorithm 1 alone satisfied both: pick other instances"
     );
+}
+
+#[test]
+fn improvement_restarts_follow_a_satisfying_run_and_keep_the_best_plan() {
+    // reach_avoid_until, seed 20: the first run satisfies the mission with 0.095 (when this
+    // was written); the improvement restarts find 0.188.
+    let study = &bench::suite("reach_avoid_until").unwrap()[0];
+    let inst = bench::instance(study, 20).unwrap();
+    let p = Problem::new(&inst.mission, &inst.tape, inst.starts.clone()).unwrap();
+    let sched = plan::Schedule::default_for(&inst.mission);
+    let with = |improve| Settings {
+        seed: 20,
+        improve,
+        ..Settings::default()
+    };
+    let a = plan::fbdl::plan(&p, &with(0), &sched, &mut plan::quiet).unwrap();
+    let b = plan::fbdl::plan(&p, &with(4), &sched, &mut plan::quiet).unwrap();
+    assert!(a.robustness > 0.0, "{}", a.robustness);
+    assert!(
+        b.robustness > a.robustness + 0.01,
+        "{} vs {}",
+        b.robustness,
+        a.robustness
+    );
+    // The first run is the same; the restarts come after it, and the best is kept.
+    let key = |h: &plan::HistoryEntry| (h.iter, h.robustness.to_bits());
+    assert!(
+        a.history
+            .iter()
+            .map(key)
+            .eq(b.history[..a.history.len()].iter().map(key))
+    );
+    assert!(b.best_iter >= a.history.len());
+    assert_eq!(b.history[b.best_iter].robustness, b.robustness);
+    super::plan::assert_flyable(&inst.mission, &p, &b);
 }
 
 #[test]

@@ -174,6 +174,7 @@ fn a_time_budget_keeps_improving_until_it_is_used_up() {
     let request = Request {
         polish: plan::Polish::Never,
         threads: Some(1),
+        improve: 0,
         ..Request::default()
     };
     let plain = plan::solve(&p, &request.method(&m).unwrap(), &mut plan::quiet).unwrap();

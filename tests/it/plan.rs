@@ -359,6 +359,16 @@ fn an_impossible_mission_is_reported_unsatisfied() {
     let (plan, _) = run(&m, &t, 1, &s);
     assert!(plan.robustness < 0.0);
     assert!(plan.t_sat.is_none());
+    // Without rescue restarts it is one run: the improvement restarts wait for a
+    // satisfying plan.
+    let one = Settings {
+        restarts: 0,
+        k_steps: 0,
+        improve: 4,
+        ..s
+    };
+    let (plan, _) = run(&m, &t, 1, &one);
+    assert_eq!(plan.iterations, 100);
 }
 
 #[test]
@@ -421,7 +431,8 @@ fn plan_cli_writes_a_plan_that_eval_reproduces() {
         doc["robustness"].as_f64().unwrap().to_bits()
     );
 
-    // --starts replays the starts of the plan: the same plan.
+    // --starts replays the starts of the plan: the same plan (the seed still draws the
+    // restarts' initial points).
     let starts: Vec<serde_json::Value> = doc["agents"]
         .as_array()
         .unwrap()
@@ -438,6 +449,8 @@ fn plan_cli_writes_a_plan_that_eval_reproduces() {
         "2",
         "--starts",
         sfile.to_str().unwrap(),
+        "--seed",
+        "4",
         "--out",
         out2.to_str().unwrap(),
     ]);
