@@ -204,28 +204,33 @@ fn drive_runs(
             stop = why;
             break;
         }
+        // The run's smoothing: `k`, or `2 k` for every other restart once the mission is
+        // satisfied (diverse restarts: the sharper smoothing's optimum is nearer the exact
+        // one, and on some instances a worse one; docs/performance.md).
+        let mut k_run = s.k;
         if attempt > 0 {
-            if !anytime {
-                let used = if satisfies(rec.best_robustness()) {
-                    (&mut improvements, s.improve)
-                } else {
-                    (&mut rescues, s.restarts)
-                };
-                if *used.0 >= used.1 {
-                    break;
+            let (used, limit) = if satisfies(rec.best_robustness()) {
+                if improvements % 2 == 0 {
+                    k_run = 2.0 * s.k;
                 }
-                *used.0 += 1;
+                (&mut improvements, s.improve)
+            } else {
+                (&mut rescues, s.restarts)
+            };
+            if *used >= limit && !anytime {
+                break;
             }
+            *used += 1;
             // Multi-start: a new feasible initial point, each agent flying as fast as its
             // limits allow towards a random point of the workspace.
-            exact = fleet.restart(&restart_targets(p, s, attempt), s.k)?;
+            exact = fleet.restart(&restart_targets(p, s, attempt), k_run)?;
         }
         let mut abest_r = exact;
         fleet.keep_run_best();
         for phase in 0..=s.k_steps {
             // Continuation on k: an unsatisfied run goes on from its best iterate with a
             // sharper smoothing (k × 4 per step), the smooth optimum nearer the exact one.
-            let k = s.k * 4f64.powi(phase as i32);
+            let k = k_run * 4f64.powi(phase as i32);
             if phase > 0 {
                 if satisfies(rec.best_robustness()) && !anytime {
                     break;
