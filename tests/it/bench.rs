@@ -256,6 +256,42 @@ fn suites_and_the_summary_table() {
 }
 
 #[test]
+fn bench_improve_sets_the_improvement_restarts_and_its_replay_says_so() {
+    let d = tmpdir("bench-improve");
+    let run = |improve: &str| {
+        let out = d.join(format!("r{improve}.json"));
+        let o = stlc_cli(&[
+            "bench",
+            "reach_avoid:2",
+            "--runs",
+            "1",
+            "--seed",
+            "3",
+            "--solver",
+            "fbdl",
+            "--improve",
+            improve,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(o.status.code(), Some(0));
+        let doc: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+        doc["runs"][0].clone()
+    };
+    let (none, four) = (run("0"), run("4"));
+    assert!(
+        none["replay"].as_str().unwrap().ends_with("--improve 0"),
+        "{}",
+        none["replay"]
+    );
+    // The default is not spelled out.
+    assert!(!four["replay"].as_str().unwrap().contains("--improve"));
+    assert!(four["iterations"].as_u64() > none["iterations"].as_u64());
+    assert!(four["robustness"].as_f64() >= none["robustness"].as_f64());
+}
+
+#[test]
 fn bench_cli_runs_both_solvers_on_the_same_starts_and_replays() {
     let d = tmpdir("bench");
     let out = d.join("results.json");
