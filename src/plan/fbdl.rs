@@ -227,14 +227,25 @@ fn drive_runs(
         }
         let mut abest_r = exact;
         fleet.keep_run_best();
-        for phase in 0..=s.k_steps {
+        for phase in 0..=s.k_steps.max(1) {
             // Continuation on k: an unsatisfied run goes on from its best iterate with a
             // sharper smoothing (k × 4 per step), the smooth optimum nearer the exact one.
-            let k = k_run * 4f64.powi(phase as i32);
-            if phase > 0 {
-                if satisfies(rec.best_robustness()) && !anytime {
+            // Refinement: once satisfied (and improving), a run whose best is the best so far
+            // goes on from it once with 2 k.
+            let k = if phase == 0 {
+                k_run
+            } else if satisfies(rec.best_robustness()) && !anytime {
+                let refine = phase == 1 && s.improve > 0 && abest_r >= rec.best_robustness();
+                if !refine {
                     break;
                 }
+                2.0 * k_run
+            } else if phase <= s.k_steps {
+                k_run * 4f64.powi(phase as i32)
+            } else {
+                break;
+            };
+            if phase > 0 {
                 exact = fleet.back_to_run_best(k)?;
             }
             let (mut reference, mut last_gain) = (exact, 0);
