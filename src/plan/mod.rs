@@ -363,8 +363,9 @@ pub struct Settings {
     pub restarts: usize,
     /// Improvement restarts: once the mission is satisfied, run Algorithm 1 again (up to
     /// this many times) from new random feasible initial points, keeping the best plan by
-    /// exact robustness (other local optima have larger margins). 0 stops at the first
-    /// satisfying run, as the paper's algorithm does.
+    /// exact robustness (other local optima have larger margins); every other one smooths
+    /// with `2 k`, and a satisfying run that is the best so far goes on from its best once
+    /// with twice its `k`. 0 stops at the first satisfying run, as the paper's algorithm does.
     pub improve: usize,
     /// Seed of the restarts' initial points.
     pub seed: u64,
