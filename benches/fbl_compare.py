@@ -9,6 +9,12 @@ For every reach_avoid and reach_avoid_until instance of `results.json` (stlc ben
 with their starts), the reference is run on exactly those starts (`fbl.py --starts
 --workspace-samples`), and a table per study and solver is printed: mean exact robustness and
 T_term of both, and on how many instances stlc's robustness is at least the reference's.
+
+    python benches/fbl_compare.py results.json --reference benches/reference_2026-12-18.json
+
+compares with a saved reference run instead (the reference's robustness does not depend on
+the machine; its starts are those of `stlc bench` seeds 1-20, so results.json must be a
+bench run from seed 1).
 """
 
 import argparse
@@ -25,8 +31,9 @@ SCENARIOS = {"reach_avoid": "reach_avoid", "reach_avoid_until": "reach_avoid_unt
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("results", help="stlc bench --out JSON")
-    ap.add_argument("--fbl-python", required=True, help="the Python that has casadi")
-    ap.add_argument("--fbl", required=True, help="path of fbl.py")
+    ap.add_argument("--fbl-python", help="the Python that has casadi")
+    ap.add_argument("--fbl", help="path of fbl.py")
+    ap.add_argument("--reference", help="a saved reference run (see the module doc)")
     ap.add_argument("--out", help="write every pair of runs here")
     args = ap.parse_args()
 
@@ -36,6 +43,18 @@ def main():
         if r["study"] in SCENARIOS:
             groups[(r["study"], r["agents"])].append(r)
     reference = {}
+    if args.reference:
+        for r in json.load(open(args.reference))["runs"]:
+            reference[(r["study"], r["agents"], r["seed"])] = {
+                "rho_exact_final": r["robustness"], "T_term": r["t_term_s"],
+                "status": r["status"]}
+        groups = {}
+    elif not (args.fbl_python and args.fbl):
+        ap.error("give --fbl-python and --fbl, or --reference")
+    all_groups = collections.defaultdict(list)
+    for r in bench["runs"]:
+        if r["study"] in SCENARIOS:
+            all_groups[(r["study"], r["agents"])].append(r)
     with tempfile.TemporaryDirectory() as d:
         for (study, agents), runs in sorted(groups.items()):
             seeds = sorted({r["seed"] for r in runs})
@@ -62,7 +81,7 @@ def main():
                 reference[(study, agents, s)] = rec
     pairs = []
     rows = collections.defaultdict(list)
-    for (study, agents), runs in sorted(groups.items()):
+    for (study, agents), runs in sorted(all_groups.items()):
         for r in runs:
             ref = reference[(study, agents, r["seed"])]
             pair = {
