@@ -6,6 +6,20 @@ use stlc::bench;
 use stlc::plan::Solver;
 use stlc::plan::{self, Problem, Settings};
 
+/// Runs `f` on instance `seed` of `suite` (one study), with its problem and its default
+/// schedule.
+fn on_instance<R>(
+    suite: &str,
+    seed: u64,
+    f: impl FnOnce(&bench::Instance, &Problem, &plan::Schedule) -> R,
+) -> R {
+    let study = &bench::suite(suite).unwrap()[0];
+    let inst = bench::instance(study, seed).unwrap();
+    let p = Problem::new(&inst.mission, &inst.tape, inst.starts.clone()).unwrap();
+    let sched = plan::Schedule::default_for(&inst.mission);
+    f(&inst, &p, &sched)
+}
+
 #[test]
 fn centralized_solves_reach_avoid_to_a_local_optimum_within_the_limits() {
     let study = &bench::suite("reach_avoid:2").unwrap()[0];
@@ -43,45 +57,43 @@ fn restarts_rescue_instances_the_plain_algorithm_misses() {
     // reach_avoid_until, seeds 10 and 18: Algorithm 1 alone with the paper's alpha = 1e-3
     // stalls just below 0 (-0.0013 and -0.0003 when this was written); continuation and
     // restarts go on until satisfied.
-    let study = &bench::suite("reach_avoid_until").unwrap()[0];
     let mut missed = 0;
     for seed in [10, 18] {
-        let inst = bench::instance(study, seed).unwrap();
-        let p = Problem::new(&inst.mission, &inst.tape, inst.starts.clone()).unwrap();
-        let sched = plan::Schedule::default_for(&inst.mission);
-        let plain = Settings {
-            alpha: 1e-3,
-            restarts: 0,
-            k_steps: 0,
-            improve: 0,
-            seed,
-            ..Settings::default()
-        };
-        let a = plan::fbdl::plan(&p, &plain, &sched, &mut plan::quiet).unwrap();
-        let multi = Settings {
-            alpha: 1e-3,
-            seed,
-            improve: 0,
-            ..Settings::default()
-        };
-        let b = plan::fbdl::plan(&p, &multi, &sched, &mut plan::quiet).unwrap();
-        if a.robustness <= 0.0 {
-            missed += 1;
-            assert!(b.robustness > 0.0, "seed {seed}: {}", b.robustness);
-            assert!(b.iterations > a.iterations);
-            // The first run is Algorithm 1 itself: the same iterates.
-            let key = |h: &plan::HistoryEntry| (h.iter, h.robustness.to_bits());
-            assert!(
-                a.history
-                    .iter()
-                    .map(key)
-                    .eq(b.history[..a.history.len()].iter().map(key))
-            );
-            super::plan::assert_flyable(&inst.mission, &p, &b);
-        } else {
-            // Nothing runs after a satisfied plan: the same plan.
-            assert_eq!(a.robustness.to_bits(), b.robustness.to_bits());
-        }
+        on_instance("reach_avoid_until", seed, |inst, p, sched| {
+            let plain = Settings {
+                alpha: 1e-3,
+                restarts: 0,
+                k_steps: 0,
+                improve: 0,
+                seed,
+                ..Settings::default()
+            };
+            let a = plan::fbdl::plan(p, &plain, sched, &mut plan::quiet).unwrap();
+            let multi = Settings {
+                alpha: 1e-3,
+                seed,
+                improve: 0,
+                ..Settings::default()
+            };
+            let b = plan::fbdl::plan(p, &multi, sched, &mut plan::quiet).unwrap();
+            if a.robustness <= 0.0 {
+                missed += 1;
+                assert!(b.robustness > 0.0, "seed {seed}: {}", b.robustness);
+                assert!(b.iterations > a.iterations);
+                // The first run is Algorithm 1 itself: the same iterates.
+                let key = |h: &plan::HistoryEntry| (h.iter, h.robustness.to_bits());
+                assert!(
+                    a.history
+                        .iter()
+                        .map(key)
+                        .eq(b.history[..a.history.len()].iter().map(key))
+                );
+                super::plan::assert_flyable(&inst.mission, p, &b);
+            } else {
+                // Nothing runs after a satisfied plan: the same plan.
+                assert_eq!(a.robustness.to_bits(), b.robustness.to_bits());
+            }
+        });
     }
     assert!(
         missed > 0,
@@ -93,35 +105,33 @@ fn restarts_rescue_instances_the_plain_algorithm_misses() {
 fn improvement_restarts_follow_a_satisfying_run_and_keep_the_best_plan() {
     // reach_avoid_until, seed 20: the first run satisfies the mission with 0.095 (when this
     // was written); the improvement restarts find 0.188.
-    let study = &bench::suite("reach_avoid_until").unwrap()[0];
-    let inst = bench::instance(study, 20).unwrap();
-    let p = Problem::new(&inst.mission, &inst.tape, inst.starts.clone()).unwrap();
-    let sched = plan::Schedule::default_for(&inst.mission);
-    let with = |improve| Settings {
-        seed: 20,
-        improve,
-        ..Settings::default()
-    };
-    let a = plan::fbdl::plan(&p, &with(0), &sched, &mut plan::quiet).unwrap();
-    let b = plan::fbdl::plan(&p, &with(4), &sched, &mut plan::quiet).unwrap();
-    assert!(a.robustness > 0.0, "{}", a.robustness);
-    assert!(
-        b.robustness > a.robustness + 0.01,
-        "{} vs {}",
-        b.robustness,
-        a.robustness
-    );
-    // The first run is the same; the restarts come after it, and the best is kept.
-    let key = |h: &plan::HistoryEntry| (h.iter, h.robustness.to_bits());
-    assert!(
-        a.history
-            .iter()
-            .map(key)
-            .eq(b.history[..a.history.len()].iter().map(key))
-    );
-    assert!(b.best_iter >= a.history.len());
-    assert_eq!(b.history[b.best_iter].robustness, b.robustness);
-    super::plan::assert_flyable(&inst.mission, &p, &b);
+    on_instance("reach_avoid_until", 20, |inst, p, sched| {
+        let with = |improve| Settings {
+            seed: 20,
+            improve,
+            ..Settings::default()
+        };
+        let a = plan::fbdl::plan(p, &with(0), sched, &mut plan::quiet).unwrap();
+        let b = plan::fbdl::plan(p, &with(4), sched, &mut plan::quiet).unwrap();
+        assert!(a.robustness > 0.0, "{}", a.robustness);
+        assert!(
+            b.robustness > a.robustness + 0.01,
+            "{} vs {}",
+            b.robustness,
+            a.robustness
+        );
+        // The first run is the same; the restarts come after it, and the best is kept.
+        let key = |h: &plan::HistoryEntry| (h.iter, h.robustness.to_bits());
+        assert!(
+            a.history
+                .iter()
+                .map(key)
+                .eq(b.history[..a.history.len()].iter().map(key))
+        );
+        assert!(b.best_iter >= a.history.len());
+        assert_eq!(b.history[b.best_iter].robustness, b.robustness);
+        super::plan::assert_flyable(&inst.mission, p, &b);
+    });
 }
 
 #[test]
@@ -377,31 +387,29 @@ fn bench_cli_runs_both_solvers_on_the_same_starts_and_replays() {
 
 #[test]
 fn polish_continues_fbdl_and_never_loses_robustness() {
-    let study = &bench::suite("reach_avoid:2").unwrap()[0];
-    let inst = bench::instance(study, 3).unwrap();
-    let p = Problem::new(&inst.mission, &inst.tape, inst.starts.clone()).unwrap();
-    let sched = plan::Schedule::default_for(&inst.mission);
-    let s = Settings {
-        seed: 3,
-        ..Settings::default()
-    };
-    let first = plan::fbdl::plan(&p, &s, &sched, &mut plan::quiet).unwrap();
-    let polished = plan::central::polish(
-        &p,
-        first.clone(),
-        &plan::central::SqpSettings::default(),
-        &mut plan::quiet,
-    )
-    .unwrap();
-    assert!(polished.robustness >= first.robustness);
-    assert!(polished.iterations > first.iterations);
-    assert_eq!(polished.t_sat, first.t_sat);
-    assert!(polished.t_term > first.t_term);
-    let iters: Vec<usize> = polished.history.iter().map(|h| h.iter).collect();
-    assert_eq!(iters, (0..=polished.iterations).collect::<Vec<_>>());
-    super::plan::assert_flyable(&inst.mission, &p, &polished);
-    let mut ev = stlc::ir::Evaluator::new(&inst.tape);
-    assert_eq!(ev.exact(&polished.signals), polished.robustness);
+    on_instance("reach_avoid:2", 3, |inst, p, sched| {
+        let s = Settings {
+            seed: 3,
+            ..Settings::default()
+        };
+        let first = plan::fbdl::plan(p, &s, sched, &mut plan::quiet).unwrap();
+        let polished = plan::central::polish(
+            p,
+            first.clone(),
+            &plan::central::SqpSettings::default(),
+            &mut plan::quiet,
+        )
+        .unwrap();
+        assert!(polished.robustness >= first.robustness);
+        assert!(polished.iterations > first.iterations);
+        assert_eq!(polished.t_sat, first.t_sat);
+        assert!(polished.t_term > first.t_term);
+        let iters: Vec<usize> = polished.history.iter().map(|h| h.iter).collect();
+        assert_eq!(iters, (0..=polished.iterations).collect::<Vec<_>>());
+        super::plan::assert_flyable(&inst.mission, p, &polished);
+        let mut ev = stlc::ir::Evaluator::new(&inst.tape);
+        assert_eq!(ev.exact(&polished.signals), polished.robustness);
+    });
 }
 
 #[test]
