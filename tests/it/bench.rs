@@ -266,55 +266,17 @@ fn suites_and_the_summary_table() {
 }
 
 #[test]
-fn bench_improve_sets_the_improvement_restarts_and_its_replay_says_so() {
-    let d = tmpdir("bench-improve");
-    let run = |improve: &str| {
-        let out = d.join(format!("r{improve}.json"));
-        let o = stlc_cli(&[
-            "bench",
-            "reach_avoid:2",
-            "--runs",
-            "1",
-            "--seed",
-            "3",
-            "--solver",
-            "fbdl",
-            "--improve",
-            improve,
-            "--out",
-            out.to_str().unwrap(),
-        ]);
-        assert_eq!(o.status.code(), Some(0));
-        let doc: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
-        doc["runs"][0].clone()
-    };
-    let (none, four) = (run("0"), run("4"));
-    assert!(
-        none["replay"].as_str().unwrap().ends_with("--improve 0"),
-        "{}",
-        none["replay"]
-    );
-    // The default is not spelled out.
-    assert!(!four["replay"].as_str().unwrap().contains("--improve"));
-    assert!(four["iterations"].as_u64() > none["iterations"].as_u64());
-    assert!(four["robustness"].as_f64() >= none["robustness"].as_f64());
-}
-
-#[test]
 fn bench_cli_runs_both_solvers_on_the_same_starts_and_replays() {
     let d = tmpdir("bench");
+    // One run of reach_avoid D = 2 from seed 3, with `extra` options, written to `out`.
+    let bench = |extra: &[&str], out: &std::path::Path| {
+        let mut args = vec!["bench", "reach_avoid:2", "--runs", "1", "--seed", "3"];
+        args.extend(extra);
+        args.extend(["--out", out.to_str().unwrap()]);
+        stlc_cli(&args)
+    };
     let out = d.join("results.json");
-    let o = stlc_cli(&[
-        "bench",
-        "reach_avoid:2",
-        "--runs",
-        "1",
-        "--seed",
-        "3",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = bench(&[], &out);
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert_eq!(
         o.status.code(),
@@ -383,6 +345,23 @@ fn bench_cli_runs_both_solvers_on_the_same_starts_and_replays() {
     );
     let o = stlc_cli(&["bench", "--runs", "0"]);
     assert_eq!(o.status.code(), Some(2));
+
+    // `--improve 0`: the first satisfying run alone (fewer iterations, no larger margin), and
+    // the replay says so (the default is not spelled out).
+    let out0 = d.join("improve0.json");
+    let o = bench(&["--solver", "fbdl", "--improve", "0"], &out0);
+    assert_eq!(o.status.code(), Some(0));
+    let doc0: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out0).unwrap()).unwrap();
+    let (none, four) = (&doc0["runs"][0], &runs[0]);
+    assert!(
+        none["replay"].as_str().unwrap().ends_with("--improve 0"),
+        "{}",
+        none["replay"]
+    );
+    assert!(!four["replay"].as_str().unwrap().contains("--improve"));
+    assert!(four["iterations"].as_u64() > none["iterations"].as_u64());
+    assert!(four["robustness"].as_f64() >= none["robustness"].as_f64());
 }
 
 #[test]
