@@ -20,6 +20,18 @@ fn on_instance<R>(
     f(&inst, &p, &sched)
 }
 
+/// `b`'s history begins with all of `a`'s (same iterations, same exact robustness bits).
+fn assert_starts_with(b: &plan::Plan, a: &plan::Plan) {
+    let key = |h: &plan::HistoryEntry| (h.iter, h.robustness.to_bits());
+    assert!(
+        b.history.len() >= a.history.len()
+            && a.history
+                .iter()
+                .map(key)
+                .eq(b.history[..a.history.len()].iter().map(key))
+    );
+}
+
 #[test]
 fn centralized_solves_reach_avoid_to_a_local_optimum_within_the_limits() {
     let study = &bench::suite("reach_avoid:2").unwrap()[0];
@@ -81,13 +93,7 @@ fn restarts_rescue_instances_the_plain_algorithm_misses() {
                 assert!(b.robustness > 0.0, "seed {seed}: {}", b.robustness);
                 assert!(b.iterations > a.iterations);
                 // The first run is Algorithm 1 itself: the same iterates.
-                let key = |h: &plan::HistoryEntry| (h.iter, h.robustness.to_bits());
-                assert!(
-                    a.history
-                        .iter()
-                        .map(key)
-                        .eq(b.history[..a.history.len()].iter().map(key))
-                );
+                assert_starts_with(&b, &a);
                 super::plan::assert_flyable(&inst.mission, p, &b);
             } else {
                 // Nothing runs after a satisfied plan: the same plan.
@@ -121,13 +127,7 @@ fn improvement_restarts_follow_a_satisfying_run_and_keep_the_best_plan() {
             a.robustness
         );
         // The first run is the same; the restarts come after it, and the best is kept.
-        let key = |h: &plan::HistoryEntry| (h.iter, h.robustness.to_bits());
-        assert!(
-            a.history
-                .iter()
-                .map(key)
-                .eq(b.history[..a.history.len()].iter().map(key))
-        );
+        assert_starts_with(&b, &a);
         assert!(b.best_iter >= a.history.len());
         assert_eq!(b.history[b.best_iter].robustness, b.robustness);
         super::plan::assert_flyable(&inst.mission, p, &b);
