@@ -126,8 +126,10 @@ fn agents_in_threads_make_the_in_process_plan_bit_for_bit() {
         let (m, t) = spec(name, agents);
         let starts = plan::starts::resolve(&m, 5).unwrap();
         let p = Problem::new(&m, &t, starts).unwrap();
+        // One improvement restart (at 2k, then refined) is enough to follow them all.
         let s = Settings {
             k: m.planner.k.unwrap_or(stlc::ir::DEFAULT_K),
+            improve: settings.improve.min(1),
             ..settings
         };
         for sched in [
