@@ -27,7 +27,8 @@ Times are wall-clock times of the whole solve, gradients and robustness evaluati
 included (the paper counted only the time spent in the optimizer). T_term is where each \
 solver's own stopping rule stops it (FBDL: the best robustness gained < 1e-4 in 150 \
 iterations or 2000 iterations, then continuation and restarts while unsatisfied, and \
---improve restarts (default 4) once satisfied, at most 10000 iterations in all; centralized: a local optimum, or 500 iterations). The \
+the --improve restarts once satisfied, at most 10000 iterations in all; centralized: a \
+local optimum, or 500 iterations). The \
 missions run with the workspace of their spec files, [-2,2]x[-2,2]x[0,2].
 
 Exit status: 0 when every run's plan satisfies its mission, 3 when some do not (the table \

@@ -228,21 +228,9 @@ fn drive_runs(
         let mut abest_r = exact;
         fleet.keep_run_best();
         for phase in 0..=s.k_steps.max(1) {
-            // Continuation on k: an unsatisfied run goes on from its best iterate with a
-            // sharper smoothing (k × 4 per step), the smooth optimum nearer the exact one.
-            // Refinement: once satisfied (and improving), a run whose best is the best so far
-            // goes on from it once with 2 k.
-            let k = if phase == 0 {
-                k_run
-            } else if satisfies(rec.best_robustness()) && !anytime {
-                let refine = phase == 1 && s.improve > 0 && abest_r >= rec.best_robustness();
-                if !refine {
-                    break;
-                }
-                2.0 * k_run
-            } else if phase <= s.k_steps {
-                k_run * 4f64.powi(phase as i32)
-            } else {
+            let satisfied = satisfies(rec.best_robustness()) && !anytime;
+            let run_is_best = abest_r >= rec.best_robustness();
+            let Some(k) = phase_k(s, phase, k_run, satisfied, run_is_best) else {
                 break;
             };
             if phase > 0 {
@@ -288,6 +276,26 @@ fn drive_runs(
         }
     }
     Ok(stop)
+}
+
+/// The smoothing of phase `phase` of a run smoothed with `k_run`, or `None` when the run
+/// ends before it. Continuation on k: an unsatisfied run goes on from its best iterate with
+/// a sharper smoothing (`k × 4` per phase, up to `k_steps`), the smooth optimum nearer the
+/// exact one. Refinement: once satisfied (`satisfied`, never in anytime mode), a run whose
+/// best is the best so far goes on from it once with `2 k` when improving.
+fn phase_k(
+    s: &Settings,
+    phase: usize,
+    k_run: f64,
+    satisfied: bool,
+    run_is_best: bool,
+) -> Option<f64> {
+    match phase {
+        0 => Some(k_run),
+        1 if satisfied => (s.improve > 0 && run_is_best).then_some(2.0 * k_run),
+        _ if satisfied || phase > s.k_steps => None,
+        _ => Some(k_run * 4f64.powi(phase as i32)),
+    }
 }
 
 /// Runs `f` in `pool` (so that what it parallelises uses that pool's threads), or here with
