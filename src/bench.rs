@@ -252,6 +252,8 @@ pub struct Options {
     pub time_budget: Option<f64>,
     /// FBDL's improvement restarts after a satisfying run (`stlc plan --improve`).
     pub improve: usize,
+    /// Sweeps of the finishing phase, both solvers (`stlc plan --finish`).
+    pub finish: usize,
 }
 
 impl Default for Options {
@@ -262,6 +264,7 @@ impl Default for Options {
             projector: crate::plan::qp::Projector::ActiveSet,
             time_budget: None,
             improve: plan::DEFAULT_IMPROVE,
+            finish: plan::DEFAULT_FINISH,
         }
     }
 }
@@ -275,11 +278,14 @@ pub fn method(inst: &Instance, solver: Solver, seed: u64, opts: &Options) -> Met
         projector,
         time_budget,
         improve,
+        finish,
     } = *opts;
     let k = crate::ir::DEFAULT_K;
     let sqp = plan::SqpSettings {
         k,
         time_budget,
+        finish,
+        seed,
         ..Default::default()
     };
     match solver {
@@ -291,6 +297,7 @@ pub fn method(inst: &Instance, solver: Solver, seed: u64, opts: &Options) -> Met
                 projector,
                 time_budget,
                 improve,
+                finish,
                 ..Settings::default()
             },
             schedule: Schedule::default_for(&inst.mission),
@@ -340,6 +347,11 @@ pub fn run(study: &Study, seed: u64, solver: Solver, opts: &Options) -> Result<R
         }
         _ => String::new(),
     };
+    let finish_flag = if opts.finish != plan::DEFAULT_FINISH {
+        format!(" --finish {}", opts.finish)
+    } else {
+        String::new()
+    };
     let budget_flag = opts
         .time_budget
         .map_or(String::new(), |b| format!(" --time-budget {b}s"));
@@ -360,7 +372,7 @@ pub fn run(study: &Study, seed: u64, solver: Solver, opts: &Options) -> Result<R
         evaluation_s: r.tape_s,
         stop: r.stop.name().to_string(),
         replay: format!(
-            "stlc bench {suite} --seed {seed} --runs 1 --solver {}{polish_flag}{projection_flag}{improve_flag}{budget_flag}",
+            "stlc bench {suite} --seed {seed} --runs 1 --solver {}{polish_flag}{projection_flag}{improve_flag}{finish_flag}{budget_flag}",
             m.name()
         ),
     })

@@ -648,6 +648,7 @@ const SETTINGS: &[&str] = &[
     "alpha",
     "restarts",
     "improve",
+    "finish",
     "k_steps",
     "polish",
     "budget",
@@ -890,11 +891,15 @@ impl Mission {
     ///         grown by more than `threshold` m (default 1e-4) in `patience` iterations
     ///         (default 150).
     ///     alpha: FBDL's proximal weight (default 0.01); smaller takes bolder steps.
-    ///     restarts: FBDL multi-start: runs from random feasible points after an
-    ///         unsatisfied run (default 10; 0 is the paper's Algorithm 1 alone).
+    ///     restarts: multi-start: runs from random feasible points after an
+    ///         unsatisfied run, both solvers (default 10; 0 is the paper's Algorithm 1
+    ///         alone).
     ///     improve: FBDL improvement restarts: runs from random feasible points once the
     ///         mission is satisfied, keeping the plan with the largest exact robustness
     ///         (default 4; 0 stops at the first satisfying run).
+    ///     finish: sweeps of the finishing phase, both solvers: trust-region steps that
+    ///         raise the plan's exact robustness directly, each agent in turn for FBDL, all
+    ///         jointly for the centralized solver (default 30; 0 turns it off).
     ///     k_steps: FBDL continuation on k (x 4 per step) after an unsatisfied run
     ///         (default 1).
     ///     polish: when the centralized solver polishes FBDL's plan: "unsatisfied" (the
@@ -1063,6 +1068,7 @@ fn set(
         "alpha" => r.alpha = real(value)?,
         "restarts" => r.restarts = count(value)?,
         "improve" => r.improve = count(value)?,
+        "finish" => r.finish = count(value)?,
         "k_steps" => r.k_steps = count(value)?,
         "budget" => r.budget = count(value)?,
         "gamma" => r.gamma = if none { None } else { Some(real(value)?) },

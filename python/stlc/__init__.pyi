@@ -189,6 +189,7 @@ class Mission:
         alpha: float = 0.01,
         restarts: int = 10,
         improve: int = 4,
+        finish: int = 30,
         k_steps: int = 1,
         polish: Union[Literal["never", "unsatisfied", "always"], bool] = "unsatisfied",
         budget: int = 10000,

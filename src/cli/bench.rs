@@ -28,7 +28,8 @@ included (the paper counted only the time spent in the optimizer). T_term is whe
 solver's own stopping rule stops it (FBDL: the best robustness gained < 1e-4 in 150 \
 iterations or 2000 iterations, then continuation and restarts while unsatisfied, and \
 the --improve restarts once satisfied, at most 10000 iterations in all; centralized: a \
-local optimum, or 500 iterations). The \
+local optimum, or 500 iterations, from hover and then, while unsatisfied, from up to 10 \
+random feasible points; both: then up to --finish sweeps of the finishing phase). The \
 missions run with the workspace of their spec files, [-2,2]x[-2,2]x[0,2].
 
 Exit status: 0 when every run's plan satisfies its mission, 3 when some do not (the table \
@@ -64,6 +65,9 @@ pub struct Args {
     /// at the first satisfying run, as the paper's algorithm).
     #[arg(long, value_name = "N", default_value_t = stlc::plan::DEFAULT_IMPROVE)]
     improve: usize,
+    /// Sweeps of the finishing phase, both solvers (as `stlc plan --finish`; 0 turns it off).
+    #[arg(long, value_name = "N", default_value_t = stlc::plan::DEFAULT_FINISH)]
+    finish: usize,
     /// Write every run (seed, starts, figures) and the summary as JSON.
     #[arg(long, short, value_name = "FILE")]
     out: Option<String>,
@@ -160,6 +164,7 @@ pub fn run(args: Args) -> Exit {
         projector: args.projection.0,
         time_budget: args.time_budget,
         improve: args.improve,
+        finish: args.finish,
     };
     let mut runs = Vec::new();
     for study in &studies {
@@ -195,7 +200,8 @@ pub fn run(args: Args) -> Exit {
          rule (FBDL: best robustness gained < 1e-4 m in 150 iterations or 2000 iterations, then \
          k continuation and up to 10 restarts while unsatisfied, then up to {} restarts once \
          satisfied, at most 10000 iterations in all; \
-         centralized: local optimum, or 500 iterations). Workspace: the spec files' \
+         centralized: local optimum, or 500 iterations, multi-start while unsatisfied; both: \
+         then up to {} sweeps of the finishing phase). Workspace: the spec files' \
          [-2,2]×[-2,2]×[0,2]. `paper`: the paper's figure (and ours / paper).\n\n",
         names.join(" "),
         args.seed,
@@ -207,6 +213,7 @@ pub fn run(args: Args) -> Exit {
             threads.to_string()
         },
         args.improve,
+        args.finish,
     );
     let table = bench::table(&rows);
     super::out(&format!("{header}{table}"));

@@ -309,7 +309,8 @@ pub fn run(
     });
     let stopped = first.stop == plan::StopReason::Interrupted;
     let result = if lost.is_none() && !stopped {
-        plan::after_fbdl(p, *polish, sqp, first, progress).map_err(|e| plan_error(e, color))?
+        plan::after_fbdl(p, settings.finish, *polish, sqp, first, progress)
+            .map_err(|e| plan_error(e, color))?
     } else {
         first
     };

@@ -41,9 +41,9 @@ pub struct SolveArgs {
     /// Proximal weight alpha of the subproblem (FBDL eq. 3); smaller takes bolder steps.
     #[arg(long, value_name = "A", default_value_t = plan::DEFAULT_ALPHA)]
     alpha: f64,
-    /// FBDL multi-start: when a run ends unsatisfied, start again (up to R times) from a random
-    /// feasible initial point drawn from the seed, keeping the best plan; 0 is the paper's
-    /// Algorithm 1 alone.
+    /// Multi-start, both solvers: when a run ends unsatisfied, start again (up to R times) from
+    /// a random feasible initial point drawn from the seed, keeping the best plan; 0 is the
+    /// paper's Algorithm 1 alone (and one centralized solve from hover).
     #[arg(long, value_name = "R", default_value_t = plan::DEFAULT_RESTARTS)]
     restarts: usize,
     /// FBDL improvement restarts: once a run satisfies the mission, start again (up to N
@@ -51,6 +51,12 @@ pub struct SolveArgs {
     /// exact robustness; 0 stops at the first satisfying run, as the paper's algorithm does.
     #[arg(long, value_name = "N", default_value_t = plan::DEFAULT_IMPROVE)]
     improve: usize,
+    /// The finishing phase, both solvers: up to N sweeps that raise the plan's exact
+    /// robustness directly (each agent in turn for FBDL, all jointly for the centralized
+    /// solver: a trust-region step on the minimum of its near-critical terms, kept only when
+    /// it raises them); 0 turns it off, as in the paper's algorithm.
+    #[arg(long, value_name = "N", default_value_t = plan::DEFAULT_FINISH)]
+    finish: usize,
     /// FBDL continuation on k: when a run ends unsatisfied, go on from its best iterate with
     /// k x 4, up to this many times (before any restart); 0 is the paper's algorithm.
     #[arg(long, value_name = "N", default_value_t = plan::DEFAULT_K_STEPS)]
@@ -130,6 +136,7 @@ impl SolveArgs {
         put("alpha", self.alpha.to_string());
         put("restarts", self.restarts.to_string());
         put("improve", self.improve.to_string());
+        put("finish", self.finish.to_string());
         put("k-steps", self.k_steps.to_string());
         put("polish", name(&self.polish));
         put("budget", self.budget.to_string());
@@ -232,6 +239,7 @@ pub fn setup(a: &SolveArgs) -> Result<Setup, Exit> {
         alpha: a.alpha,
         restarts: a.restarts,
         improve: a.improve,
+        finish: a.finish,
         k_steps: a.k_steps,
         polish: a.polish.0,
         budget: a.budget,

@@ -12,6 +12,7 @@
 
 pub mod eval;
 pub mod lower;
+pub mod model;
 pub mod print;
 pub mod signals;
 pub mod soft;

@@ -25,7 +25,13 @@ impl Signals {
     }
 
     fn base(&self, agent: AgentId, signal: Signal, axis: Axis) -> usize {
-        ((agent.0 * 3 + signal as usize) * 3 + axis as usize) * self.samples
+        Signals::flat_index(self.samples, agent.0, signal, axis, 0)
+    }
+
+    /// The index in [`Signals::data`] of `agent`'s `signal` component `axis` at sample `k`,
+    /// with `samples` samples per component.
+    pub fn flat_index(samples: usize, agent: usize, signal: Signal, axis: Axis, k: usize) -> usize {
+        ((agent * 3 + signal as usize) * 3 + axis as usize) * samples + k
     }
 
     /// One component over all samples.

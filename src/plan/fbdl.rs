@@ -149,12 +149,26 @@ pub fn plan(
 }
 
 /// The restart targets of `attempt`, one per agent in order (every process draws them all).
-fn restart_targets(p: &Problem, s: &Settings, attempt: usize) -> Vec<[f64; 3]> {
-    let mut rng = ChaCha8Rng::seed_from_u64(s.seed);
+fn restart_targets(p: &Problem, seed: u64, attempt: usize) -> Vec<[f64; 3]> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
     rng.set_stream(attempt as u64);
     (0..p.agents())
         .map(|a| restart_target(p, a, &mut rng))
         .collect()
+}
+
+/// The initial point of restart `attempt` with `seed` (laid out as [`Problem::hover`]): every
+/// agent flying as fast as its limits allow towards its target, as FBDL's restarts do (the
+/// centralized solver's multi-start uses the same points).
+pub(crate) fn restart_point(p: &Problem, seed: u64, attempt: usize) -> Result<Vec<f64>, PlanError> {
+    let targets = restart_targets(p, seed, attempt);
+    let mut y = Vec::with_capacity(p.hover().len());
+    for (a, &target) in targets.iter().enumerate() {
+        let mut agent = Agent::new(p, a, super::qp::Projector::ActiveSet)?;
+        agent.fly_towards(target);
+        y.extend_from_slice(agent.waypoints());
+    }
+    Ok(y)
 }
 
 /// Algorithm 1 with its continuation and restarts over `fleet` (settings checked).
@@ -166,7 +180,7 @@ pub(crate) fn drive<'f>(
     progress: &'f mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Driven<'f> {
     let mut rec = Recorder::start(s.max_iter, progress);
-    rec.set_time_budget(s.time_budget);
+    rec.set_time_budget(super::run_budget(s.time_budget, s.finish));
     match drive_runs(p, s, sched, fleet, &mut rec) {
         Ok(stop) => Driven {
             rec,
@@ -223,7 +237,7 @@ fn drive_runs(
             *used += 1;
             // Multi-start: a new feasible initial point, each agent flying as fast as its
             // limits allow towards a random point of the workspace.
-            exact = fleet.restart(&restart_targets(p, s, attempt), k_run)?;
+            exact = fleet.restart(&restart_targets(p, s.seed, attempt), k_run)?;
         }
         let mut abest_r = exact;
         fleet.keep_run_best();

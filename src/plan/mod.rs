@@ -30,6 +30,7 @@ pub mod agent;
 pub mod central;
 pub mod fbdl;
 pub mod file;
+pub mod finish;
 pub mod outcome;
 pub mod peer;
 pub mod qp;
@@ -182,22 +183,60 @@ pub fn solve(
             sqp,
         } => {
             let first = fbdl::plan(p, settings, schedule, progress)?;
-            after_fbdl(p, *polish, sqp, first, progress)
+            after_fbdl(p, settings.finish, *polish, sqp, first, progress)
         }
-        Method::Centralized(s) => central::plan(p, s, progress),
+        Method::Centralized(s) => {
+            let first = central::plan(p, s, progress)?;
+            // Jointly over every agent: the centralized solver's finishing phase.
+            let all: Vec<usize> = (0..p.agents()).collect();
+            finish_if(p, first, &[all], s.finish, s.k, s.time_budget)
+        }
     }
 }
 
+/// With a time budget and a finishing phase, the share of the budget the solver's runs get;
+/// the phase has the rest (and ends earlier when it converges).
+pub const RUN_SHARE: f64 = 0.9;
+
+/// The time budget of the solver's runs: `budget`, or [`RUN_SHARE`] of it when a finishing
+/// phase of `finish` sweeps follows.
+pub(crate) fn run_budget(budget: Option<f64>, finish: usize) -> Option<f64> {
+    budget.map(|b| if finish > 0 { b * RUN_SHARE } else { b })
+}
+
+/// The finishing phase on `first` ([`finish::finish_plan`]) unless it was interrupted, lost
+/// an agent or has no time left.
+fn finish_if(
+    p: &Problem,
+    first: Plan,
+    sets: &[Vec<usize>],
+    sweeps: usize,
+    k: f64,
+    time_budget: Option<f64>,
+) -> Result<Plan, PlanError> {
+    if sweeps == 0
+        || matches!(first.stop, StopReason::Interrupted | StopReason::PeerLost)
+        || time_budget.is_some_and(|b| b <= first.t_term)
+    {
+        return Ok(first);
+    }
+    finish::finish_plan(p, first, sets, sweeps, k, time_budget)
+}
+
 /// What follows FBDL's plan `first` in [`solve`] (and in a distributed plan, once the
-/// agents' parts are put together): the centralized polish when `polish` wants it, the run
-/// was neither interrupted nor lost an agent, and time is left.
+/// agents' parts are put together): the finishing phase (`finish` sweeps, each agent on
+/// its own), then the centralized polish when `polish` wants it, the run was neither
+/// interrupted nor lost an agent, and time is left.
 pub fn after_fbdl(
     p: &Problem,
+    finish: usize,
     polish: Polish,
     sqp: &SqpSettings,
     first: Plan,
     progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Plan, PlanError> {
+    let each: Vec<Vec<usize>> = (0..p.agents()).map(|a| vec![a]).collect();
+    let first = finish_if(p, first, &each, finish, sqp.k, sqp.time_budget)?;
     let left = sqp.time_budget.map(|b| b - first.t_term);
     if polish.wanted(first.robustness)
         && !matches!(first.stop, StopReason::Interrupted | StopReason::PeerLost)
@@ -374,6 +413,10 @@ pub struct Settings {
     pub k_steps: usize,
     /// How the per-agent projections are solved.
     pub projector: qp::Projector,
+    /// The finishing phase ([`finish`]): at most this many sweeps in which every agent in
+    /// turn raises the exact robustness of the terms it reads by a trust-region epigraph
+    /// step. 0 turns it off (the paper's algorithm).
+    pub finish: usize,
     /// Anytime planning: use this many seconds to improve the plan. The solve stops when they
     /// are up (with the best plan so far); until then FBDL goes on with continuation and
     /// restarts even after the mission is satisfied, with no limit on the restarts or the
@@ -467,6 +510,7 @@ impl Default for Settings {
             seed: 1,
             k_steps: DEFAULT_K_STEPS,
             projector: qp::Projector::ActiveSet,
+            finish: DEFAULT_FINISH,
             time_budget: None,
         }
     }
@@ -489,6 +533,9 @@ pub const DEFAULT_RESTARTS: usize = 10;
 pub const DEFAULT_IMPROVE: usize = 4;
 /// Default continuation steps on `k` after an unsatisfied run.
 pub const DEFAULT_K_STEPS: usize = 1;
+/// Default sweeps of the finishing phase, both solvers (docs/performance.md, "Plan
+/// quality": what it adds).
+pub const DEFAULT_FINISH: usize = 30;
 /// Default improvement threshold, m.
 pub const DEFAULT_THRESHOLD: f64 = 1e-4;
 

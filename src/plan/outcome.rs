@@ -223,7 +223,13 @@ impl Plan {
 
     /// Whether the centralized solver polished an FBDL plan.
     pub fn polished(&self) -> bool {
-        self.phases.len() > 1
+        self.phases
+            .first()
+            .is_some_and(|f| f.solver == super::Solver::Fbdl.name())
+            && self
+                .phases
+                .iter()
+                .any(|ph| ph.solver == super::Solver::Centralized.name())
     }
 }
 

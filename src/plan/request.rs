@@ -7,9 +7,9 @@
 use super::central::{self, Polish, SqpSettings};
 use super::qp::Projector;
 use super::{
-    DEFAULT_ALPHA, DEFAULT_BUDGET, DEFAULT_IMPROVE, DEFAULT_K_STEPS, DEFAULT_MAX_ITER,
-    DEFAULT_PATIENCE, DEFAULT_RESTARTS, DEFAULT_THRESHOLD, Method, PlanError, Schedule, Settings,
-    Solver, StepRule, invalid,
+    DEFAULT_ALPHA, DEFAULT_BUDGET, DEFAULT_FINISH, DEFAULT_IMPROVE, DEFAULT_K_STEPS,
+    DEFAULT_MAX_ITER, DEFAULT_PATIENCE, DEFAULT_RESTARTS, DEFAULT_THRESHOLD, Method, PlanError,
+    Schedule, Settings, Solver, StepRule, invalid,
 };
 use crate::sema::Mission;
 
@@ -29,11 +29,13 @@ pub struct Request {
     pub threshold: f64,
     /// FBDL's proximal weight `α`.
     pub alpha: f64,
-    /// FBDL multi-start: runs from random feasible points after an unsatisfied run.
+    /// Multi-start, both solvers: runs from random feasible points after an unsatisfied run.
     pub restarts: usize,
     /// FBDL improvement restarts: runs from random feasible points after the mission is
     /// satisfied, keeping the best plan ([`Settings::improve`]).
     pub improve: usize,
+    /// Sweeps of the finishing phase, both solvers ([`Settings::finish`]).
+    pub finish: usize,
     /// FBDL continuation on `k` (× 4 per step) after an unsatisfied run.
     pub k_steps: usize,
     /// When the centralized solver polishes FBDL's plan.
@@ -69,6 +71,7 @@ impl Default for Request {
             alpha: DEFAULT_ALPHA,
             restarts: DEFAULT_RESTARTS,
             improve: DEFAULT_IMPROVE,
+            finish: DEFAULT_FINISH,
             k_steps: DEFAULT_K_STEPS,
             polish: Polish::Unsatisfied,
             budget: DEFAULT_BUDGET,
@@ -166,6 +169,7 @@ impl Request {
             seed,
             k_steps: self.k_steps,
             projector: self.projector,
+            finish: self.finish,
             time_budget: self.time_budget,
         };
         let sqp = SqpSettings {
@@ -175,6 +179,9 @@ impl Request {
                 Solver::Fbdl => central::DEFAULT_MAX_ITER,
             },
             time_budget: self.time_budget,
+            finish: self.finish,
+            restarts: self.restarts,
+            seed,
             ..SqpSettings::default()
         };
         (settings, sqp)

@@ -161,6 +161,13 @@ impl SplineMap {
         }
     }
 
+    /// Row `k` of `L` (`which` as in [`SplineMap::apply`]) up to its last nonzero: the weights
+    /// of the waypoints `0 .. len` in sample `k`.
+    pub fn row(&self, which: usize, k: usize) -> &[f64] {
+        let n1 = self.segments + 1;
+        &self.rows[which][k * n1..k * n1 + self.width(k)]
+    }
+
     /// `out = L w` for one axis, `which` = 0 (position), 1 (velocity) or 2 (acceleration).
     ///
     /// Plain loops over the triangular structure rather than a BLAS-style kernel: this runs

@@ -135,6 +135,109 @@ fn improvement_restarts_follow_a_satisfying_run_and_keep_the_best_plan() {
 }
 
 #[test]
+fn the_finishing_phase_raises_the_exact_robustness_and_keeps_the_plan_flyable() {
+    // reach_avoid_until, seed 13: FBDL (with its restarts) ends at 0.033 when this was
+    // written; the per-agent finishing phase raises it to 0.070.
+    on_instance("reach_avoid_until", 13, |inst, p, sched| {
+        let s = Settings {
+            seed: 13,
+            ..Settings::default()
+        };
+        let method = |finish| plan::Method::Fbdl {
+            settings: Settings {
+                finish,
+                ..s.clone()
+            },
+            schedule: sched.clone(),
+            polish: plan::Polish::Never,
+            sqp: Default::default(),
+        };
+        let a = plan::solve(p, &method(0), &mut plan::quiet).unwrap();
+        let b = plan::solve(p, &method(plan::DEFAULT_FINISH), &mut plan::quiet).unwrap();
+        assert!(
+            b.robustness > a.robustness + 0.01,
+            "{} vs {}",
+            b.robustness,
+            a.robustness
+        );
+        // FBDL's part is the same; the phase follows it, one history entry per sweep, and
+        // never lowers the robustness from sweep to sweep.
+        assert_starts_with(&b, &a);
+        assert_eq!(b.phases.len(), 2);
+        let fields =
+            |ph: &plan::Phase| (ph.solver, ph.iterations, ph.stop, ph.robustness.to_bits());
+        assert_eq!(fields(&b.phases[0]), fields(&a.phases[0]));
+        assert_eq!(b.phases[1].solver, plan::finish::PHASE);
+        assert_eq!(b.phases[1].robustness, b.robustness);
+        assert!(b.phases[1].iterations >= 1);
+        assert_eq!(b.iterations, a.iterations + b.phases[1].iterations);
+        assert_eq!(b.history.len(), b.iterations + 1);
+        let tail = &b.history[a.history.len() - 1..];
+        for w in tail.windows(2) {
+            assert!(w[1].robustness >= w[0].robustness, "{w:?}");
+        }
+        assert!(!b.polished());
+        super::plan::assert_flyable(&inst.mission, p, &b);
+    });
+}
+
+#[test]
+fn the_finishing_phase_moves_only_the_agents_of_its_sets() {
+    // One set with agent 0 only: agent 1's waypoints are untouched, agent 0's lowest term
+    // rises (reach_avoid:2, seed 3, from FBDL's first satisfying run).
+    on_instance("reach_avoid:2", 3, |_, p, sched| {
+        let s = Settings {
+            seed: 3,
+            improve: 0,
+            finish: 0,
+            ..Settings::default()
+        };
+        let first = plan::fbdl::plan(p, &s, sched, &mut plan::quiet).unwrap();
+        let mut y = p.flat(&first.waypoints);
+        let before = y.clone();
+        let done = plan::finish::finish(p, &mut y, &[vec![0]], 30, 50.0, None).unwrap();
+        let per = y.len() / 2;
+        assert_eq!(y[per..], before[per..]);
+        assert!(done.steps >= 1 && done.kept <= done.steps, "{done:?}");
+        let exact = |y: &[f64]| stlc::ir::Evaluator::new(p.tape).exact(&p.signals(y));
+        assert!(exact(&y) >= exact(&before));
+        for w in done.history.windows(2) {
+            assert!(w[1].0 >= w[0].0, "{:?}", done.history);
+        }
+        // No sweeps, no change.
+        let mut z = before.clone();
+        let none = plan::finish::finish(p, &mut z, &[vec![0]], 0, 50.0, None).unwrap();
+        assert_eq!((none.sweeps, z == before), (0, true));
+    });
+}
+
+#[test]
+fn the_centralized_solver_restarts_while_unsatisfied() {
+    // reach_avoid_until, seed 4: from hover the centralized solver ends unsatisfied (when
+    // this was written); its multi-start satisfies it (0.23) from FBDL's restart points.
+    on_instance("reach_avoid_until", 4, |inst, p, _| {
+        let sqp = |restarts| plan::SqpSettings {
+            restarts,
+            seed: 4,
+            finish: 0,
+            ..Default::default()
+        };
+        let a = plan::central::plan(p, &sqp(0), &mut plan::quiet).unwrap();
+        let b = plan::central::plan(p, &sqp(10), &mut plan::quiet).unwrap();
+        assert!(
+            a.robustness <= 0.0,
+            "pick another instance: {}",
+            a.robustness
+        );
+        assert!(b.robustness > 0.0, "{}", b.robustness);
+        assert!(b.phases.len() >= 2 && b.phases.iter().all(|ph| ph.solver == "centralized"));
+        assert!(!b.polished());
+        assert_starts_with(&b, &a);
+        super::plan::assert_flyable(&inst.mission, p, &b);
+    });
+}
+
+#[test]
 fn until_instances_put_the_uav_nearer_to_g_second() {
     let study = &bench::suite("reach_avoid_until").unwrap()[0];
     let mut swapped = 0;
@@ -346,8 +449,8 @@ fn bench_cli_runs_both_solvers_on_the_same_starts_and_replays() {
     let o = stlc_cli(&["bench", "--runs", "0"]);
     assert_eq!(o.status.code(), Some(2));
 
-    // `--improve 0`: the first satisfying run alone (fewer iterations, no larger margin), and
-    // the replay says so (the default is not spelled out).
+    // `--improve 0`: the first satisfying run alone (fewer iterations), and the replay says
+    // so (the default is not spelled out).
     let out0 = d.join("improve0.json");
     let o = bench(&["--solver", "fbdl", "--improve", "0"], &out0);
     assert_eq!(o.status.code(), Some(0));
@@ -361,7 +464,25 @@ fn bench_cli_runs_both_solvers_on_the_same_starts_and_replays() {
     );
     assert!(!four["replay"].as_str().unwrap().contains("--improve"));
     assert!(four["iterations"].as_u64() > none["iterations"].as_u64());
-    assert!(four["robustness"].as_f64() >= none["robustness"].as_f64());
+    // `--finish 0`: the same FBDL runs without the finishing phase, which never lowers the
+    // robustness; the replay says so.
+    let out_f = d.join("finish0.json");
+    let o = bench(&["--solver", "fbdl", "--finish", "0"], &out_f);
+    assert_eq!(o.status.code(), Some(0));
+    let doc_f: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out_f).unwrap()).unwrap();
+    let unfinished = &doc_f["runs"][0];
+    assert!(
+        unfinished["replay"]
+            .as_str()
+            .unwrap()
+            .ends_with("--finish 0"),
+        "{}",
+        unfinished["replay"]
+    );
+    assert!(!four["replay"].as_str().unwrap().contains("--finish"));
+    assert!(four["robustness"].as_f64() >= unfinished["robustness"].as_f64());
+    assert!(four["iterations"].as_u64() > unfinished["iterations"].as_u64());
 }
 
 #[test]

@@ -175,6 +175,7 @@ fn a_time_budget_keeps_improving_until_it_is_used_up() {
         polish: plan::Polish::Never,
         threads: Some(1),
         improve: 0,
+        finish: 0,
         ..Request::default()
     };
     let plain = plan::solve(&p, &request.method(&m).unwrap(), &mut plan::quiet).unwrap();
@@ -194,6 +195,18 @@ fn a_time_budget_keeps_improving_until_it_is_used_up() {
         plain.iterations
     );
     assert!(more.robustness >= plain.robustness);
+    // With the finishing phase the runs use their share of the budget, the phase at most the
+    // rest (it ends earlier when it converges).
+    let finished = Request {
+        finish: plan::DEFAULT_FINISH,
+        ..anytime.clone()
+    };
+    let f = plan::solve(&p, &finished.method(&m).unwrap(), &mut plan::quiet).unwrap();
+    assert_eq!(f.stop, StopReason::TimeBudget);
+    assert_eq!(f.phases.last().unwrap().solver, plan::finish::PHASE);
+    let runs = f.t_term - f.phases.last().unwrap().time_s;
+    assert!(runs >= budget * plan::RUN_SHARE && runs < budget, "{runs}");
+    assert!(f.t_term <= budget + 0.05, "{}", f.t_term);
     // The centralized solver stops at its budget too (or converges before it).
     let central = Request {
         solver: Solver::Centralized,

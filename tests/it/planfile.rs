@@ -46,10 +46,26 @@ fn plan_json_round_trips_through_the_library_type() {
             text,
             "{args:?}"
         );
-        assert_eq!(
-            file.phases.len(),
-            if args.contains(&"always") { 2 } else { 1 }
+        // The solver's phases, then the finishing phase, then the polish when always.
+        let solvers: Vec<&str> = file.phases.iter().map(|ph| ph.solver.as_str()).collect();
+        let first = if args.contains(&"centralized") {
+            "centralized"
+        } else {
+            "fbdl"
+        };
+        assert_eq!(solvers[0], first, "{args:?}");
+        let finish = solvers.iter().position(|s| *s == "finish");
+        assert!(
+            solvers[..finish.unwrap_or(solvers.len())]
+                .iter()
+                .all(|s| *s == first)
         );
+        assert_eq!(
+            solvers.last() == Some(&"centralized") && first == "fbdl",
+            args.contains(&"always"),
+            "{solvers:?}"
+        );
+        assert_eq!(file.polish, Some(args.contains(&"always")));
         assert_eq!(file.history.len(), file.iterations.unwrap() + 1);
     }
     // `mission true;`: infinite robustness is written as "inf" and read back.

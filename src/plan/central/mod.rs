@@ -64,6 +64,14 @@ pub struct SqpSettings {
     pub tol: f64,
     /// Stop when this many seconds have passed (see [`super::Settings::time_budget`]).
     pub time_budget: Option<f64>,
+    /// Multi-start: runs from random feasible points while the plan does not satisfy the
+    /// mission (not used by a polish).
+    pub restarts: usize,
+    /// Seed of the multi-start's points.
+    pub seed: u64,
+    /// Sweeps of the finishing phase after the solve ([`super::finish`], every agent jointly;
+    /// not used by a polish).
+    pub finish: usize,
 }
 
 impl SqpSettings {
@@ -88,17 +96,47 @@ impl Default for SqpSettings {
             max_iter: DEFAULT_MAX_ITER,
             tol: DEFAULT_TOL,
             time_budget: None,
+            finish: super::DEFAULT_FINISH,
+            restarts: super::DEFAULT_RESTARTS,
+            seed: 1,
         }
     }
 }
 
-/// Runs the centralized solver on `p` from the hover point.
+/// Runs the centralized solver on `p` from the hover point; while its plan does not satisfy
+/// the mission, again from up to `s.restarts` random feasible points (multi-start: FBDL's
+/// restart points for `s.seed`), the best plan kept.
 pub fn plan(
     p: &Problem,
     s: &SqpSettings,
     progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Plan, PlanError> {
-    plan_from(p, s, &p.hover(), progress)
+    let s = &SqpSettings {
+        time_budget: super::run_budget(s.time_budget, s.finish),
+        ..s.clone()
+    };
+    let mut best = plan_from(p, s, &p.hover(), progress)?;
+    for attempt in 1..=s.restarts {
+        if super::outcome::satisfies(best.robustness)
+            || matches!(
+                best.stop,
+                StopReason::Interrupted | StopReason::TimeBudget | StopReason::PeerLost
+            )
+        {
+            break;
+        }
+        let left = s.time_budget.map(|b| b - best.t_term);
+        if left.is_some_and(|l| l <= 0.0) {
+            break;
+        }
+        let y0 = super::fbdl::restart_point(p, s.seed, attempt)?;
+        let run = SqpSettings {
+            time_budget: left,
+            ..s.clone()
+        };
+        best = polish::follow(p, best, &run, &y0, progress)?;
+    }
+    Ok(best)
 }
 
 /// Runs the centralized solver on `p` from the waypoints `y0` (laid out as

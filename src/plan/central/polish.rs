@@ -39,6 +39,19 @@ pub fn polish(
     s: &SqpSettings,
     progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Plan, PlanError> {
+    let y0 = p.flat(&first.waypoints);
+    follow(p, first, s, &y0, progress)
+}
+
+/// The centralized solver started from `y0` after `first` (a plan of the same problem), the
+/// two put together as [`polish`] says.
+pub(crate) fn follow(
+    p: &Problem,
+    first: Plan,
+    s: &SqpSettings,
+    y0: &[f64],
+    progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
+) -> Result<Plan, PlanError> {
     let (it0, t0) = (first.iterations, first.t_term);
     let mut on = |pr: &Progress| {
         progress(&Progress {
@@ -48,7 +61,7 @@ pub fn polish(
             ..*pr
         })
     };
-    let second = plan_from(p, s, &p.flat(&first.waypoints), &mut on)?;
+    let second = plan_from(p, s, y0, &mut on)?;
     let mut history = first.history;
     history.extend(second.history.iter().skip(1).map(|h| HistoryEntry {
         iter: h.iter + it0,

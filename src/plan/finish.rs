@@ -1,0 +1,443 @@
+//! The finishing phase: the *exact* robustness of a plan raised directly, by a trust-region
+//! ascent on the minimum of its near-critical pieces (issue 13, part 1).
+//!
+//! Both solvers maximise the smooth robustness, whose optimum is not the exact one (at
+//! k = 50 the gap δ is about 0.13 m for two agents). Near a plan `y₀` the exact robustness is
+//! a minimum of affine pieces ([`crate::ir::model`]): the atoms below its min-like operations
+//! whose value is within `level` of the lowest, each max-like operation by the operand that
+//! attains it. A step of the phase, for a set `S` of agents (one agent for FBDL, every agent
+//! for the centralized solver), solves the epigraph problem
+//!
+//! ```text
+//!   max  t − ½ μ ‖y_S − y₀_S‖²
+//!   s.t. t ≤ ρ_i + g_iᵀ (y_S − y₀_S)    for every piece i of a term that reads S
+//!        y_S ∈ Y_S                       (each agent's polytope, workspace at every sample)
+//!        |y_S − y₀_S| ≤ Δ                 (a trust region, per waypoint coordinate, m)
+//! ```
+//!
+//! (one clarabel QP; the pieces' gradients are mapped from samples to waypoints by the
+//! spline maps), pulls the answer back onto the polytopes exactly ([`super::qp::Rows`]), and
+//! evaluates it exactly. The step is kept when the lowest exact value of the terms that read
+//! `S` grew; then `Δ` doubles (up to [`MAX_DELTA`]), else it halves and the step is tried
+//! again (up to [`TRIES`] times). Terms that do not read `S` keep their values, so a kept
+//! step never lowers the mission's robustness: the phase is monotone. Each agent's step uses
+//! only the terms it reads and its neighbours' trajectories, the same information as its
+//! FBDL step. A sweep steps every set once, in order; the phase ends after a sweep that kept
+//! no step, when every trust region is below [`MIN_DELTA`], after `sweeps` sweeps, or at
+//! the time budget.
+
+use super::outcome::{HistoryEntry, Phase, Plan, StopReason, satisfies};
+use super::qp::{QpKind, Rows, clarabel_settings, lifted, solved};
+use super::{PlanError, Problem};
+use crate::ir::model::{Piece, pieces};
+use crate::ir::{Evaluator, SlotId};
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{DefaultSolver, IPSolver, NonnegativeConeT, SupportedConeT, ZeroConeT};
+use std::time::Instant;
+
+/// Initial trust region, m per waypoint coordinate.
+pub const START_DELTA: f64 = 0.05;
+/// Largest trust region, m.
+pub const MAX_DELTA: f64 = 0.2;
+/// A set whose trust region is below this is not stepped again, m.
+pub const MIN_DELTA: f64 = 1e-5;
+/// Tries per set and sweep (the trust region halves after each rejected one).
+pub const TRIES: usize = 3;
+/// Pieces kept per step at most.
+pub const MAX_PIECES: usize = 4000;
+/// Sets whose lowest term is more than this above the mission's robustness are not
+/// stepped (m).
+pub const FOCUS: f64 = 0.01;
+/// The phase ends after a sweep that raised the robustness by less than this (m).
+pub const GAIN: f64 = 5e-4;
+/// The proximal weight `μ` that makes the step unique (1/m²).
+const MU: f64 = 1e-4;
+/// Pieces within `LEVEL × Δ` of the lowest are modelled: a piece moves by at most about
+/// `Σ_j |g_j| Δ`, and the spline rows' weights sum to 1 per axis.
+const LEVEL: f64 = 2.0;
+
+/// What a finishing phase did.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Finished {
+    /// Sweeps over the sets.
+    pub sweeps: usize,
+    /// Epigraph problems solved.
+    pub steps: usize,
+    /// Steps kept.
+    pub kept: usize,
+    /// Epigraph problems clarabel did not solve (the step was then not taken).
+    pub failures: usize,
+    /// The exact and the smooth robustness (at the `k` given) after each sweep.
+    pub history: Vec<(f64, f64)>,
+}
+
+/// One (agent, axis) polytope in clarabel's lifted form, over `[p¹..p^N, v¹..v^N]`.
+struct Block {
+    eq: Vec<(usize, usize, f64)>,
+    eq_b: Vec<f64>,
+    ineq: Vec<(usize, usize, f64)>,
+    ineq_b: Vec<f64>,
+}
+
+/// Agent `a`'s polytope on axis `l`, its workspace rows tightened by `A dt² / 8` (`A` the
+/// largest acceleration allowed): a trajectory whose acceleration stays within `A` lies within
+/// that of the straight line between two samples, so samples that far inside keep every
+/// instant between them inside too (a step of this phase tends to put samples on the
+/// workspace's faces; the flight stack follows the trajectory between them). A side the start
+/// itself is nearer to than that keeps the plain row.
+fn block(p: &Problem, a: usize, l: usize) -> Block {
+    let mut lim = p.limits[a][l];
+    let start = p.starts[a][l];
+    if let Some((lo, hi)) = lim.workspace {
+        let m = lim.acc.0.abs().max(lim.acc.1.abs()) * p.map.dt * p.map.dt / 8.0;
+        lim.workspace = Some(((lo + m).min(start), (hi - m).max(start)));
+    }
+    let (_, amat, cones, b) = lifted(&p.map, start, &lim, true);
+    let eq_rows = cones
+        .iter()
+        .map(|c| match c {
+            SupportedConeT::ZeroConeT(k) => *k,
+            _ => 0,
+        })
+        .next()
+        .unwrap_or(0);
+    let mut out = Block {
+        eq: Vec::new(),
+        eq_b: b[..eq_rows].to_vec(),
+        ineq: Vec::new(),
+        ineq_b: b[eq_rows..].to_vec(),
+    };
+    for c in 0..amat.n {
+        for k in amat.colptr[c]..amat.colptr[c + 1] {
+            let r = amat.rowval[k];
+            if r < eq_rows {
+                out.eq.push((r, c, amat.nzval[k]));
+            } else {
+                out.ineq.push((r - eq_rows, c, amat.nzval[k]));
+            }
+        }
+    }
+    out
+}
+
+/// Raises the exact robustness of the plan `y` (every agent's waypoints, laid out as
+/// [`Problem::hover`]) in place by at most `sweeps` sweeps over `sets` (see the module doc),
+/// stopping at `deadline`. `y` must be feasible; it stays feasible.
+pub fn finish(
+    p: &Problem,
+    y: &mut [f64],
+    sets: &[Vec<usize>],
+    sweeps: usize,
+    k: f64,
+    deadline: Option<Instant>,
+) -> Result<Finished, PlanError> {
+    let mut out = Finished::default();
+    if sweeps == 0 || sets.is_empty() {
+        return Ok(out);
+    }
+    let agents = p.agents();
+    let n1 = p.n1();
+    let n = n1 - 1;
+    let samples = p.map.samples;
+    let blocks: Vec<[Block; 3]> = (0..agents)
+        .map(|a| [0, 1, 2].map(|l| block(p, a, l)))
+        .collect();
+    let rows: Vec<[Rows; 3]> = (0..agents)
+        .map(|a| {
+            let r = |l: usize| Rows::new(&p.map, p.starts[a][l], &p.limits[a][l]);
+            Ok([r(0)?, r(1)?, r(2)?])
+        })
+        .collect::<Result<_, String>>()
+        .map_err(|why| PlanError::Setting(format!("the finishing phase's polytope: {why}")))?;
+    let coupling = p.tape.coupling();
+    let terms: Vec<(SlotId, Vec<usize>)> = coupling
+        .terms
+        .iter()
+        .map(|(s, ag)| (*s, ag.iter().map(|a| a.0).collect()))
+        .collect();
+    let mut sig = p.signals(y);
+    let mut ev = Evaluator::new(p.tape);
+    let mut rho = ev.exact(&sig);
+    let mut cand_ev = Evaluator::new(p.tape);
+    let mut cand_sig = sig.clone();
+    let mut cand_y = y.to_vec();
+    let mut delta = vec![START_DELTA; sets.len()];
+    let mut model: Vec<Piece> = Vec::new();
+    let mut smooth_ev = Evaluator::new(p.tape);
+    for _ in 0..sweeps {
+        if deadline.is_some_and(|d| Instant::now() >= d) || delta.iter().all(|&d| d < MIN_DELTA) {
+            break;
+        }
+        // At its cap: the lowest value is a constant (a term decided at sample 0 by the
+        // starts, say), which no step can raise.
+        model.clear();
+        pieces(&ev, p.tape.root(), 0, rho, samples, MAX_PIECES, &mut model);
+        if model.iter().any(|pc| pc.value <= rho && pc.grad.is_empty()) {
+            break;
+        }
+        out.sweeps += 1;
+        let rho_start = rho;
+        for (si, set) in sets.iter().enumerate() {
+            let mine: Vec<SlotId> = terms
+                .iter()
+                .filter(|(_, ag)| ag.iter().any(|a| set.contains(a)))
+                .map(|(s, _)| *s)
+                .collect();
+            if mine.is_empty() {
+                continue;
+            }
+            let low = |ev: &Evaluator| {
+                mine.iter()
+                    .map(|&s| ev.value(s, 0))
+                    .fold(f64::INFINITY, f64::min)
+            };
+            // Only the sets near the lowest term: the others cannot raise it.
+            if low(&ev) > rho + FOCUS {
+                continue;
+            }
+            for _ in 0..TRIES {
+                if delta[si] < MIN_DELTA || deadline.is_some_and(|d| Instant::now() >= d) {
+                    break;
+                }
+                let m = low(&ev);
+                if !m.is_finite() {
+                    break;
+                }
+                let level = m + LEVEL * delta[si];
+                model.clear();
+                for &s in &mine {
+                    if ev.value(s, 0) <= level {
+                        pieces(&ev, s, 0, level, samples, MAX_PIECES, &mut model);
+                    }
+                }
+                out.steps += 1;
+                let Some(x) = epigraph(p, &blocks, set, y, &model, delta[si]) else {
+                    out.failures += 1;
+                    delta[si] *= 0.5;
+                    continue;
+                };
+                // The answer, pulled back onto each polytope exactly.
+                cand_y.copy_from_slice(y);
+                for (i, &a) in set.iter().enumerate() {
+                    for l in 0..3 {
+                        let mut col: Vec<f64> = x[(i * 3 + l) * 2 * n..][..n].to_vec();
+                        rows[a][l].pull_back(&mut col);
+                        cand_y[(a * 3 + l) * n1 + 1..(a * 3 + l + 1) * n1].copy_from_slice(&col);
+                    }
+                }
+                cand_sig.data.copy_from_slice(&sig.data);
+                for &a in set {
+                    p.fill_signals(a, &cand_y[a * 3 * n1..(a + 1) * 3 * n1], &mut cand_sig);
+                }
+                let r = cand_ev.exact(&cand_sig);
+                if low(&cand_ev) > m {
+                    std::mem::swap(&mut ev, &mut cand_ev);
+                    std::mem::swap(&mut sig, &mut cand_sig);
+                    y.copy_from_slice(&cand_y);
+                    rho = r;
+                    out.kept += 1;
+                    delta[si] = (2.0 * delta[si]).min(MAX_DELTA);
+                    break;
+                }
+                delta[si] *= 0.5;
+            }
+        }
+        out.history.push((rho, smooth_ev.smooth(&sig, k)));
+        if rho - rho_start < GAIN {
+            break;
+        }
+    }
+    Ok(out)
+}
+
+/// Solves the epigraph problem of the module doc for `set` at `y` with `model`'s pieces and
+/// trust region `delta`; the answer's variables `[p, v]` per (agent of the set, axis), or
+/// `None` when clarabel does not solve it.
+fn epigraph(
+    p: &Problem,
+    blocks: &[[Block; 3]],
+    set: &[usize],
+    y: &[f64],
+    model: &[Piece],
+    delta: f64,
+) -> Option<Vec<f64>> {
+    let n1 = p.n1();
+    let n = n1 - 1;
+    let samples = p.map.samples;
+    let nb = set.len() * 3;
+    let t = nb * 2 * n;
+    let nvar = t + 1;
+    // The current waypoint p^j (j >= 1) of block (i, l).
+    let cur = |i: usize, l: usize, j: usize| y[(set[i] * 3 + l) * n1 + j];
+    let (mut ti, mut tj, mut tv) = (Vec::new(), Vec::new(), Vec::new());
+    let mut rhs = Vec::new();
+    // Equalities first (clarabel's cones in row order), then inequalities.
+    let mut row = 0;
+    for (i, &a) in set.iter().enumerate() {
+        for (l, blk) in blocks[a].iter().enumerate() {
+            let c0 = (i * 3 + l) * 2 * n;
+            for &(r, c, v) in &blk.eq {
+                ti.push(row + r);
+                tj.push(c0 + c);
+                tv.push(v);
+            }
+            rhs.extend_from_slice(&blk.eq_b);
+            row += blk.eq_b.len();
+        }
+    }
+    let eq = row;
+    for (i, &a) in set.iter().enumerate() {
+        for (l, blk) in blocks[a].iter().enumerate() {
+            let c0 = (i * 3 + l) * 2 * n;
+            for &(r, c, v) in &blk.ineq {
+                ti.push(row + r);
+                tj.push(c0 + c);
+                tv.push(v);
+            }
+            rhs.extend_from_slice(&blk.ineq_b);
+            row += blk.ineq_b.len();
+            // The trust region.
+            for j in 1..=n {
+                let y0 = cur(i, l, j);
+                for (s, bound) in [(1.0, y0 + delta), (-1.0, -(y0 - delta))] {
+                    ti.push(row);
+                    tj.push(c0 + j - 1);
+                    tv.push(s);
+                    rhs.push(bound);
+                    row += 1;
+                }
+            }
+        }
+    }
+    // The pieces: t − Σ c p ≤ ρ_i − Σ c p₀.
+    let per_agent = 9 * samples;
+    let mut coef = vec![0.0; nb * n];
+    for piece in model {
+        coef.iter_mut().for_each(|c| *c = 0.0);
+        for &(idx, c) in &piece.grad {
+            let a = idx / per_agent;
+            let Some(i) = set.iter().position(|&b| b == a) else {
+                continue;
+            };
+            let rem = idx % per_agent;
+            let (signal, axis, k) = (rem / (3 * samples), (rem / samples) % 3, rem % samples);
+            let w = p.map.row(signal, k);
+            for (j, &wj) in w.iter().enumerate().skip(1) {
+                coef[(i * 3 + axis) * n + j - 1] += c * wj;
+            }
+        }
+        let mut b = piece.value;
+        for (bi, chunk) in coef.chunks(n).enumerate() {
+            let (i, l) = (bi / 3, bi % 3);
+            for (j, &c) in chunk.iter().enumerate() {
+                if c != 0.0 {
+                    ti.push(row);
+                    tj.push(bi * 2 * n + j);
+                    tv.push(-c);
+                    b -= c * cur(i, l, j + 1);
+                }
+            }
+        }
+        ti.push(row);
+        tj.push(t);
+        tv.push(1.0);
+        rhs.push(b);
+        row += 1;
+    }
+    let amat = CscMatrix::new_from_triplets(row, nvar, ti, tj, tv);
+    // ½ μ ‖p − p₀‖² − t.
+    let mut colptr = Vec::with_capacity(nvar + 1);
+    let (mut rowval, mut nzval) = (Vec::new(), Vec::new());
+    let mut q = vec![0.0; nvar];
+    for (col, qc) in q.iter_mut().enumerate() {
+        colptr.push(rowval.len());
+        let (bi, j) = (col / (2 * n), col % (2 * n));
+        if col < t && j < n {
+            rowval.push(col);
+            nzval.push(MU);
+            *qc = -MU * cur(bi / 3, bi % 3, j + 1);
+        }
+    }
+    colptr.push(rowval.len());
+    q[t] = -1.0;
+    let pmat = CscMatrix::new(nvar, nvar, colptr, rowval, nzval);
+    let cones = [ZeroConeT(eq), NonnegativeConeT(row - eq)];
+    let settings = clarabel_settings(QpKind::Stacked);
+    let mut solver = DefaultSolver::new(&pmat, &q, &amat, &rhs, &cones, settings).ok()?;
+    solver.solve();
+    solved(&solver.solution).ok()?;
+    Some(solver.solution.x[..t].to_vec())
+}
+
+/// The phase's name in plan.json's `phases`.
+pub const PHASE: &str = "finish";
+
+/// `first` with its plan finished (see the module doc): at most `sweeps` sweeps over `sets`,
+/// within `time_budget` seconds of the start of the whole solve when given. The result counts
+/// both: a sweep is an iteration numbered on from `first`'s, with its history entry; times
+/// are from the start of `first`; one more [`Phase`].
+pub fn finish_plan(
+    p: &Problem,
+    first: Plan,
+    sets: &[Vec<usize>],
+    sweeps: usize,
+    k: f64,
+    time_budget: Option<f64>,
+) -> Result<Plan, PlanError> {
+    let start = Instant::now();
+    let deadline = time_budget
+        .map(|b| start + std::time::Duration::from_secs_f64((b - first.t_term).max(0.0)));
+    let mut y = p.flat(&first.waypoints);
+    let done = finish(p, &mut y, sets, sweeps, k, deadline)?;
+    let time_s = start.elapsed().as_secs_f64();
+    let signals = p.signals(&y);
+    let mut ev = Evaluator::new(p.tape);
+    let robustness = ev.exact(&signals);
+    let smooth = ev.smooth(&signals, k);
+    let (it0, t0) = (first.iterations, first.t_term);
+    let stop = if deadline.is_some_and(|d| Instant::now() >= d) {
+        StopReason::TimeBudget
+    } else if done.sweeps >= sweeps {
+        StopReason::MaxIter
+    } else {
+        StopReason::Converged
+    };
+    let mut plan = first;
+    let sweeps_run = done.history.len();
+    for (i, &(r, sm)) in done.history.iter().enumerate() {
+        plan.history.push(HistoryEntry {
+            iter: it0 + i + 1,
+            robustness: r,
+            smooth_robustness: sm,
+            time_s: t0 + time_s * (i + 1) as f64 / sweeps_run as f64,
+        });
+    }
+    if plan.t_sat.is_none() && satisfies(robustness) {
+        plan.t_sat = Some(t0 + time_s);
+        plan.sat_iter = Some(it0 + sweeps_run);
+    }
+    if robustness > plan.robustness {
+        plan.best_iter = it0 + sweeps_run;
+    }
+    plan.waypoints = p.waypoints_of(&y);
+    plan.signals = signals;
+    plan.robustness = robustness;
+    plan.smooth_robustness = smooth;
+    plan.iterations = it0 + sweeps_run;
+    plan.t_term = t0 + time_s;
+    // (the plan's stop stays the solver's unless the phase used up the time budget)
+    if stop == StopReason::TimeBudget {
+        plan.stop = stop;
+    }
+    plan.phases.push(Phase {
+        solver: PHASE,
+        iterations: sweeps_run,
+        stop,
+        robustness,
+        time_s,
+    });
+    if done.failures > 0 {
+        plan.qp_failures.add("FinishStep");
+    }
+    Ok(plan)
+}
