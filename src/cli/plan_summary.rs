@@ -131,6 +131,7 @@ pub fn summary(
     let why = if polish {
         r.phases
             .iter()
+            .filter(|ph| ph.solver != plan::finish::PHASE)
             .map(|ph| format!("{}: {}", ph.solver, stop_reason(ph.stop, method)))
             .collect::<Vec<_>>()
             .join("; then ")
@@ -143,6 +144,30 @@ pub fn summary(
         r.iterations, r.best_iter
     )
     .unwrap();
+    // The finishing phase: what it raised, from the phase before it.
+    if let Some(i) = r.phases.iter().position(|ph| ph.solver == plan::finish::PHASE) {
+        let ph = &r.phases[i];
+        // (the best of the phases before it: the plan it started from)
+        let before = r.phases[..i]
+            .iter()
+            .map(|ph| ph.robustness)
+            .fold(f64::NEG_INFINITY, f64::max);
+        writeln!(
+            o,
+            "finishing phase    {} sweep{}, robustness {} -> {} ({:.3} s; {})",
+            ph.iterations,
+            if ph.iterations == 1 { "" } else { "s" },
+            num(before),
+            num(ph.robustness),
+            ph.time_s,
+            match ph.stop {
+                plan::StopReason::MaxIter => "sweep limit".to_string(),
+                plan::StopReason::TimeBudget => "time budget used up".to_string(),
+                _ => "converged".to_string(),
+            }
+        )
+        .unwrap();
+    }
     match (r.t_sat, r.sat_iter) {
         (Some(t), Some(i)) => writeln!(o, "T_sat              {t:.4} s (iteration {i})").unwrap(),
         _ => writeln!(o, "T_sat              - (never satisfied)").unwrap(),
