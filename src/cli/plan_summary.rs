@@ -145,7 +145,11 @@ pub fn summary(
     )
     .unwrap();
     // The finishing phase: what it raised, from the phase before it.
-    if let Some(i) = r.phases.iter().position(|ph| ph.solver == plan::finish::PHASE) {
+    if let Some(i) = r
+        .phases
+        .iter()
+        .position(|ph| ph.solver == plan::finish::PHASE)
+    {
         let ph = &r.phases[i];
         // (the best of the phases before it: the plan it started from)
         let before = r.phases[..i]

@@ -375,7 +375,8 @@ pub const PHASE: &str = "finish";
 /// `first` with its plan finished (see the module doc): at most `sweeps` sweeps over `sets`,
 /// within `time_budget` seconds of the start of the whole solve when given. The result counts
 /// both: a sweep is an iteration numbered on from `first`'s, with its history entry; times
-/// are from the start of `first`; one more [`Phase`].
+/// are from the start of `first`; one more [`Phase`]. `first` comes back as it is when
+/// `sweeps` is 0, when it was interrupted or lost an agent, or when no time is left.
 pub fn finish_plan(
     p: &Problem,
     first: Plan,
@@ -384,6 +385,12 @@ pub fn finish_plan(
     k: f64,
     time_budget: Option<f64>,
 ) -> Result<Plan, PlanError> {
+    if sweeps == 0
+        || matches!(first.stop, StopReason::Interrupted | StopReason::PeerLost)
+        || time_budget.is_some_and(|b| b <= first.t_term)
+    {
+        return Ok(first);
+    }
     let start = Instant::now();
     let deadline = time_budget
         .map(|b| start + std::time::Duration::from_secs_f64((b - first.t_term).max(0.0)));

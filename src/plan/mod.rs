@@ -189,7 +189,7 @@ pub fn solve(
             let first = central::plan(p, s, progress)?;
             // Jointly over every agent: the centralized solver's finishing phase.
             let all: Vec<usize> = (0..p.agents()).collect();
-            finish_if(p, first, &[all], s.finish, s.k, s.time_budget)
+            finish::finish_plan(p, first, &[all], s.finish, s.k, s.time_budget)
         }
     }
 }
@@ -202,25 +202,6 @@ pub const RUN_SHARE: f64 = 0.9;
 /// phase of `finish` sweeps follows.
 pub(crate) fn run_budget(budget: Option<f64>, finish: usize) -> Option<f64> {
     budget.map(|b| if finish > 0 { b * RUN_SHARE } else { b })
-}
-
-/// The finishing phase on `first` ([`finish::finish_plan`]) unless it was interrupted, lost
-/// an agent or has no time left.
-fn finish_if(
-    p: &Problem,
-    first: Plan,
-    sets: &[Vec<usize>],
-    sweeps: usize,
-    k: f64,
-    time_budget: Option<f64>,
-) -> Result<Plan, PlanError> {
-    if sweeps == 0
-        || matches!(first.stop, StopReason::Interrupted | StopReason::PeerLost)
-        || time_budget.is_some_and(|b| b <= first.t_term)
-    {
-        return Ok(first);
-    }
-    finish::finish_plan(p, first, sets, sweeps, k, time_budget)
 }
 
 /// What follows FBDL's plan `first` in [`solve`] (and in a distributed plan, once the
@@ -236,7 +217,7 @@ pub fn after_fbdl(
     progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Plan, PlanError> {
     let each: Vec<Vec<usize>> = (0..p.agents()).map(|a| vec![a]).collect();
-    let first = finish_if(p, first, &each, finish, sqp.k, sqp.time_budget)?;
+    let first = finish::finish_plan(p, first, &each, finish, sqp.k, sqp.time_budget)?;
     let left = sqp.time_budget.map(|b| b - first.t_term);
     if polish.wanted(first.robustness)
         && !matches!(first.stop, StopReason::Interrupted | StopReason::PeerLost)
