@@ -26,7 +26,10 @@ Every agent of a mission is started with the same file and the same planner flag
 `stlc plan` takes them): it computes the same starts and schedule, owns only its own \
 waypoints, and exchanges with its peers only what the mission couples. `stlc plan \
 --distributed` starts them for you on one machine; on several, give each agent --listen and \
---connect endpoints (tcp/HOST:PORT) so that they can reach each other.
+--connect endpoints (tcp/HOST:PORT) so that they can reach each other. An agent writes its \
+part of FBDL's plan: the finishing phase (--finish) and the polish (--polish) work on the \
+gathered plan, so only `stlc plan --distributed` runs them (its launcher gathers the parts); \
+`stlc agent` ignores them.
 
 Exit status: 0 when the plan satisfies the mission, 3 when it does not, 4 when a peer was lost \
 or never showed up (the agent still writes the best plan it knew, marked incomplete), 130 when \

@@ -393,12 +393,16 @@ mod with_zenoh {
             "{}",
             String::from_utf8_lossy(&one.stderr)
         );
+        // Agents started by hand write FBDL's plan: the finishing phase runs only where the
+        // plan is gathered (`plan --distributed`'s launcher).
         let local = dir.join("local.json");
         stlc_cli(&[
             "plan",
             "specs/reach_avoid.stl",
             "--agents",
             "3",
+            "--finish",
+            "0",
             "--out",
             local.to_str().unwrap(),
         ]);
