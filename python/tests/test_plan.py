@@ -182,7 +182,11 @@ def test_the_gil_is_released_while_planning():
 
 def test_a_time_budget():
     m = stlc.load(SPECS / "reach_avoid.stl", agents=2)
-    p = m.plan(seed=2, time_budget=0.3, polish="never")
+    p = m.plan(seed=2, time_budget=0.3, polish="never", finish=0)
     assert p.stop == "TimeBudget" and p.t_term >= 0.3
+    # With the finishing phase the runs get 90% of the budget, the phase at most the rest.
+    p = m.plan(seed=2, time_budget=0.3, polish="never")
+    assert p.stop == "TimeBudget" and 0.27 <= p.t_term <= 0.4, p.t_term
+    assert p.phases[-1]["solver"] == "finish"
     with pytest.raises(stlc.PlanError, match="`time_budget` must be a positive number"):
         m.plan(time_budget=0)

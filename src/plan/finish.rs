@@ -26,13 +26,14 @@
 //! no step, when every trust region is below [`MIN_DELTA`], after `sweeps` sweeps, or at
 //! the time budget.
 
-use super::outcome::{HistoryEntry, Phase, Plan, StopReason, satisfies};
+use super::outcome::{HistoryEntry, Phase, Plan, Progress, StopReason, satisfies};
 use super::qp::{QpKind, Rows, clarabel_settings, lifted, solved};
 use super::{PlanError, Problem};
 use crate::ir::model::{Piece, pieces};
 use crate::ir::{Evaluator, SlotId};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSolver, IPSolver, NonnegativeConeT, SupportedConeT, ZeroConeT};
+use std::ops::ControlFlow;
 use std::time::Instant;
 
 /// Initial trust region, m per waypoint coordinate.
@@ -69,6 +70,8 @@ pub struct Finished {
     pub failures: usize,
     /// The exact and the smooth robustness (at the `k` given) after each sweep.
     pub history: Vec<(f64, f64)>,
+    /// Whether `on_sweep` stopped the phase.
+    pub stopped: bool,
 }
 
 /// One (agent, axis) polytope in clarabel's lifted form, over `[p¹..p^N, v¹..v^N]`.
@@ -122,7 +125,9 @@ fn block(p: &Problem, a: usize, l: usize) -> Block {
 
 /// Raises the exact robustness of the plan `y` (every agent's waypoints, laid out as
 /// [`Problem::hover`]) in place by at most `sweeps` sweeps over `sets` (see the module doc),
-/// stopping at `deadline`. `y` must be feasible; it stays feasible.
+/// stopping at `deadline`. `y` must be feasible; it stays feasible. After each sweep
+/// `on_sweep` gets its exact and smooth robustness, and stops the phase by returning
+/// `ControlFlow::Break` (then [`Finished::stopped`] is set).
 pub fn finish(
     p: &Problem,
     y: &mut [f64],
@@ -130,6 +135,7 @@ pub fn finish(
     sweeps: usize,
     k: f64,
     deadline: Option<Instant>,
+    on_sweep: &mut dyn FnMut(f64, f64) -> ControlFlow<()>,
 ) -> Result<Finished, PlanError> {
     let mut out = Finished::default();
     if sweeps == 0 || sets.is_empty() {
@@ -242,7 +248,12 @@ pub fn finish(
                 delta[si] *= 0.5;
             }
         }
-        out.history.push((rho, smooth_ev.smooth(&sig, k)));
+        let smooth = smooth_ev.smooth(&sig, k);
+        out.history.push((rho, smooth));
+        if on_sweep(rho, smooth).is_break() {
+            out.stopped = true;
+            break;
+        }
         if rho - rho_start < GAIN {
             break;
         }
@@ -384,6 +395,7 @@ pub fn finish_plan(
     sweeps: usize,
     k: f64,
     time_budget: Option<f64>,
+    progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Plan, PlanError> {
     if sweeps == 0
         || matches!(first.stop, StopReason::Interrupted | StopReason::PeerLost)
@@ -395,14 +407,28 @@ pub fn finish_plan(
     let deadline = time_budget
         .map(|b| start + std::time::Duration::from_secs_f64((b - first.t_term).max(0.0)));
     let mut y = p.flat(&first.waypoints);
-    let done = finish(p, &mut y, sets, sweeps, k, deadline)?;
+    let (it0, best0) = (first.iterations, first.robustness);
+    let mut sweep = 0;
+    let mut on_sweep = |r: f64, sm: f64| {
+        sweep += 1;
+        progress(&Progress {
+            iter: it0 + sweep,
+            robustness: r,
+            smooth_robustness: sm,
+            best: best0.max(r),
+            max_iter: it0 + sweeps,
+        })
+    };
+    let done = finish(p, &mut y, sets, sweeps, k, deadline, &mut on_sweep)?;
     let time_s = start.elapsed().as_secs_f64();
     let signals = p.signals(&y);
     let mut ev = Evaluator::new(p.tape);
     let robustness = ev.exact(&signals);
     let smooth = ev.smooth(&signals, k);
     let (it0, t0) = (first.iterations, first.t_term);
-    let stop = if deadline.is_some_and(|d| Instant::now() >= d) {
+    let stop = if done.stopped {
+        StopReason::Interrupted
+    } else if deadline.is_some_and(|d| Instant::now() >= d) {
         StopReason::TimeBudget
     } else if done.sweeps >= sweeps {
         StopReason::MaxIter
@@ -432,8 +458,9 @@ pub fn finish_plan(
     plan.smooth_robustness = smooth;
     plan.iterations = it0 + sweeps_run;
     plan.t_term = t0 + time_s;
-    // (the plan's stop stays the solver's unless the phase used up the time budget)
-    if stop == StopReason::TimeBudget {
+    // (the plan's stop stays the solver's unless the phase was stopped or used up the time
+    // budget)
+    if matches!(stop, StopReason::TimeBudget | StopReason::Interrupted) {
         plan.stop = stop;
     }
     plan.phases.push(Phase {

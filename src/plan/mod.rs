@@ -189,7 +189,7 @@ pub fn solve(
             let first = central::plan(p, s, progress)?;
             // Jointly over every agent: the centralized solver's finishing phase.
             let all: Vec<usize> = (0..p.agents()).collect();
-            finish::finish_plan(p, first, &[all], s.finish, s.k, s.time_budget)
+            finish::finish_plan(p, first, &[all], s.finish, s.k, s.time_budget, progress)
         }
     }
 }
@@ -217,7 +217,7 @@ pub fn after_fbdl(
     progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Plan, PlanError> {
     let each: Vec<Vec<usize>> = (0..p.agents()).map(|a| vec![a]).collect();
-    let first = finish::finish_plan(p, first, &each, finish, sqp.k, sqp.time_budget)?;
+    let first = finish::finish_plan(p, first, &each, finish, sqp.k, sqp.time_budget, progress)?;
     let left = sqp.time_budget.map(|b| b - first.t_term);
     if polish.wanted(first.robustness)
         && !matches!(first.stop, StopReason::Interrupted | StopReason::PeerLost)

@@ -195,7 +195,8 @@ fn the_finishing_phase_moves_only_the_agents_of_its_sets() {
         let first = plan::fbdl::plan(p, &s, sched, &mut plan::quiet).unwrap();
         let mut y = p.flat(&first.waypoints);
         let before = y.clone();
-        let done = plan::finish::finish(p, &mut y, &[vec![0]], 30, 50.0, None).unwrap();
+        let mut go = |_: f64, _: f64| std::ops::ControlFlow::Continue(());
+        let done = plan::finish::finish(p, &mut y, &[vec![0]], 30, 50.0, None, &mut go).unwrap();
         let per = y.len() / 2;
         assert_eq!(y[per..], before[per..]);
         assert!(done.steps >= 1 && done.kept <= done.steps, "{done:?}");
@@ -206,7 +207,7 @@ fn the_finishing_phase_moves_only_the_agents_of_its_sets() {
         }
         // No sweeps, no change.
         let mut z = before.clone();
-        let none = plan::finish::finish(p, &mut z, &[vec![0]], 0, 50.0, None).unwrap();
+        let none = plan::finish::finish(p, &mut z, &[vec![0]], 0, 50.0, None, &mut go).unwrap();
         assert_eq!((none.sweeps, z == before), (0, true));
     });
 }
