@@ -162,7 +162,7 @@ fn restart_targets(p: &Problem, seed: u64, attempt: usize) -> Vec<[f64; 3]> {
 /// centralized solver's multi-start uses the same points).
 pub(crate) fn restart_point(p: &Problem, seed: u64, attempt: usize) -> Result<Vec<f64>, PlanError> {
     let targets = restart_targets(p, seed, attempt);
-    let mut y = Vec::with_capacity(p.hover().len());
+    let mut y = Vec::with_capacity(p.agents() * 3 * p.n1());
     for (a, &target) in targets.iter().enumerate() {
         let mut agent = Agent::new(p, a, super::qp::Projector::ActiveSet)?;
         agent.fly_towards(target);

@@ -74,12 +74,16 @@ pub struct Finished {
     pub stopped: bool,
 }
 
+/// Rows of a block: `(row, column, value)` entries and the right-hand sides.
+struct Part {
+    entries: Vec<(usize, usize, f64)>,
+    b: Vec<f64>,
+}
+
 /// One (agent, axis) polytope in clarabel's lifted form, over `[p¹..p^N, v¹..v^N]`.
 struct Block {
-    eq: Vec<(usize, usize, f64)>,
-    eq_b: Vec<f64>,
-    ineq: Vec<(usize, usize, f64)>,
-    ineq_b: Vec<f64>,
+    eq: Part,
+    ineq: Part,
 }
 
 /// Agent `a`'s polytope on axis `l`, its workspace rows tightened by `A dt² / 8` (`A` the
@@ -104,19 +108,21 @@ fn block(p: &Problem, a: usize, l: usize) -> Block {
         })
         .next()
         .unwrap_or(0);
+    let part = |b: &[f64]| Part {
+        entries: Vec::new(),
+        b: b.to_vec(),
+    };
     let mut out = Block {
-        eq: Vec::new(),
-        eq_b: b[..eq_rows].to_vec(),
-        ineq: Vec::new(),
-        ineq_b: b[eq_rows..].to_vec(),
+        eq: part(&b[..eq_rows]),
+        ineq: part(&b[eq_rows..]),
     };
     for c in 0..amat.n {
         for k in amat.colptr[c]..amat.colptr[c + 1] {
             let r = amat.rowval[k];
             if r < eq_rows {
-                out.eq.push((r, c, amat.nzval[k]));
+                out.eq.entries.push((r, c, amat.nzval[k]));
             } else {
-                out.ineq.push((r - eq_rows, c, amat.nzval[k]));
+                out.ineq.entries.push((r - eq_rows, c, amat.nzval[k]));
             }
         }
     }
@@ -169,7 +175,17 @@ pub fn finish(
     let mut cand_y = y.to_vec();
     let mut delta = vec![START_DELTA; sets.len()];
     let mut model: Vec<Piece> = Vec::new();
-    let mut smooth_ev = Evaluator::new(p.tape);
+    // The terms each set reads.
+    let mine_of: Vec<Vec<SlotId>> = sets
+        .iter()
+        .map(|set| {
+            terms
+                .iter()
+                .filter(|(_, ag)| ag.iter().any(|a| set.contains(a)))
+                .map(|(s, _)| *s)
+                .collect()
+        })
+        .collect();
     for _ in 0..sweeps {
         if deadline.is_some_and(|d| Instant::now() >= d) || delta.iter().all(|&d| d < MIN_DELTA) {
             break;
@@ -183,12 +199,7 @@ pub fn finish(
         }
         out.sweeps += 1;
         let rho_start = rho;
-        for (si, set) in sets.iter().enumerate() {
-            let mine: Vec<SlotId> = terms
-                .iter()
-                .filter(|(_, ag)| ag.iter().any(|a| set.contains(a)))
-                .map(|(s, _)| *s)
-                .collect();
+        for (si, (set, mine)) in sets.iter().zip(&mine_of).enumerate() {
             if mine.is_empty() {
                 continue;
             }
@@ -211,7 +222,7 @@ pub fn finish(
                 }
                 let level = m + LEVEL * delta[si];
                 model.clear();
-                for &s in &mine {
+                for &s in mine {
                     if ev.value(s, 0) <= level {
                         pieces(&ev, s, 0, level, samples, MAX_PIECES, &mut model);
                     }
@@ -248,7 +259,8 @@ pub fn finish(
                 delta[si] *= 0.5;
             }
         }
-        let smooth = smooth_ev.smooth(&sig, k);
+        // (the candidate's evaluator is free until the next step, which refills it whole)
+        let smooth = cand_ev.smooth(&sig, k);
         out.history.push((rho, smooth));
         if on_sweep(rho, smooth).is_break() {
             out.stopped = true;
@@ -282,42 +294,41 @@ fn epigraph(
     let cur = |i: usize, l: usize, j: usize| y[(set[i] * 3 + l) * n1 + j];
     let (mut ti, mut tj, mut tv) = (Vec::new(), Vec::new(), Vec::new());
     let mut rhs = Vec::new();
-    // Equalities first (clarabel's cones in row order), then inequalities.
     let mut row = 0;
+    // Appends `part` with its columns from `c0` on.
+    let mut append = |part: &Part, c0: usize, row: &mut usize, rhs: &mut Vec<f64>| {
+        for &(r, c, v) in &part.entries {
+            ti.push(*row + r);
+            tj.push(c0 + c);
+            tv.push(v);
+        }
+        rhs.extend_from_slice(&part.b);
+        *row += part.b.len();
+    };
+    // Equalities first (clarabel's cones in row order), then inequalities.
     for (i, &a) in set.iter().enumerate() {
         for (l, blk) in blocks[a].iter().enumerate() {
-            let c0 = (i * 3 + l) * 2 * n;
-            for &(r, c, v) in &blk.eq {
-                ti.push(row + r);
-                tj.push(c0 + c);
-                tv.push(v);
-            }
-            rhs.extend_from_slice(&blk.eq_b);
-            row += blk.eq_b.len();
+            append(&blk.eq, (i * 3 + l) * 2 * n, &mut row, &mut rhs);
         }
     }
     let eq = row;
     for (i, &a) in set.iter().enumerate() {
         for (l, blk) in blocks[a].iter().enumerate() {
             let c0 = (i * 3 + l) * 2 * n;
-            for &(r, c, v) in &blk.ineq {
-                ti.push(row + r);
-                tj.push(c0 + c);
-                tv.push(v);
-            }
-            rhs.extend_from_slice(&blk.ineq_b);
-            row += blk.ineq_b.len();
-            // The trust region.
+            append(&blk.ineq, c0, &mut row, &mut rhs);
+            // The trust region: p^j ≤ y0 + Δ, −p^j ≤ −(y0 − Δ).
+            let mut trust = Part {
+                entries: Vec::with_capacity(2 * n),
+                b: Vec::with_capacity(2 * n),
+            };
             for j in 1..=n {
                 let y0 = cur(i, l, j);
                 for (s, bound) in [(1.0, y0 + delta), (-1.0, -(y0 - delta))] {
-                    ti.push(row);
-                    tj.push(c0 + j - 1);
-                    tv.push(s);
-                    rhs.push(bound);
-                    row += 1;
+                    trust.entries.push((trust.b.len(), j - 1, s));
+                    trust.b.push(bound);
                 }
             }
+            append(&trust, c0, &mut row, &mut rhs);
         }
     }
     // The pieces: t − Σ c p ≤ ρ_i − Σ c p₀.

@@ -175,22 +175,16 @@ impl SplineMap {
     /// registers dirty, which made every later `exp` of the (SSE) tape code about 15× slower
     /// (docs/performance.md).
     pub fn apply(&self, which: usize, w: &[f64], out: &mut [f64]) {
-        let n1 = self.segments + 1;
-        let r = &self.rows[which];
         for (k, o) in out.iter_mut().enumerate().take(self.samples) {
-            let row = &r[k * n1..k * n1 + self.width(k)];
-            *o = row.iter().zip(w).map(|(a, b)| a * b).sum();
+            *o = self.row(which, k).iter().zip(w).map(|(a, b)| a * b).sum();
         }
     }
 
     /// `out += Lᵀ g` for one axis (see [`SplineMap::apply`]).
     pub fn apply_transpose(&self, which: usize, g: &[f64], out: &mut [f64]) {
-        let n1 = self.segments + 1;
-        let r = &self.rows[which];
         for (k, gk) in g.iter().enumerate().take(self.samples) {
             if *gk != 0.0 {
-                let row = &r[k * n1..k * n1 + self.width(k)];
-                for (o, a) in out.iter_mut().zip(row) {
+                for (o, a) in out.iter_mut().zip(self.row(which, k)) {
                     *o += a * gk;
                 }
             }
