@@ -250,10 +250,12 @@ pub struct Options {
     pub projector: crate::plan::qp::Projector,
     /// Anytime planning: seconds per run (`stlc plan --time-budget`), both solvers.
     pub time_budget: Option<f64>,
-    /// FBDL's improvement restarts after a satisfying run (`stlc plan --improve`).
+    /// Improvement restarts after a satisfying run, both solvers (`stlc plan --improve`).
     pub improve: usize,
     /// Sweeps of the finishing phase, both solvers (`stlc plan --finish`).
     pub finish: usize,
+    /// The centralized solver's algorithm, its runs and the polish (`stlc plan --central`).
+    pub central: plan::Algorithm,
 }
 
 impl Default for Options {
@@ -265,6 +267,7 @@ impl Default for Options {
             time_budget: None,
             improve: plan::DEFAULT_IMPROVE,
             finish: plan::DEFAULT_FINISH,
+            central: plan::Algorithm::Spg,
         }
     }
 }
@@ -279,11 +282,15 @@ pub fn method(inst: &Instance, solver: Solver, seed: u64, opts: &Options) -> Met
         time_budget,
         improve,
         finish,
+        central,
     } = *opts;
     let k = crate::ir::DEFAULT_K;
     let sqp = plan::SqpSettings {
+        algorithm: central,
+        max_iter: central.default_max_iter(),
         k,
         time_budget,
+        improve,
         finish,
         seed,
         ..Default::default()
@@ -341,10 +348,18 @@ pub fn run(study: &Study, seed: u64, solver: Solver, opts: &Options) -> Result<R
         }
         _ => String::new(),
     };
-    let improve_flag = match &m {
-        Method::Fbdl { settings, .. } if settings.improve != plan::DEFAULT_IMPROVE => {
-            format!(" --improve {}", settings.improve)
-        }
+    let improve_flag = if opts.improve != plan::DEFAULT_IMPROVE {
+        format!(" --improve {}", opts.improve)
+    } else {
+        String::new()
+    };
+    // The centralized algorithm matters to the centralized runs and to a polish.
+    let central_flag = match &m {
+        Method::Fbdl {
+            polish: Polish::Never,
+            ..
+        } => String::new(),
+        _ if opts.central != plan::Algorithm::Spg => format!(" --central {}", opts.central.name()),
         _ => String::new(),
     };
     let finish_flag = if opts.finish != plan::DEFAULT_FINISH {
@@ -372,7 +387,7 @@ pub fn run(study: &Study, seed: u64, solver: Solver, opts: &Options) -> Result<R
         evaluation_s: r.tape_s,
         stop: r.stop.name().to_string(),
         replay: format!(
-            "stlc bench {suite} --seed {seed} --runs 1 --solver {}{polish_flag}{projection_flag}{improve_flag}{finish_flag}{budget_flag}",
+            "stlc bench {suite} --seed {seed} --runs 1 --solver {}{polish_flag}{projection_flag}{central_flag}{improve_flag}{finish_flag}{budget_flag}",
             m.name()
         ),
     })

@@ -651,6 +651,7 @@ const SETTINGS: &[&str] = &[
     "finish",
     "k_steps",
     "polish",
+    "central",
     "budget",
     "projection",
     "gamma",
@@ -885,8 +886,8 @@ impl Mission {
     ///         iterate; returning False stops planning and returns the best plan so far
     ///         (`plan.stop == "Interrupted"`, `plan.complete == False`); an exception it
     ///         raises propagates.
-    ///     max_iter: iteration limit of one run (default 2000 for fbdl, 500 for
-    ///         centralized).
+    ///     max_iter: iteration limit of one run (default 2000; 500 for
+    ///         central="sqp").
     ///     patience, threshold: FBDL stops a run when the best exact robustness has not
     ///         grown by more than `threshold` m (default 1e-4) in `patience` iterations
     ///         (default 150).
@@ -894,9 +895,9 @@ impl Mission {
     ///     restarts: multi-start: runs from random feasible points after an
     ///         unsatisfied run, both solvers (default 10; 0 is the paper's Algorithm 1
     ///         alone).
-    ///     improve: FBDL improvement restarts: runs from random feasible points once the
-    ///         mission is satisfied, keeping the plan with the largest exact robustness
-    ///         (default 4; 0 stops at the first satisfying run).
+    ///     improve: improvement restarts, both solvers: runs from random feasible points
+    ///         once the mission is satisfied, keeping the plan with the largest exact
+    ///         robustness (default 4; 0 stops at the first satisfying run).
     ///     finish: sweeps of the finishing phase, both solvers: trust-region steps that
     ///         raise the plan's exact robustness directly, each agent in turn for FBDL, all
     ///         jointly for the centralized solver (default 30; 0 turns it off).
@@ -904,6 +905,9 @@ impl Mission {
     ///         (default 1).
     ///     polish: when the centralized solver polishes FBDL's plan: "unsatisfied" (the
     ///         default), "always" (or True), "never" (or False).
+    ///     central: the centralized solver's algorithm, for solver="centralized" and the
+    ///         polish: "spg" (spectral projected gradient, the default) or "sqp" (SQP with
+    ///         an L-BFGS matrix, as Fly-by-Logic with IPOPT; slower).
     ///     budget: FBDL iterations of all runs together (default 10000).
     ///     projection: how FBDL's projections are solved: "active-set" (the default) or
     ///         "clarabel".
@@ -1094,6 +1098,13 @@ fn set(
                         ));
                     }
                 }
+            }
+        }
+        "central" => {
+            r.central = match value.extract::<String>().as_deref() {
+                Ok("spg") => plan::Algorithm::Spg,
+                Ok("sqp") => plan::Algorithm::Sqp,
+                _ => return Err(PlanError::new_err("`central` must be \"spg\" or \"sqp\"")),
             }
         }
         "projection" => {

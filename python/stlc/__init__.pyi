@@ -192,6 +192,7 @@ class Mission:
         finish: int = 30,
         k_steps: int = 1,
         polish: Union[Literal["never", "unsatisfied", "always"], bool] = "unsatisfied",
+        central: Literal["spg", "sqp"] = "spg",
         budget: int = 10000,
         projection: Literal["active-set", "clarabel"] = "active-set",
         gamma: Optional[float] = None,

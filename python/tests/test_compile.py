@@ -103,7 +103,7 @@ def test_help_explains_every_setting():
     doc = stlc.Mission.plan.__doc__
     for name in [
         "seed", "solver", "starts", "threads", "progress", "max_iter", "patience",
-        "threshold", "alpha", "restarts", "improve", "finish", "k_steps", "polish", "budget", "projection",
+        "threshold", "alpha", "restarts", "improve", "finish", "k_steps", "polish", "central", "budget", "projection",
         "gamma", "k:", "smoothing", "groups", "block",
     ]:
         assert name in doc, name

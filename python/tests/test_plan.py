@@ -32,6 +32,17 @@ def test_plan_equals_the_cli_bit_for_bit(cli_plan, spec, agents, solver):
     assert got.robustness == want["robustness"]
 
 
+@pytest.mark.parametrize("central", ["spg", "sqp"])
+def test_the_centralized_algorithm_is_the_cli_flag(cli_plan, central):
+    flags = ["--max-iter", "20", "--restarts", "1", "--improve", "1", "--finish", "2"]
+    want = cli_plan(SPECS / "reach_avoid.stl", "--agents", "2", "--seed", "5",
+                    "--solver", "centralized", "--central", central, *flags)
+    got = stlc.load(SPECS / "reach_avoid.stl", agents=2).plan(
+        seed=5, solver="centralized", central=central, max_iter=20, restarts=1, improve=1,
+        finish=2)
+    assert without_timings(json.loads(got.to_json())) == without_timings(want)
+
+
 def test_the_default_plan_equals_the_cli(cli_plan):
     want = cli_plan(SPECS / "reach_avoid.stl", "--agents", "2", "--seed", "3")
     p = stlc.load(SPECS / "reach_avoid.stl", agents=2).plan(seed=3)
@@ -102,6 +113,8 @@ def test_bad_settings_are_named():
         m.plan(solver="ipopt")
     with pytest.raises(stlc.PlanError, match="`polish`"):
         m.plan(polish="sometimes")
+    with pytest.raises(stlc.PlanError, match="`central` must be \"spg\" or \"sqp\""):
+        m.plan(central="ipopt")
     with pytest.raises(TypeError, match="unexpected keyword argument 'alpah'"):
         m.plan(alpah=0.1)
     with pytest.raises(TypeError, match="`budget` must be a whole number"):

@@ -61,13 +61,17 @@ pub struct Args {
     /// `500ms`, `2min`); T_term is then the budget.
     #[arg(long, value_name = "DURATION", value_parser = super::values::duration)]
     time_budget: Option<f64>,
-    /// FBDL's improvement restarts after a satisfying run (as `stlc plan --improve`; 0 stops
-    /// at the first satisfying run, as the paper's algorithm).
+    /// Improvement restarts after a satisfying run, both solvers (as `stlc plan --improve`; 0
+    /// stops at the first satisfying run, as the paper's algorithm).
     #[arg(long, value_name = "N", default_value_t = stlc::plan::DEFAULT_IMPROVE)]
     improve: usize,
     /// Sweeps of the finishing phase, both solvers (as `stlc plan --finish`; 0 turns it off).
     #[arg(long, value_name = "N", default_value_t = stlc::plan::DEFAULT_FINISH)]
     finish: usize,
+    /// The centralized solver's algorithm, its runs and the polish (as `stlc plan --central`).
+    #[arg(long, value_enum, value_name = "ALGORITHM",
+          default_value_t = super::values::CentralArg(stlc::plan::Algorithm::Spg))]
+    central: super::values::CentralArg,
     /// Write every run (seed, starts, figures) and the summary as JSON.
     #[arg(long, short, value_name = "FILE")]
     out: Option<String>,
@@ -165,6 +169,7 @@ pub fn run(args: Args) -> Exit {
         time_budget: args.time_budget,
         improve: args.improve,
         finish: args.finish,
+        central: args.central.0,
     };
     let mut runs = Vec::new();
     for study in &studies {

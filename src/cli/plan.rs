@@ -1,7 +1,7 @@
 //! `stlc plan FILE`: trajectories that satisfy the mission, by FBDL (Algorithm 1).
 
 use super::plan_summary::{read_starts, summary};
-use super::values::{PolishArg, ProjectionArg, SolverArg, plan_error};
+use super::values::{CentralArg, PolishArg, ProjectionArg, SolverArg, plan_error};
 use super::{Color, Exit, SmoothArgs};
 use std::fmt::Write;
 use std::io::IsTerminal;
@@ -25,10 +25,15 @@ pub struct SolveArgs {
     /// the mission's order.
     #[arg(long, value_name = "FILE")]
     starts: Option<String>,
-    /// The method: FBDL (Algorithm 1, distributed) or the centralized SQP baseline.
+    /// The method: FBDL (Algorithm 1, distributed) or the centralized solver (every agent
+    /// jointly, by --central).
     #[arg(long, value_enum, default_value_t = SolverArg(Solver::Fbdl))]
     solver: SolverArg,
-    /// Iteration limit of one run (default: 2000 for fbdl, 500 for centralized).
+    /// The centralized solver's algorithm, for --solver centralized and for --polish.
+    #[arg(long, value_enum, value_name = "ALGORITHM",
+          default_value_t = CentralArg(plan::Algorithm::Spg))]
+    central: CentralArg,
+    /// Iteration limit of one run (default: 2000; 500 for --central sqp).
     #[arg(long, value_name = "R")]
     max_iter: Option<usize>,
     /// Stop when the best exact robustness has not grown by more than --threshold in this
@@ -46,8 +51,8 @@ pub struct SolveArgs {
     /// paper's Algorithm 1 alone (and one centralized solve from hover).
     #[arg(long, value_name = "R", default_value_t = plan::DEFAULT_RESTARTS)]
     restarts: usize,
-    /// FBDL improvement restarts: once a run satisfies the mission, start again (up to N
-    /// times) from new random feasible initial points and keep the plan with the largest
+    /// Improvement restarts, both solvers: once a run satisfies the mission, start again (up
+    /// to N times) from new random feasible initial points and keep the plan with the largest
     /// exact robustness; 0 stops at the first satisfying run, as the paper's algorithm does.
     #[arg(long, value_name = "N", default_value_t = plan::DEFAULT_IMPROVE)]
     improve: usize,
@@ -61,9 +66,9 @@ pub struct SolveArgs {
     /// k x 4, up to this many times (before any restart); 0 is the paper's algorithm.
     #[arg(long, value_name = "N", default_value_t = plan::DEFAULT_K_STEPS)]
     k_steps: usize,
-    /// FBDL: when to polish the plan with the centralized solver (SQP started from FBDL's
-    /// plan, run to a local optimum; a joint, not distributed, solve). `--polish` alone is
-    /// `always`.
+    /// FBDL: when to polish the plan with the centralized solver (--central started from
+    /// FBDL's plan, run to a local optimum; a joint, not distributed, solve). `--polish` alone
+    /// is `always`.
     #[arg(long, value_enum, value_name = "WHEN", default_value_t = PolishArg(Polish::Unsatisfied),
           num_args = 0..=1, default_missing_value = "always")]
     polish: PolishArg,
@@ -128,6 +133,7 @@ impl SolveArgs {
             put("starts", s.clone());
         }
         put("solver", name(&self.solver));
+        put("central", name(&self.central));
         if let Some(n) = self.max_iter {
             put("max-iter", n.to_string());
         }
@@ -242,6 +248,7 @@ pub fn setup(a: &SolveArgs) -> Result<Setup, Exit> {
         finish: a.finish,
         k_steps: a.k_steps,
         polish: a.polish.0,
+        central: a.central.0,
         budget: a.budget,
         projector: a.projection.0,
         gamma: a.gamma,

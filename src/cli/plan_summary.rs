@@ -89,10 +89,15 @@ pub fn summary(
         Method::Fbdl {
             settings: s,
             schedule: sched,
+            sqp,
             ..
         } => format!(
             "fbdl{}, alpha = {}, {} group{}{}",
-            if polish { " + centralized polish" } else { "" },
+            if polish {
+                format!(" + centralized polish ({})", sqp.algorithm.name().to_uppercase())
+            } else {
+                String::new()
+            },
             s.alpha,
             sched.groups.len(),
             if sched.groups.len() == 1 { "" } else { "s" },
@@ -102,9 +107,15 @@ pub fn summary(
                 String::new()
             }
         ),
-        Method::Centralized(_) => {
-            format!("centralized SQP (L-BFGS memory {})", plan::central::MEMORY)
-        }
+        Method::Centralized(sqp) => match sqp.algorithm {
+            plan::Algorithm::Spg => format!(
+                "centralized SPG (non-monotone memory {})",
+                plan::central::SPG_MEMORY
+            ),
+            plan::Algorithm::Sqp => {
+                format!("centralized SQP (L-BFGS memory {})", plan::central::MEMORY)
+            }
+        },
     };
     writeln!(
         o,

@@ -79,6 +79,31 @@ impl clap::ValueEnum for ProjectionArg {
     }
 }
 
+/// `--central`: the centralized solver's algorithm.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct CentralArg(pub plan::Algorithm);
+
+impl clap::ValueEnum for CentralArg {
+    fn value_variants<'a>() -> &'a [Self] {
+        &[CentralArg(plan::Algorithm::Spg), CentralArg(plan::Algorithm::Sqp)]
+    }
+
+    fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
+        use clap::builder::PossibleValue;
+        let help = match self.0 {
+            plan::Algorithm::Spg => {
+                "Spectral projected gradient: each agent's exact projection, one tape pass per \
+                 iteration"
+            }
+            plan::Algorithm::Sqp => {
+                "Sequential quadratic programming with an L-BFGS matrix, one QP of the whole \
+                 fleet per iteration (as Fly-by-Logic with IPOPT; slower)"
+            }
+        };
+        Some(PossibleValue::new(self.0.name()).help(help))
+    }
+}
+
 /// What the planner refused (a setting, said with its command-line flag; a start; ...),
 /// rendered as a diagnostic; exit 2.
 pub fn plan_error(e: plan::PlanError, color: Color) -> Exit {

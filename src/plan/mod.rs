@@ -45,7 +45,7 @@ use nalgebra::Vector3;
 use std::ops::ControlFlow;
 
 pub use agent::{Agent, Exchange, Shared};
-pub use central::{Polish, SqpSettings};
+pub use central::{Algorithm, Polish, SqpSettings};
 pub use outcome::{
     HistoryEntry, Phase, Plan, Progress, Projections, QpFailures, StopReason, satisfies,
 };

@@ -4,7 +4,7 @@
 //! [`Method`] that [`super::solve`] runs. Both front ends build a `Request`, so a plan asked
 //! for with the same options is the same plan whichever asked.
 
-use super::central::{self, Polish, SqpSettings};
+use super::central::{Algorithm, Polish, SqpSettings};
 use super::qp::Projector;
 use super::{
     DEFAULT_ALPHA, DEFAULT_BUDGET, DEFAULT_FINISH, DEFAULT_IMPROVE, DEFAULT_K_STEPS,
@@ -20,7 +20,8 @@ pub struct Request {
     pub solver: Solver,
     /// Seed of the random starts and restarts (default: the file's `seed`, else 1).
     pub seed: Option<u64>,
-    /// Iteration limit of one run (default: 2000 for FBDL, 500 for the centralized solver).
+    /// Iteration limit of one run (default: 2000 for FBDL and the centralized solver's SPG,
+    /// 500 for its SQP).
     pub max_iter: Option<usize>,
     /// FBDL stops when the best robustness has not grown by more than `threshold` in this
     /// many iterations.
@@ -31,8 +32,8 @@ pub struct Request {
     pub alpha: f64,
     /// Multi-start, both solvers: runs from random feasible points after an unsatisfied run.
     pub restarts: usize,
-    /// FBDL improvement restarts: runs from random feasible points after the mission is
-    /// satisfied, keeping the best plan ([`Settings::improve`]).
+    /// Improvement restarts, both solvers: runs from random feasible points after the
+    /// mission is satisfied, keeping the best plan ([`Settings::improve`]).
     pub improve: usize,
     /// Sweeps of the finishing phase, both solvers ([`Settings::finish`]).
     pub finish: usize,
@@ -40,6 +41,8 @@ pub struct Request {
     pub k_steps: usize,
     /// When the centralized solver polishes FBDL's plan.
     pub polish: Polish,
+    /// The centralized solver's algorithm (its own runs and the polish).
+    pub central: Algorithm,
     /// FBDL: iterations of all runs together.
     pub budget: usize,
     /// FBDL: how the projections are solved.
@@ -74,6 +77,7 @@ impl Default for Request {
             finish: DEFAULT_FINISH,
             k_steps: DEFAULT_K_STEPS,
             polish: Polish::Unsatisfied,
+            central: Algorithm::Spg,
             budget: DEFAULT_BUDGET,
             projector: Projector::ActiveSet,
             gamma: None,
@@ -153,7 +157,7 @@ impl Request {
     fn settings(&self, k: f64, seed: u64) -> (Settings, SqpSettings) {
         let max_iter = self.max_iter.unwrap_or(match self.solver {
             Solver::Fbdl => DEFAULT_MAX_ITER,
-            Solver::Centralized => central::DEFAULT_MAX_ITER,
+            Solver::Centralized => self.central.default_max_iter(),
         });
         let settings = Settings {
             k,
@@ -173,14 +177,16 @@ impl Request {
             time_budget: self.time_budget,
         };
         let sqp = SqpSettings {
+            algorithm: self.central,
             k,
             max_iter: match self.solver {
                 Solver::Centralized => max_iter,
-                Solver::Fbdl => central::DEFAULT_MAX_ITER,
+                Solver::Fbdl => self.central.default_max_iter(),
             },
             time_budget: self.time_budget,
             finish: self.finish,
             restarts: self.restarts,
+            improve: self.improve,
             seed,
             ..SqpSettings::default()
         };

@@ -37,31 +37,96 @@ fn centralized_solves_reach_avoid_to_a_local_optimum_within_the_limits() {
     let study = &bench::suite("reach_avoid:2").unwrap()[0];
     let inst = bench::instance(study, 1).unwrap();
     let p = Problem::new(&inst.mission, &inst.tape, inst.starts.clone()).unwrap();
-    let plan = plan::central::plan(&p, &Default::default(), &mut plan::quiet).unwrap();
-    assert!(plan.robustness > 0.0, "{}", plan.robustness);
-    assert!(
-        matches!(
-            plan.stop,
-            plan::StopReason::Converged | plan::StopReason::LineSearch
-        ),
-        "{:?} after {} iterations",
-        plan.stop,
-        plan.iterations
-    );
-    assert_eq!(plan.qp_failures.total(), 0);
-    assert!(plan.t_sat.is_some());
-    let iters: Vec<usize> = plan.history.iter().map(|h| h.iter).collect();
-    assert_eq!(iters, (0..=plan.iterations).collect::<Vec<_>>());
-    super::plan::assert_flyable(&inst.mission, &p, &plan);
-    // Monotone: every accepted step increased the smooth robustness (Armijo).
-    for w in plan.history.windows(2) {
+    // One run of each algorithm, as the paper's baseline: no restarts, no finishing phase.
+    for algorithm in [plan::Algorithm::Sqp, plan::Algorithm::Spg] {
+        let s = plan::SqpSettings {
+            algorithm,
+            max_iter: algorithm.default_max_iter(),
+            restarts: 0,
+            improve: 0,
+            finish: 0,
+            ..Default::default()
+        };
+        let plan = plan::central::plan(&p, &s, &mut plan::quiet).unwrap();
+        assert!(plan.robustness > 0.0, "{algorithm:?}: {}", plan.robustness);
         assert!(
-            w[1].smooth_robustness > w[0].smooth_robustness,
-            "{:?} -> {:?}",
-            w[0],
-            w[1]
+            matches!(
+                plan.stop,
+                plan::StopReason::Converged
+                    | plan::StopReason::LineSearch
+                    | plan::StopReason::Stalled
+            ),
+            "{algorithm:?}: {:?} after {} iterations",
+            plan.stop,
+            plan.iterations
         );
+        assert_eq!(plan.qp_failures.total(), 0);
+        assert!(plan.t_sat.is_some());
+        assert_eq!(plan.phases.len(), 1);
+        let iters: Vec<usize> = plan.history.iter().map(|h| h.iter).collect();
+        assert_eq!(iters, (0..=plan.iterations).collect::<Vec<_>>());
+        super::plan::assert_flyable(&inst.mission, &p, &plan);
+        match algorithm {
+            // Monotone: every accepted step increased the smooth robustness (Armijo).
+            plan::Algorithm::Sqp => {
+                for w in plan.history.windows(2) {
+                    assert!(
+                        w[1].smooth_robustness > w[0].smooth_robustness,
+                        "{:?} -> {:?}",
+                        w[0],
+                        w[1]
+                    );
+                }
+            }
+            // Non-monotone: each accepted step is above the lowest of the last MEMORY values.
+            plan::Algorithm::Spg => {
+                let m = plan::central::SPG_MEMORY;
+                let h = &plan.history;
+                for i in 1..h.len() {
+                    let low = h[i.saturating_sub(m)..i]
+                        .iter()
+                        .map(|e| e.smooth_robustness)
+                        .fold(f64::INFINITY, f64::min);
+                    assert!(h[i].smooth_robustness >= low, "iteration {i}: {:?}", h[i]);
+                }
+                // Not merely non-monotone: the smooth robustness rose overall.
+                assert!(h.last().unwrap().smooth_robustness > h[0].smooth_robustness + 1.0);
+            }
+        }
     }
+}
+
+#[test]
+fn spg_is_as_good_as_sqp_at_a_fraction_of_the_qp_time() {
+    // reach_avoid D = 4, seed 1: both algorithms from hover alone. SPG's iterations cost one
+    // projection per block instead of an interior-point QP of the fleet.
+    let study = &bench::suite("reach_avoid:4").unwrap()[0];
+    let inst = bench::instance(study, 1).unwrap();
+    let p = Problem::new(&inst.mission, &inst.tape, inst.starts.clone()).unwrap();
+    let run = |algorithm: plan::Algorithm| {
+        let s = plan::SqpSettings {
+            algorithm,
+            max_iter: algorithm.default_max_iter(),
+            restarts: 0,
+            improve: 0,
+            finish: 0,
+            ..Default::default()
+        };
+        plan::central::plan(&p, &s, &mut plan::quiet).unwrap()
+    };
+    let (sqp, spg) = (run(plan::Algorithm::Sqp), run(plan::Algorithm::Spg));
+    assert!(sqp.satisfied() && spg.satisfied());
+    assert!(
+        spg.robustness >= sqp.robustness - 0.02,
+        "SPG {} against SQP {}",
+        spg.robustness,
+        sqp.robustness
+    );
+    // Projections are counted, QPs are not: SPG solved 3 per agent and iteration (and one
+    // more trial when it stopped at a first-order point).
+    let n = spg.projections.total();
+    assert!((3 * 4 * spg.iterations..=3 * 4 * (spg.iterations + 1)).contains(&n), "{n}");
+    assert_eq!(sqp.projections.total(), 0);
 }
 
 #[test]
@@ -132,6 +197,36 @@ fn improvement_restarts_follow_a_satisfying_run_and_keep_the_best_plan() {
         assert_eq!(b.history[b.best_iter].robustness, b.robustness);
         super::plan::assert_flyable(&inst.mission, p, &b);
     });
+}
+
+#[test]
+fn the_centralized_solver_improves_a_satisfying_plan_too() {
+    // reach_avoid D = 2, seed 5: SPG from hover satisfies the mission with 0.149 (when this
+    // was written); its improvement restarts, from FBDL's restart points, find 0.195.
+    let study = &bench::suite("reach_avoid:2").unwrap()[0];
+    let inst = bench::instance(study, 5).unwrap();
+    let p = Problem::new(&inst.mission, &inst.tape, inst.starts.clone()).unwrap();
+    let with = |improve| plan::SqpSettings {
+        improve,
+        seed: 5,
+        finish: 0,
+        ..Default::default()
+    };
+    let a = plan::central::plan(&p, &with(0), &mut plan::quiet).unwrap();
+    let b = plan::central::plan(&p, &with(4), &mut plan::quiet).unwrap();
+    assert!(a.satisfied(), "{}", a.robustness);
+    assert!(
+        b.robustness > a.robustness + 0.01,
+        "{} vs {}",
+        b.robustness,
+        a.robustness
+    );
+    assert_eq!(a.phases.len(), 1);
+    assert_eq!(b.phases.len(), 5);
+    assert!(b.phases.iter().all(|ph| ph.solver == "centralized"));
+    assert_starts_with(&b, &a);
+    assert_eq!(b.history[b.best_iter].robustness, b.robustness);
+    super::plan::assert_flyable(&inst.mission, &p, &b);
 }
 
 #[test]
@@ -218,7 +313,10 @@ fn the_centralized_solver_restarts_while_unsatisfied() {
     // this was written); its multi-start satisfies it (0.23) from FBDL's restart points.
     on_instance("reach_avoid_until", 4, |inst, p, _| {
         let sqp = |restarts| plan::SqpSettings {
+            algorithm: plan::Algorithm::Sqp,
+            max_iter: plan::central::DEFAULT_MAX_ITER,
             restarts,
+            improve: 0,
             seed: 4,
             finish: 0,
             ..Default::default()

@@ -37,7 +37,20 @@ fn the_default_request_is_the_documented_default() {
     );
     assert_eq!(schedule, plan::Schedule::default_for(&m));
     assert_eq!(polish, plan::Polish::Unsatisfied);
-    assert_eq!(sqp.max_iter, plan::central::DEFAULT_MAX_ITER);
+    assert_eq!(sqp.algorithm, plan::Algorithm::Spg);
+    assert_eq!(sqp.max_iter, plan::central::DEFAULT_SPG_MAX_ITER);
+    assert_eq!(sqp.improve, plan::DEFAULT_IMPROVE);
+    let sqp_polish = Request {
+        central: plan::Algorithm::Sqp,
+        ..Request::default()
+    };
+    match sqp_polish.method(&m).unwrap() {
+        Method::Fbdl { sqp, .. } => {
+            assert_eq!(sqp.algorithm, plan::Algorithm::Sqp);
+            assert_eq!(sqp.max_iter, plan::central::DEFAULT_MAX_ITER);
+        }
+        _ => panic!("still FBDL"),
+    }
     let central = Request {
         solver: Solver::Centralized,
         max_iter: Some(7),

@@ -1,9 +1,20 @@
-//! The centralized baseline (`stlc plan --solver centralized`): problem (2) of the FBDL paper
-//! solved jointly over every agent's waypoints by sequential quadratic programming, as
-//! Fly-by-Logic did with IPOPT, on the same polytope and the same smooth robustness as FBDL.
+//! The centralized solver (`stlc plan --solver centralized`): problem (2) of the FBDL paper
+//! solved jointly over every agent's waypoints, on the same polytope and the same smooth
+//! robustness as FBDL, by one of two algorithms ([`Algorithm`]):
 //!
-//! The constraints are linear, so every iterate stays feasible and SQP is a projected
-//! quasi-Newton method:
+//! - **SPG** (the default): a spectral projected gradient method ([`spg`]); the polytope is a
+//!   product of per-(agent, axis) polytopes, so its projection is FBDL's exact projection
+//!   per block, and an iteration costs about one tape pass.
+//! - **SQP**: sequential quadratic programming with a limited-memory BFGS matrix, as
+//!   Fly-by-Logic did with IPOPT (below); each iteration solves one QP over the whole fleet
+//!   (an interior-point solve, 10–50 ms at D = 8).
+//!
+//! Either runs from the hover point; while its plan does not satisfy the mission, again from
+//! up to `restarts` random feasible points (FBDL's restart points); once satisfied, from up to
+//! `improve` more; the best plan by exact robustness is kept.
+//!
+//! The SQP method: the constraints are linear, so every iterate stays feasible and SQP is a
+//! projected quasi-Newton method:
 //!
 //! 1. at the iterate `y` with gradient `g = ∇ρ̃(y)`, the QP
 //!    `max gᵀd − ½ dᵀBd  s.t.  y + d ∈ Y` (every agent's polytope, workspace at every sample)
@@ -25,12 +36,15 @@
 //! is the time to the first iterate with positive exact robustness.
 
 //!
-//! Files: `metric` (the L-BFGS matrix), `stacked` (the stacked QP), `polish` (FBDL's plan
-//! polished), and here the SQP loop.
+//! Files: `spg` (the SPG iteration), `metric` (the L-BFGS matrix), `stacked` (the stacked
+//! QP), `polish` (FBDL's plan polished), and here the SQP loop.
 
 mod metric;
 mod polish;
+mod spg;
 mod stacked;
+
+pub use spg::MEMORY as SPG_MEMORY;
 
 pub use polish::{Polish, polish};
 
@@ -48,14 +62,46 @@ use std::time::Instant;
 /// Steps kept by the limited-memory Hessian (IPOPT's default is 6; Fly-by-Logic's setting is
 /// not published).
 pub const MEMORY: usize = 10;
-/// Default iteration limit of the centralized solver.
+/// Default iteration limit of the SQP method.
 pub const DEFAULT_MAX_ITER: usize = 500;
+/// Default iteration limit of the SPG method (FBDL's: an iteration costs about as much).
+pub const DEFAULT_SPG_MAX_ITER: usize = 2000;
+
+/// The centralized solver's algorithm (see the module doc).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Algorithm {
+    /// Spectral projected gradient ([`spg`]).
+    #[default]
+    Spg,
+    /// Sequential quadratic programming with a limited-memory BFGS matrix.
+    Sqp,
+}
+
+impl Algorithm {
+    /// Its name on the command line and in plan.json.
+    pub fn name(self) -> &'static str {
+        match self {
+            Algorithm::Spg => "spg",
+            Algorithm::Sqp => "sqp",
+        }
+    }
+
+    /// Its default iteration limit.
+    pub fn default_max_iter(self) -> usize {
+        match self {
+            Algorithm::Spg => DEFAULT_SPG_MAX_ITER,
+            Algorithm::Sqp => DEFAULT_MAX_ITER,
+        }
+    }
+}
 /// Default stationarity tolerance on the predicted ascent `gᵀd`, m.
 pub const DEFAULT_TOL: f64 = 1e-7;
 
 /// Settings of the centralized solver.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SqpSettings {
+    /// Its algorithm.
+    pub algorithm: Algorithm,
     /// Smoothing constant `k`.
     pub k: f64,
     /// Iteration limit.
@@ -67,6 +113,9 @@ pub struct SqpSettings {
     /// Multi-start: runs from random feasible points while the plan does not satisfy the
     /// mission (not used by a polish).
     pub restarts: usize,
+    /// Improvement restarts: runs from more random feasible points once the plan satisfies
+    /// the mission, the best kept (not used by a polish).
+    pub improve: usize,
     /// Seed of the multi-start's points.
     pub seed: u64,
     /// Sweeps of the finishing phase after the solve ([`super::finish`], every agent jointly;
@@ -92,20 +141,23 @@ impl SqpSettings {
 impl Default for SqpSettings {
     fn default() -> Self {
         SqpSettings {
+            algorithm: Algorithm::Spg,
             k: crate::ir::DEFAULT_K,
-            max_iter: DEFAULT_MAX_ITER,
+            max_iter: DEFAULT_SPG_MAX_ITER,
             tol: DEFAULT_TOL,
             time_budget: None,
             finish: super::DEFAULT_FINISH,
             restarts: super::DEFAULT_RESTARTS,
+            improve: super::DEFAULT_IMPROVE,
             seed: 1,
         }
     }
 }
 
 /// Runs the centralized solver on `p` from the hover point; while its plan does not satisfy
-/// the mission, again from up to `s.restarts` random feasible points (multi-start: FBDL's
-/// restart points for `s.seed`), the best plan kept.
+/// the mission, again from up to `s.restarts` random feasible points, and once it does, from
+/// up to `s.improve` more (multi-start: FBDL's restart points for `s.seed`), the best plan
+/// kept.
 pub fn plan(
     p: &Problem,
     s: &SqpSettings,
@@ -115,15 +167,25 @@ pub fn plan(
         time_budget: super::run_budget(s.time_budget, s.finish),
         ..s.clone()
     };
-    let mut best = plan_from(p, s, &p.hover(), progress)?;
-    for attempt in 1..=s.restarts {
-        if super::outcome::satisfies(best.robustness)
-            || matches!(
-                best.stop,
-                StopReason::Interrupted | StopReason::TimeBudget | StopReason::PeerLost
-            )
-        {
+    let mut best = run_from(p, s, &p.hover(), progress)?;
+    let (mut restarts, mut improve) = (0, 0);
+    for attempt in 1.. {
+        if matches!(
+            best.stop,
+            StopReason::Interrupted | StopReason::TimeBudget | StopReason::PeerLost
+        ) {
             break;
+        }
+        if super::outcome::satisfies(best.robustness) {
+            if improve >= s.improve {
+                break;
+            }
+            improve += 1;
+        } else {
+            if restarts >= s.restarts {
+                break;
+            }
+            restarts += 1;
         }
         let left = s.time_budget.map(|b| b - best.t_term);
         if left.is_some_and(|l| l <= 0.0) {
@@ -139,9 +201,22 @@ pub fn plan(
     Ok(best)
 }
 
-/// Runs the centralized solver on `p` from the waypoints `y0` (laid out as
-/// [`Problem::hover`]; feasible, e.g. another plan's). FBDL's `--polish` starts it from FBDL's
-/// plan.
+/// Runs the centralized solver's algorithm once on `p` from the waypoints `y0` (laid out as
+/// [`Problem::hover`], feasible).
+pub(crate) fn run_from(
+    p: &Problem,
+    s: &SqpSettings,
+    y0: &[f64],
+    progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
+) -> Result<Plan, PlanError> {
+    match s.algorithm {
+        Algorithm::Spg => spg::spg_from(p, s, y0, progress),
+        Algorithm::Sqp => plan_from(p, s, y0, progress),
+    }
+}
+
+/// Runs the SQP method on `p` from the waypoints `y0` (laid out as [`Problem::hover`];
+/// feasible, e.g. another plan's).
 pub fn plan_from(
     p: &Problem,
     s: &SqpSettings,

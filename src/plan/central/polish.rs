@@ -3,7 +3,7 @@
 
 use super::super::outcome::{HistoryEntry, Plan, Progress, satisfies};
 use super::super::{PlanError, Problem};
-use super::{SqpSettings, plan_from};
+use super::{SqpSettings, run_from};
 use std::ops::ControlFlow;
 
 /// When FBDL's plan is polished by the centralized solver.
@@ -61,7 +61,7 @@ pub(crate) fn follow(
             ..*pr
         })
     };
-    let second = plan_from(p, s, y0, &mut on)?;
+    let second = run_from(p, s, y0, &mut on)?;
     let mut history = first.history;
     history.extend(second.history.iter().skip(1).map(|h| HistoryEntry {
         iter: h.iter + it0,
