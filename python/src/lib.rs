@@ -893,7 +893,7 @@ impl Mission {
     ///         (default 150).
     ///     alpha: FBDL's proximal weight (default 0.01); smaller takes bolder steps.
     ///     restarts: multi-start: runs from random feasible points after an
-    ///         unsatisfied run, both solvers (default 10; 0 is the paper's Algorithm 1
+    ///         unsatisfied run, both solvers (default 20; 0 is the paper's Algorithm 1
     ///         alone).
     ///     improve: improvement restarts, both solvers: runs from random feasible points
     ///         once the mission is satisfied, keeping the plan with the largest exact

@@ -187,7 +187,7 @@ class Mission:
         patience: int = 150,
         threshold: float = 1e-4,
         alpha: float = 0.01,
-        restarts: int = 10,
+        restarts: int = 20,
         improve: int = 4,
         finish: int = 30,
         k_steps: int = 1,

@@ -27,9 +27,11 @@ Times are wall-clock times of the whole solve, gradients and robustness evaluati
 included (the paper counted only the time spent in the optimizer). T_term is where each \
 solver's own stopping rule stops it (FBDL: the best robustness gained < 1e-4 in 150 \
 iterations or 2000 iterations, then continuation and restarts while unsatisfied, and \
-the --improve restarts once satisfied, at most 10000 iterations in all; centralized: a \
-local optimum, or 500 iterations, from hover and then, while unsatisfied, from up to 10 \
-random feasible points; both: then up to --finish sweeps of the finishing phase). The \
+the --improve restarts once satisfied, at most 10000 iterations in all; centralized, SPG: a \
+first-order point, the same stall rule or 2000 iterations (SQP: a local optimum or 500 \
+iterations), from hover and then, while unsatisfied, from up to 20 random feasible points \
+(SPG: then SQP from hover once more), and the --improve restarts once satisfied; both: then \
+up to --finish sweeps of the finishing phase). The \
 missions run with the workspace of their spec files, [-2,2]x[-2,2]x[0,2].
 
 Exit status: 0 when every run's plan satisfies its mission, 3 when some do not (the table \
@@ -203,9 +205,9 @@ pub fn run(args: Args) -> Exit {
          gradients and robustness evaluations included (the paper counted QP time only). \
          T_sat: over the runs that reached satisfaction. T_term: each solver's own stopping \
          rule (FBDL: best robustness gained < 1e-4 m in 150 iterations or 2000 iterations, then \
-         k continuation and up to 10 restarts while unsatisfied, then up to {} restarts once \
+         k continuation and up to 20 restarts while unsatisfied, then up to {} restarts once \
          satisfied, at most 10000 iterations in all; \
-         centralized: local optimum, or 500 iterations, multi-start while unsatisfied; both: \
+         centralized ({}): its own stopping rule, the same restarts; both: \
          then up to {} sweeps of the finishing phase). Workspace: the spec files' \
          [-2,2]×[-2,2]×[0,2]. `paper`: the paper's figure (and ours / paper).\n\n",
         names.join(" "),
@@ -218,6 +220,7 @@ pub fn run(args: Args) -> Exit {
             threads.to_string()
         },
         args.improve,
+        args.central.0.name().to_uppercase(),
         args.finish,
     );
     let table = bench::table(&rows);

@@ -51,14 +51,17 @@ fn stop_reason(stop: plan::StopReason, method: &Method) -> String {
                 "best robustness gained < {} in {} iterations",
                 s.threshold, s.patience
             ),
-            Method::Centralized(_) => "best robustness stalled".to_string(),
+            Method::Centralized(_) => format!(
+                "best robustness gained < {} in {} iterations",
+                plan::central::SPG_THRESHOLD,
+                plan::central::SPG_PATIENCE
+            ),
         },
-        plan::StopReason::Converged => format!(
-            "local optimum: predicted ascent < {}",
-            plan::central::DEFAULT_TOL
-        ),
+        // (SPG: the projected gradient below its tolerance; SQP: the QP step's predicted
+        // ascent below its own)
+        plan::StopReason::Converged => "local optimum: a first-order point".to_string(),
         plan::StopReason::LineSearch => {
-            "local optimum: no ascent along the QP step, even after a restart".to_string()
+            "local optimum: no ascent along the search direction".to_string()
         }
         plan::StopReason::SolverFailed => "the QP solver failed".to_string(),
         plan::StopReason::TimeBudget => "time budget used up".to_string(),

@@ -507,8 +507,9 @@ pub const DEFAULT_MAX_ITER: usize = 2000;
 pub const DEFAULT_BUDGET: usize = 10_000;
 /// Default patience, iterations.
 pub const DEFAULT_PATIENCE: usize = 150;
-/// Default number of restarts (multi-start) after an unsatisfied run.
-pub const DEFAULT_RESTARTS: usize = 10;
+/// Default number of restarts (multi-start) after an unsatisfied run (10 until until seed 15
+/// of `stlc bench`, whose FBDL runs needed 13: docs/performance.md).
+pub const DEFAULT_RESTARTS: usize = 20;
 /// Default number of improvement restarts after a satisfying run (docs/performance.md,
 /// "Plan quality": what they add per study, and what they cost).
 pub const DEFAULT_IMPROVE: usize = 4;

@@ -230,6 +230,40 @@ fn the_centralized_solver_improves_a_satisfying_plan_too() {
 }
 
 #[test]
+fn sqp_is_the_last_attempt_when_every_spg_run_ends_unsatisfied() {
+    // reach_avoid_until, seed 10: SPG from hover and from all 20 restart points ends at the
+    // same tie (-4e-16 when this was written: uav[2] touches G before uav[1] is there); SQP
+    // from hover finds 0.171.
+    on_instance("reach_avoid_until", 10, |inst, p, _| {
+        let s = plan::SqpSettings {
+            seed: 10,
+            finish: 0,
+            ..Default::default()
+        };
+        let b = plan::central::plan(p, &s, &mut plan::quiet).unwrap();
+        let runs = plan::DEFAULT_RESTARTS + 1;
+        assert_eq!(b.phases.len(), runs + 1, "{:?}", b.phases);
+        assert!(b.phases[..runs].iter().all(|ph| ph.robustness <= 0.0));
+        assert!(b.phases[runs].robustness > 0.0, "{:?}", b.phases[runs]);
+        assert_eq!(b.robustness, b.phases[runs].robustness);
+        assert!(b.phases.iter().all(|ph| ph.solver == "centralized"));
+        super::plan::assert_flyable(&inst.mission, p, &b);
+        // Without restarts there is no last attempt either.
+        let plain = plan::central::plan(
+            p,
+            &plan::SqpSettings {
+                restarts: 0,
+                ..s.clone()
+            },
+            &mut plan::quiet,
+        )
+        .unwrap();
+        assert_eq!(plain.phases.len(), 1);
+        assert!(plain.robustness <= 0.0);
+    });
+}
+
+#[test]
 fn the_finishing_phase_raises_the_exact_robustness_and_keeps_the_plan_flyable() {
     // reach_avoid_until, seed 13: FBDL (with its restarts) ends at 0.033 when this was
     // written; the per-agent finishing phase raises it to 0.070.

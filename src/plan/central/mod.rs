@@ -11,7 +11,8 @@
 //!
 //! Either runs from the hover point; while its plan does not satisfy the mission, again from
 //! up to `restarts` random feasible points (FBDL's restart points); once satisfied, from up to
-//! `improve` more; the best plan by exact robustness is kept.
+//! `improve` more; the best plan by exact robustness is kept. When every SPG run ends
+//! unsatisfied (and `restarts` is not 0), SQP runs once more from hover as a last attempt.
 //!
 //! The SQP method: the constraints are linear, so every iterate stays feasible and SQP is a
 //! projected quasi-Newton method:
@@ -44,7 +45,7 @@ mod polish;
 mod spg;
 mod stacked;
 
-pub use spg::MEMORY as SPG_MEMORY;
+pub use spg::{MEMORY as SPG_MEMORY, PATIENCE as SPG_PATIENCE, THRESHOLD as SPG_THRESHOLD};
 
 pub use polish::{Polish, polish};
 
@@ -197,6 +198,27 @@ pub fn plan(
             ..s.clone()
         };
         best = polish::follow(p, best, &run, &y0, progress)?;
+    }
+    // A last attempt: when every SPG run ended unsatisfied, SQP from hover (the two reach
+    // different local optima: until seed 10 of `stlc bench`, docs/performance.md).
+    if s.algorithm == Algorithm::Spg
+        && s.restarts > 0
+        && !super::outcome::satisfies(best.robustness)
+        && !matches!(
+            best.stop,
+            StopReason::Interrupted | StopReason::TimeBudget | StopReason::PeerLost
+        )
+    {
+        let left = s.time_budget.map(|b| b - best.t_term);
+        if left.is_none_or(|l| l > 0.0) {
+            let run = SqpSettings {
+                algorithm: Algorithm::Sqp,
+                max_iter: DEFAULT_MAX_ITER.min(s.max_iter),
+                time_budget: left,
+                ..s.clone()
+            };
+            best = polish::follow(p, best, &run, &p.hover(), progress)?;
+        }
     }
     Ok(best)
 }
