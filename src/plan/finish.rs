@@ -17,7 +17,10 @@
 //!
 //! (one clarabel QP; the pieces' gradients are mapped from samples to waypoints by the
 //! spline maps), pulls the answer back onto the polytopes exactly ([`super::qp::Rows`]), and
-//! evaluates it exactly. The step is kept when the lowest exact value of the terms that read
+//! evaluates it exactly. A step may put samples on the workspace's faces, and the trajectory
+//! can then leave it between samples; a set whose step does (checked every millisecond) steps
+//! from then on with the workspace rows tightened by `A dt² / 8`, which keeps every instant
+//! inside ([`block`]). The step is kept when the lowest exact value of the terms that read
 //! `S` grew; then `Δ` doubles (up to [`MAX_DELTA`]), else it halves and the step is tried
 //! again (up to [`TRIES`] times). Terms that do not read `S` keep their values, so a kept
 //! step never lowers the mission's robustness: the phase is monotone. Each agent's step uses
@@ -68,6 +71,9 @@ pub struct Finished {
     pub kept: usize,
     /// Epigraph problems clarabel did not solve (the step was then not taken).
     pub failures: usize,
+    /// Sets that went over to the tightened workspace rows (a step of theirs left the
+    /// workspace between samples).
+    pub tightened: usize,
     /// The exact and the smooth robustness (at the `k` given) after each sweep.
     pub history: Vec<(f64, f64)>,
     /// Whether `on_sweep` stopped the phase.
@@ -86,18 +92,19 @@ struct Block {
     ineq: Part,
 }
 
-/// Agent `a`'s polytope on axis `l`, its workspace rows tightened by `A dt² / 8` (`A` the
-/// largest acceleration allowed): a trajectory whose acceleration stays within `A` lies within
-/// that of the straight line between two samples, so samples that far inside keep every
-/// instant between them inside too (a step of this phase tends to put samples on the
+/// Agent `a`'s polytope on axis `l`; with `tight`, its workspace rows tightened by `A dt² / 8`
+/// (`A` the largest acceleration allowed): a trajectory whose acceleration stays within `A`
+/// lies within that of the straight line between two samples, so samples that far inside keep
+/// every instant between them inside too (a step of this phase tends to put samples on the
 /// workspace's faces; the flight stack follows the trajectory between them). A side the start
-/// itself is nearer to than that keeps the plain row.
-fn block(p: &Problem, a: usize, l: usize) -> Block {
+/// itself is nearer to than that keeps the plain row. A set's steps use the plain rows until
+/// one of them leaves the workspace between samples ([`between_samples_inside`]), the
+/// tightened ones from then on.
+fn block(p: &Problem, a: usize, l: usize, tight: bool) -> Block {
     let mut lim = p.limits[a][l];
     let start = p.starts[a][l];
-    if let Some((lo, hi)) = lim.workspace {
-        let m = lim.acc.0.abs().max(lim.acc.1.abs()) * p.map.dt * p.map.dt / 8.0;
-        lim.workspace = Some(((lo + m).min(start), (hi - m).max(start)));
+    if tight {
+        lim.workspace = tightened(p, a, l, p.map.dt);
     }
     let (_, amat, cones, b) = lifted(&p.map, start, &lim, true);
     let eq_rows = cones
@@ -129,6 +136,35 @@ fn block(p: &Problem, a: usize, l: usize) -> Block {
     out
 }
 
+/// Agent `a`'s workspace on axis `l` moved inwards by `A h² / 8` (see [`block`]), a side
+/// nearer to the start than that kept where the start is.
+fn tightened(p: &Problem, a: usize, l: usize, h: f64) -> Option<(f64, f64)> {
+    let lim = &p.limits[a][l];
+    let start = p.starts[a][l];
+    lim.workspace.map(|(lo, hi)| {
+        let m = lim.acc.0.abs().max(lim.acc.1.abs()) * h * h / 8.0;
+        ((lo + m).min(start), (hi - m).max(start))
+    })
+}
+
+/// Time between the checks of [`between_samples_inside`], s.
+const FINE: f64 = 1e-3;
+
+/// Whether agent `a`'s trajectory on axis `l` (its waypoints `w`, the start first) stays in
+/// the workspace between the samples: every millisecond (or finer) it is inside (to 1e-9 m,
+/// as the tests and the export check), so at every instant within `A h² / 8` of it (0.125 µm
+/// for `A` = 1 m/s², `h` = 1 ms).
+fn between_samples_inside(p: &Problem, a: usize, l: usize, w: &[f64]) -> bool {
+    let Some((lo, hi)) = p.limits[a][l].workspace else {
+        return true;
+    };
+    let per = (p.map.tau / FINE).ceil().max(1.0) as usize;
+    let mut inside = true;
+    p.map
+        .sample_fine(w, per, |_, x, _, _| inside &= x >= lo - 1e-9 && x <= hi + 1e-9);
+    inside
+}
+
 /// Raises the exact robustness of the plan `y` (every agent's waypoints, laid out as
 /// [`Problem::hover`]) in place by at most `sweeps` sweeps over `sets` (see the module doc),
 /// stopping at `deadline`. `y` must be feasible; it stays feasible. After each sweep
@@ -151,9 +187,13 @@ pub fn finish(
     let n1 = p.n1();
     let n = n1 - 1;
     let samples = p.map.samples;
-    let blocks: Vec<[Block; 3]> = (0..agents)
-        .map(|a| [0, 1, 2].map(|l| block(p, a, l)))
-        .collect();
+    let blocks: [Vec<[Block; 3]>; 2] = [false, true].map(|tight| {
+        (0..agents)
+            .map(|a| [0, 1, 2].map(|l| block(p, a, l, tight)))
+            .collect()
+    });
+    // Whether each set steps with the tightened rows (see [`block`]).
+    let mut tight = vec![false; sets.len()];
     let rows: Vec<[Rows; 3]> = (0..agents)
         .map(|a| {
             let r = |l: usize| Rows::new(&p.map, p.starts[a][l], &p.limits[a][l]);
@@ -212,7 +252,8 @@ pub fn finish(
             if low(&ev) > rho + FOCUS {
                 continue;
             }
-            for _ in 0..TRIES {
+            let mut tries = 0;
+            while tries < TRIES {
                 if delta[si] < MIN_DELTA || deadline.is_some_and(|d| Instant::now() >= d) {
                     break;
                 }
@@ -228,9 +269,11 @@ pub fn finish(
                     }
                 }
                 out.steps += 1;
-                let Some(x) = epigraph(p, &blocks, set, y, &model, delta[si]) else {
+                let rows_of = &blocks[usize::from(tight[si])];
+                let Some(x) = epigraph(p, rows_of, set, y, &model, delta[si]) else {
                     out.failures += 1;
                     delta[si] *= 0.5;
+                    tries += 1;
                     continue;
                 };
                 // The answer, pulled back onto each polytope exactly.
@@ -241,6 +284,19 @@ pub fn finish(
                         rows[a][l].pull_back(&mut col);
                         cand_y[(a * 3 + l) * n1 + 1..(a * 3 + l + 1) * n1].copy_from_slice(&col);
                     }
+                }
+                // Left the workspace between samples: the same step again with the
+                // tightened rows, from now on.
+                if !tight[si]
+                    && !set.iter().all(|&a| {
+                        (0..3).all(|l| {
+                            between_samples_inside(p, a, l, &cand_y[(a * 3 + l) * n1..][..n1])
+                        })
+                    })
+                {
+                    tight[si] = true;
+                    out.tightened += 1;
+                    continue;
                 }
                 cand_sig.data.copy_from_slice(&sig.data);
                 for &a in set {
@@ -257,6 +313,7 @@ pub fn finish(
                     break;
                 }
                 delta[si] *= 0.5;
+                tries += 1;
             }
         }
         // (the candidate's evaluator is free until the next step, which refills it whole)

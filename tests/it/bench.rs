@@ -310,6 +310,64 @@ fn the_finishing_phase_raises_the_exact_robustness_and_keeps_the_plan_flyable() 
     });
 }
 
+/// Every millisecond of every agent's trajectory is inside the workspace (to 1e-9 m).
+fn assert_inside_between_samples(m: &stlc::sema::Mission, p: &Problem, plan: &plan::Plan) {
+    let Some((lo, hi)) = m.planner.workspace else {
+        return;
+    };
+    let per = (m.planner.tau / 1e-3).round() as usize;
+    for (i, w) in plan.waypoints.iter().enumerate() {
+        for l in 0..3 {
+            let col: Vec<f64> = w.iter().map(|q| q[l]).collect();
+            p.map.sample_fine(&col, per, |t, x, _, _| {
+                assert!(
+                    x >= lo[l] - 1e-9 && x <= hi[l] + 1e-9,
+                    "agent {i} axis {l}: {x} at t = {t}"
+                );
+            });
+        }
+    }
+}
+
+#[test]
+fn the_finishing_phase_tightens_the_workspace_only_where_a_step_leaves_it() {
+    let phase = |study: &str, seed: u64, s: Settings| {
+        on_instance(study, seed, |inst, p, sched| {
+            let first = plan::fbdl::plan(p, &s, sched, &mut plan::quiet).unwrap();
+            let mut y = p.flat(&first.waypoints);
+            let mut go = |_: f64, _: f64| std::ops::ControlFlow::Continue(());
+            let each: Vec<Vec<usize>> = (0..p.agents()).map(|a| vec![a]).collect();
+            let done = plan::finish::finish(p, &mut y, &each, 30, 50.0, None, &mut go).unwrap();
+            let mut finished = first.clone();
+            finished.waypoints = p.waypoints_of(&y);
+            assert_inside_between_samples(&inst.mission, p, &finished);
+            let r = stlc::ir::Evaluator::new(p.tape).exact(&p.signals(&y));
+            (done.tightened, r)
+        })
+    };
+    // reach_avoid D = 2, seed 4 (the export test's plan): a step puts samples on a face and
+    // the trajectory bulges out between them, so that set goes over to the tightened rows.
+    let s = Settings {
+        seed: 4,
+        max_iter: 300,
+        finish: 0,
+        ..Settings::default()
+    };
+    let (tightened, _) = phase("reach_avoid:2", 4, s);
+    assert!(tightened >= 1, "{tightened}");
+    // reach_avoid_until, seed 12: no step leaves the workspace, so the plain rows stay and
+    // the phase ends at 0.168110 (with the rows always tightened it stopped at 0.168105,
+    // below the reference's 0.1681067).
+    let s = Settings {
+        seed: 12,
+        finish: 0,
+        ..Settings::default()
+    };
+    let (tightened, r) = phase("reach_avoid_until", 12, s);
+    assert_eq!(tightened, 0);
+    assert!(r > 0.168107, "{r}");
+}
+
 #[test]
 fn the_finishing_phase_moves_only_the_agents_of_its_sets() {
     // One set with agent 0 only: agent 1's waypoints are untouched, agent 0's lowest term
