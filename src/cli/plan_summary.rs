@@ -97,7 +97,10 @@ pub fn summary(
         } => format!(
             "fbdl{}, alpha = {}, {} group{}{}",
             if polish {
-                format!(" + centralized polish ({})", sqp.algorithm.name().to_uppercase())
+                format!(
+                    " + centralized polish ({})",
+                    sqp.algorithm.name().to_uppercase()
+                )
             } else {
                 String::new()
             },

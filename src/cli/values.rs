@@ -85,7 +85,10 @@ pub struct CentralArg(pub plan::Algorithm);
 
 impl clap::ValueEnum for CentralArg {
     fn value_variants<'a>() -> &'a [Self] {
-        &[CentralArg(plan::Algorithm::Spg), CentralArg(plan::Algorithm::Sqp)]
+        &[
+            CentralArg(plan::Algorithm::Spg),
+            CentralArg(plan::Algorithm::Sqp),
+        ]
     }
 
     fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {

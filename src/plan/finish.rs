@@ -160,8 +160,9 @@ fn between_samples_inside(p: &Problem, a: usize, l: usize, w: &[f64]) -> bool {
     };
     let per = (p.map.tau / FINE).ceil().max(1.0) as usize;
     let mut inside = true;
-    p.map
-        .sample_fine(w, per, |_, x, _, _| inside &= x >= lo - 1e-9 && x <= hi + 1e-9);
+    p.map.sample_fine(w, per, |_, x, _, _| {
+        inside &= x >= lo - 1e-9 && x <= hi + 1e-9
+    });
     inside
 }
 

@@ -125,7 +125,10 @@ fn spg_is_as_good_as_sqp_at_a_fraction_of_the_qp_time() {
     // Projections are counted, QPs are not: SPG solved 3 per agent and iteration (and one
     // more trial when it stopped at a first-order point).
     let n = spg.projections.total();
-    assert!((3 * 4 * spg.iterations..=3 * 4 * (spg.iterations + 1)).contains(&n), "{n}");
+    assert!(
+        (3 * 4 * spg.iterations..=3 * 4 * (spg.iterations + 1)).contains(&n),
+        "{n}"
+    );
     assert_eq!(sqp.projections.total(), 0);
 }
 

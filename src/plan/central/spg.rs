@@ -102,8 +102,8 @@ pub fn spg_from(
     let mut g = vec![0.0; y.len()];
     let (mut f, mut exact) = eval(&y, &mut g, &mut tape_s);
     rec.initial(&y, exact, f);
-    let mut sigma = (g.iter().fold(0.0f64, |m, x| m.max(x.abs())).max(1e-6) / 0.5)
-        .clamp(SIGMA_MIN, SIGMA_MAX);
+    let mut sigma =
+        (g.iter().fold(0.0f64, |m, x| m.max(x.abs())).max(1e-6) / 0.5).clamp(SIGMA_MIN, SIGMA_MAX);
     let mut recent: VecDeque<f64> = VecDeque::from([f]);
     let (mut trial, mut d) = (vec![0.0; y.len()], vec![0.0; y.len()]);
     let (mut y_new, mut g_new) = (y.clone(), vec![0.0; y.len()]);
