@@ -129,7 +129,7 @@ pub fn spg_from(
         // First-order point: the projected gradient `σ d` (a bound on that of unit step, which
         // is the smaller) vanishes; `d` alone shrinks with a large `σ` and would stop early.
         let pg = d.iter().fold(0.0f64, |m, x| m.max(x.abs())) * sigma;
-        if !(ascent > 0.0) || pg <= PG_TOL {
+        if ascent.is_nan() || ascent <= 0.0 || pg <= PG_TOL {
             stop = StopReason::Converged;
             break;
         }
