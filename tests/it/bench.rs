@@ -32,6 +32,18 @@ fn assert_starts_with(b: &plan::Plan, a: &plan::Plan) {
     );
 }
 
+/// One run of the centralized `algorithm` from hover: no restarts, no finishing phase.
+fn one_run(algorithm: plan::Algorithm) -> plan::SqpSettings {
+    plan::SqpSettings {
+        algorithm,
+        max_iter: algorithm.default_max_iter(),
+        restarts: 0,
+        improve: 0,
+        finish: 0,
+        ..Default::default()
+    }
+}
+
 #[test]
 fn centralized_solves_reach_avoid_to_a_local_optimum_within_the_limits() {
     let study = &bench::suite("reach_avoid:2").unwrap()[0];
@@ -39,15 +51,7 @@ fn centralized_solves_reach_avoid_to_a_local_optimum_within_the_limits() {
     let p = Problem::new(&inst.mission, &inst.tape, inst.starts.clone()).unwrap();
     // One run of each algorithm, as the paper's baseline: no restarts, no finishing phase.
     for algorithm in [plan::Algorithm::Sqp, plan::Algorithm::Spg] {
-        let s = plan::SqpSettings {
-            algorithm,
-            max_iter: algorithm.default_max_iter(),
-            restarts: 0,
-            improve: 0,
-            finish: 0,
-            ..Default::default()
-        };
-        let plan = plan::central::plan(&p, &s, &mut plan::quiet).unwrap();
+        let plan = plan::central::plan(&p, &one_run(algorithm), &mut plan::quiet).unwrap();
         assert!(plan.robustness > 0.0, "{algorithm:?}: {}", plan.robustness);
         assert!(
             matches!(
@@ -103,17 +107,7 @@ fn spg_is_as_good_as_sqp_at_a_fraction_of_the_qp_time() {
     let study = &bench::suite("reach_avoid:4").unwrap()[0];
     let inst = bench::instance(study, 1).unwrap();
     let p = Problem::new(&inst.mission, &inst.tape, inst.starts.clone()).unwrap();
-    let run = |algorithm: plan::Algorithm| {
-        let s = plan::SqpSettings {
-            algorithm,
-            max_iter: algorithm.default_max_iter(),
-            restarts: 0,
-            improve: 0,
-            finish: 0,
-            ..Default::default()
-        };
-        plan::central::plan(&p, &s, &mut plan::quiet).unwrap()
-    };
+    let run = |algorithm| plan::central::plan(&p, &one_run(algorithm), &mut plan::quiet).unwrap();
     let (sqp, spg) = (run(plan::Algorithm::Sqp), run(plan::Algorithm::Spg));
     assert!(sqp.satisfied() && spg.satisfied());
     assert!(

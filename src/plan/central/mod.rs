@@ -237,6 +237,27 @@ pub(crate) fn run_from(
     }
 }
 
+/// Backtracking from the step `t = 1`, halved down to 1e-9: the first `t` whose smooth
+/// robustness `value(t).0` is at least `reference + 1e-4 t ascent` (Armijo's test against
+/// `reference`), with what `value` returned; `None` when there is none.
+pub(super) fn backtrack(
+    reference: f64,
+    ascent: f64,
+    mut value: impl FnMut(f64) -> (f64, f64),
+) -> Option<(f64, (f64, f64))> {
+    let mut t = 1.0;
+    loop {
+        let v = value(t);
+        if v.0 >= reference + 1e-4 * t * ascent {
+            return Some((t, v));
+        }
+        t *= 0.5;
+        if t < 1e-9 {
+            return None;
+        }
+    }
+}
+
 /// Runs the SQP method on `p` from the waypoints `y0` (laid out as [`Problem::hover`];
 /// feasible, e.g. another plan's).
 pub fn plan_from(
@@ -362,22 +383,14 @@ pub fn plan_from(
             break;
         }
         // Armijo backtracking.
-        let mut t = 1.0;
-        let accepted = loop {
+        let accepted = backtrack(f, ascent, |t| {
             y_new.copy_from_slice(&y);
             for i in 0..npos {
                 y_new[free(i)] = x[i] + t * d[i];
             }
-            let (fn_, en) = eval(&y_new, &mut g_new, &mut tape_s);
-            if fn_ >= f + 1e-4 * t * ascent {
-                break Some((fn_, en));
-            }
-            t *= 0.5;
-            if t < 1e-9 {
-                break None;
-            }
-        };
-        let Some((fn_, en)) = accepted else {
+            eval(&y_new, &mut g_new, &mut tape_s)
+        });
+        let Some((t, (fn_, en))) = accepted else {
             if restarted || pairs.is_empty() {
                 stop = StopReason::LineSearch;
                 break 'outer;

@@ -134,21 +134,13 @@ pub fn spg_from(
             break;
         }
         let reference_f = recent.iter().copied().fold(f64::INFINITY, f64::min);
-        let mut t = 1.0;
-        let accepted = loop {
+        let accepted = super::backtrack(reference_f, ascent, |t| {
             for i in 0..y.len() {
                 y_new[i] = y[i] + t * d[i];
             }
-            let (fn_, en) = eval(&y_new, &mut g_new, &mut tape_s);
-            if fn_ >= reference_f + 1e-4 * t * ascent {
-                break Some((fn_, en));
-            }
-            t *= 0.5;
-            if t < 1e-9 {
-                break None;
-            }
-        };
-        let Some((fn_, en)) = accepted else {
+            eval(&y_new, &mut g_new, &mut tape_s)
+        });
+        let Some((t, (fn_, en))) = accepted else {
             stop = StopReason::LineSearch;
             break;
         };
