@@ -46,8 +46,8 @@ impl clap::ValueEnum for SolverArg {
                 "Fly-by-Distributed-Logic: Algorithm 1, one convex subproblem per agent of a group"
             }
             Solver::Centralized => {
-                "Centralized: SQP over every agent's waypoints at once (L-BFGS Hessian, clarabel \
-                 QPs, Armijo line search), run to a local optimum"
+                "Centralized: every agent's waypoints at once, by --central (spectral projected \
+                 gradient, or SQP), run to a local optimum"
             }
         };
         Some(PossibleValue::new(self.0.name()).help(help))
