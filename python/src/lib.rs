@@ -920,8 +920,8 @@ impl Mission {
     ///     block: consecutive iterations per group (default 1).
     ///     time_budget: anytime planning: seconds to spend improving the plan; the best
     ///         plan found is returned (`plan.stop == "TimeBudget"`). Until the time is up
-    ///         FBDL goes on with continuation and restarts even once the mission is
-    ///         satisfied. The plan then depends on the machine's speed.
+    ///         either solver goes on with its restarts (FBDL with continuation too) even
+    ///         once the mission is satisfied. The plan then depends on the machine's speed.
     ///
     /// Returns:
     ///     Plan: the best plan found, satisfied or not (check `plan.satisfied`).

@@ -81,9 +81,10 @@ pub struct SolveArgs {
           default_value_t = ProjectionArg(plan::qp::Projector::ActiveSet))]
     projection: ProjectionArg,
     /// Anytime planning: spend this long improving the plan (`30s`, `500ms`, `2min`) and
-    /// return the best one found. Until it is up FBDL goes on with continuation and restarts
-    /// even after the mission is satisfied (no limit on --restarts or --budget); a polish runs
-    /// only in time left over. The plan then depends on the machine's speed.
+    /// return the best one found. Until it is up either solver goes on with its restarts (FBDL
+    /// with continuation too) even after the mission is satisfied (no limit on --restarts,
+    /// --improve or --budget); a polish runs only in time left over. The plan then depends on
+    /// the machine's speed.
     #[arg(long, value_name = "DURATION", value_parser = super::values::duration)]
     time_budget: Option<f64>,
     /// Constant step size gamma in (0, 1] instead of the paper's 0.99^r + 0.001.

@@ -233,6 +233,21 @@ fn a_time_budget_keeps_improving_until_it_is_used_up() {
         c.stop,
         c.t_term
     );
+    // ... and, like FBDL, goes on from restart points after a satisfying run until it is used.
+    let central = Request {
+        solver: Solver::Centralized,
+        ..request.clone()
+    };
+    let once = plan::solve(&p, &central.method(&m).unwrap(), &mut plan::quiet).unwrap();
+    assert!(once.satisfied() && once.phases.len() == 1, "{:?}", once.phases);
+    let anytime = Request {
+        time_budget: Some(0.5),
+        ..central
+    };
+    let c = plan::solve(&p, &anytime.method(&m).unwrap(), &mut plan::quiet).unwrap();
+    assert_eq!(c.stop, StopReason::TimeBudget);
+    assert!(c.phases.len() > 1 && c.t_term >= 0.5, "{:?}", c.phases);
+    assert!(c.robustness >= once.robustness);
     for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
         let r = Request {
             time_budget: Some(bad),

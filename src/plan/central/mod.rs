@@ -158,7 +158,7 @@ impl Default for SqpSettings {
 /// Runs the centralized solver on `p` from the hover point; while its plan does not satisfy
 /// the mission, again from up to `s.restarts` random feasible points, and once it does, from
 /// up to `s.improve` more (multi-start: FBDL's restart points for `s.seed`), the best plan
-/// kept.
+/// kept. With a time budget the runs go on, without those limits, until it is used up.
 pub fn plan(
     p: &Problem,
     s: &SqpSettings,
@@ -177,13 +177,15 @@ pub fn plan(
         ) {
             break;
         }
+        // Anytime planning: runs go on, satisfied or not, until the budget is used up.
+        let anytime = s.time_budget.is_some();
         if super::outcome::satisfies(best.robustness) {
-            if improve >= s.improve {
+            if improve >= s.improve && !anytime {
                 break;
             }
             improve += 1;
         } else {
-            if restarts >= s.restarts {
+            if restarts >= s.restarts && !anytime {
                 break;
             }
             restarts += 1;
