@@ -239,7 +239,11 @@ fn a_time_budget_keeps_improving_until_it_is_used_up() {
         ..request.clone()
     };
     let once = plan::solve(&p, &central.method(&m).unwrap(), &mut plan::quiet).unwrap();
-    assert!(once.satisfied() && once.phases.len() == 1, "{:?}", once.phases);
+    assert!(
+        once.satisfied() && once.phases.len() == 1,
+        "{:?}",
+        once.phases
+    );
     let anytime = Request {
         time_budget: Some(0.5),
         ..central
