@@ -234,7 +234,15 @@ pub(crate) fn run_from(
     progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Plan, PlanError> {
     match s.algorithm {
-        Algorithm::Spg => spg::spg_from(p, s, y0, progress),
+        Algorithm::Spg => {
+            s.validate()?;
+            if y0.len() != p.hover().len() {
+                return Err(PlanError::Setting(
+                    "the initial point has the wrong size".into(),
+                ));
+            }
+            spg::spg_from(p, s, y0, progress)
+        }
         Algorithm::Sqp => plan_from(p, s, y0, progress),
     }
 }

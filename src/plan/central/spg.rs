@@ -48,19 +48,14 @@ pub const THRESHOLD: f64 = 1e-4;
 pub const PATIENCE: usize = 150;
 
 /// Runs the SPG iteration on `p` from the waypoints `y0` (feasible, laid out as
-/// [`Problem::hover`]) with smoothing `s.k`, at most `s.max_iter` iterations.
-pub fn spg_from(
+/// [`Problem::hover`], its size and `s` checked by [`super::run_from`]) with smoothing `s.k`,
+/// at most `s.max_iter` iterations.
+pub(super) fn spg_from(
     p: &Problem,
     s: &SqpSettings,
     y0: &[f64],
     progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Plan, PlanError> {
-    s.validate()?;
-    if y0.len() != p.hover().len() {
-        return Err(PlanError::Setting(
-            "the initial point has the wrong size".into(),
-        ));
-    }
     let agents = p.agents();
     let n1 = p.n1();
     let per = 3 * n1;
