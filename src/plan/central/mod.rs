@@ -168,17 +168,21 @@ pub fn plan(
         time_budget: super::run_budget(s.time_budget, s.finish),
         ..s.clone()
     };
+    // A run that was stopped (or used up the time) ends the solve.
+    let halted = |plan: &Plan| {
+        matches!(
+            plan.stop,
+            StopReason::Interrupted | StopReason::TimeBudget | StopReason::PeerLost
+        )
+    };
+    // Anytime planning: runs go on, satisfied or not, until the budget is used up.
+    let anytime = s.time_budget.is_some();
     let mut best = run_from(p, s, &p.hover(), progress)?;
     let (mut restarts, mut improve) = (0, 0);
     for attempt in 1.. {
-        if matches!(
-            best.stop,
-            StopReason::Interrupted | StopReason::TimeBudget | StopReason::PeerLost
-        ) {
+        if halted(&best) {
             break;
         }
-        // Anytime planning: runs go on, satisfied or not, until the budget is used up.
-        let anytime = s.time_budget.is_some();
         if super::outcome::satisfies(best.robustness) {
             if improve >= s.improve && !anytime {
                 break;
@@ -206,10 +210,7 @@ pub fn plan(
     if s.algorithm == Algorithm::Spg
         && s.restarts > 0
         && !super::outcome::satisfies(best.robustness)
-        && !matches!(
-            best.stop,
-            StopReason::Interrupted | StopReason::TimeBudget | StopReason::PeerLost
-        )
+        && !halted(&best)
     {
         let left = s.time_budget.map(|b| b - best.t_term);
         if left.is_none_or(|l| l > 0.0) {

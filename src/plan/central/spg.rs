@@ -14,9 +14,10 @@
 //!    `sᵀr ≤ 0`: no positive curvature along the step).
 //!
 //! It stops at a first-order point (the projected gradient `σ d` below [`PG_TOL`] in every
-//! entry; it bounds the unit-step projected gradient `Π_Y(y + g) − y` from above), when the best exact robustness has gained less than [`THRESHOLD`] in
-//! [`PATIENCE`] iterations, at the iteration limit, or when no step of the line search
-//! raises the smooth robustness. Unlike the SQP iteration ([`super::sqp_from`]), whose QP
+//! entry; it bounds the unit-step projected gradient `Π_Y(y + g) − y` from above), when the
+//! best exact robustness has gained less than [`THRESHOLD`] in [`PATIENCE`] iterations, at
+//! the iteration limit, or when no step of the line search raises the smooth robustness.
+//! Unlike the SQP iteration ([`super::plan_from`]), whose QP
 //! couples every agent through the quasi-Newton matrix and costs an interior-point solve of
 //! the whole fleet's polytope (45 ms at D = 8), an iteration here costs one projection per
 //! block and one or two tape passes (about 1 ms at D = 8), so it can afford many more
