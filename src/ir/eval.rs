@@ -138,6 +138,23 @@ impl Src<'_> {
     }
 }
 
+/// Up to this many operands, a min or max looks its operands' samples up once per pass
+/// (on the stack), not once per sample.
+const INLINE_OPERANDS: usize = 8;
+
+/// The pointwise min (or max, `max`) of `it` in `mode`: exact, or smoothed by `soft`.
+#[inline(always)]
+fn min_max(it: impl Iterator<Item = f64> + Clone, mode: Mode, max: bool, soft: Soft) -> f64 {
+    match (mode, max, soft) {
+        (Mode::Exact, false, _) => it.fold(f64::INFINITY, f64::min),
+        (Mode::Exact, true, _) => it.fold(f64::NEG_INFINITY, f64::max),
+        (Mode::Smooth(kk), false, Soft::Lse) => lse_min(it, kk),
+        (Mode::Smooth(kk), true, Soft::Lse) => lse_max(it, kk),
+        (Mode::Smooth(kk), false, Soft::Mean) => -boltz_max(it.map(|x| -x), kk).value(),
+        (Mode::Smooth(kk), true, Soft::Mean) => boltz_max(it, kk).value(),
+    }
+}
+
 /// The second thread's adjoint buffers ([`Evaluator::set_parallel`]).
 struct Second {
     adj: Vec<f64>,
@@ -1332,19 +1349,42 @@ impl<'t> Evaluator<'t> {
             }
             Op::Min(xs, soft) | Op::Max(xs, soft) => {
                 let max = matches!(ins.op, Op::Max(..));
-                for (i, o) in out.iter_mut().enumerate() {
-                    let k = lo + i;
-                    let it = xs.iter().map(|s| read(*s, k));
-                    *o = match (mode, max, soft) {
-                        (Mode::Exact, false, _) => it.fold(f64::INFINITY, f64::min),
-                        (Mode::Exact, true, _) => it.fold(f64::NEG_INFINITY, f64::max),
-                        (Mode::Smooth(kk), false, Soft::Lse) => lse_min(it, kk),
-                        (Mode::Smooth(kk), true, Soft::Lse) => lse_max(it, kk),
-                        (Mode::Smooth(kk), false, Soft::Mean) => {
-                            -boltz_max(it.map(|x| -x), kk).value()
+                if xs.len() <= INLINE_OPERANDS {
+                    // The operands' samples looked up once, not at every sample (same values,
+                    // same order of operations: same bits).
+                    let mut ops: [&[f64]; INLINE_OPERANDS] = [&[]; INLINE_OPERANDS];
+                    for (op, s) in ops.iter_mut().zip(xs) {
+                        *op = slice(*s, lo, n);
+                    }
+                    let ops = &ops[..xs.len()];
+                    // One loop per case, so that the case is not decided at every sample.
+                    macro_rules! each {
+                        ($it:ident => $f:expr) => {
+                            for (i, o) in out.iter_mut().enumerate() {
+                                let $it = ops.iter().map(|x| x[i]);
+                                *o = $f;
+                            }
+                        };
+                    }
+                    match (mode, max, soft) {
+                        (Mode::Exact, false, _) => each!(it => it.fold(f64::INFINITY, f64::min)),
+                        (Mode::Exact, true, _) => {
+                            each!(it => it.fold(f64::NEG_INFINITY, f64::max))
                         }
-                        (Mode::Smooth(kk), true, Soft::Mean) => boltz_max(it, kk).value(),
-                    };
+                        (Mode::Smooth(kk), false, Soft::Lse) => each!(it => lse_min(it, kk)),
+                        (Mode::Smooth(kk), true, Soft::Lse) => each!(it => lse_max(it, kk)),
+                        (Mode::Smooth(kk), false, Soft::Mean) => {
+                            each!(it => -boltz_max(it.map(|x| -x), kk).value())
+                        }
+                        (Mode::Smooth(kk), true, Soft::Mean) => {
+                            each!(it => boltz_max(it, kk).value())
+                        }
+                    }
+                } else {
+                    for (i, o) in out.iter_mut().enumerate() {
+                        let k = lo + i;
+                        *o = min_max(xs.iter().map(|s| read(*s, k)), mode, max, *soft);
+                    }
                 }
             }
             Op::WinMin { x, a, b, soft } | Op::WinMax { x, a, b, soft } => {
@@ -1606,29 +1646,40 @@ impl<'t> Evaluator<'t> {
             }
             Op::Min(xs, soft) | Op::Max(xs, soft) => {
                 let max = matches!(ins.op, Op::Max(..));
+                // Where each operand's samples start (looked up once, not at every sample).
+                let mut inline = [0usize; INLINE_OPERANDS];
+                let heap: Vec<usize>;
+                let bases: &[usize] = if xs.len() <= INLINE_OPERANDS {
+                    for (b, s) in inline.iter_mut().zip(xs) {
+                        *b = at(*s, lo);
+                    }
+                    &inline[..xs.len()]
+                } else {
+                    heap = xs.iter().map(|s| at(*s, lo)).collect();
+                    &heap
+                };
                 for i in 0..n {
                     if g[i] == 0.0 {
                         continue;
                     }
-                    let k = lo + i;
                     match (max, soft) {
                         (false, Soft::Lse) => {
-                            for s in xs {
-                                let p = at(*s, k);
+                            for &b in bases {
+                                let p = b + i;
                                 abefore[p] += g[i] * dlse_min(val[p], v[i], kk);
                             }
                         }
                         (true, Soft::Lse) => {
-                            for s in xs {
-                                let p = at(*s, k);
+                            for &b in bases {
+                                let p = b + i;
                                 abefore[p] += g[i] * dlse_max(val[p], v[i], kk);
                             }
                         }
                         (_, Soft::Mean) => {
                             let sgn = if max { 1.0 } else { -1.0 };
-                            let bz = boltz_max(xs.iter().map(|s| sgn * val[at(*s, k)]), kk);
-                            for s in xs {
-                                let p = at(*s, k);
+                            let bz = boltz_max(bases.iter().map(|&b| sgn * val[b + i]), kk);
+                            for &b in bases {
+                                let p = b + i;
                                 abefore[p] += g[i] * bz.grad(sgn * val[p], sgn * v[i], kk);
                             }
                         }
