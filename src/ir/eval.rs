@@ -1367,12 +1367,56 @@ impl<'t> Evaluator<'t> {
                         };
                     }
                     match (mode, max, soft) {
-                        (Mode::Exact, false, _) => each!(it => it.fold(f64::INFINITY, f64::min)),
-                        (Mode::Exact, true, _) => {
-                            each!(it => it.fold(f64::NEG_INFINITY, f64::max))
+                        // Operand by operand over all samples: each sample's fold in the
+                        // same order as at one sample at a time, in loops that vectorise.
+                        (Mode::Exact, false, _) => {
+                            out.iter_mut().for_each(|o| *o = f64::INFINITY);
+                            for x in ops {
+                                for (o, x) in out.iter_mut().zip(*x) {
+                                    *o = o.min(*x);
+                                }
+                            }
                         }
-                        (Mode::Smooth(kk), false, Soft::Lse) => each!(it => lse_min(it, kk)),
-                        (Mode::Smooth(kk), true, Soft::Lse) => each!(it => lse_max(it, kk)),
+                        (Mode::Exact, true, _) => {
+                            out.iter_mut().for_each(|o| *o = f64::NEG_INFINITY);
+                            for x in ops {
+                                for (o, x) in out.iter_mut().zip(*x) {
+                                    *o = o.max(*x);
+                                }
+                            }
+                        }
+                        // `lse_min` and `lse_max` with the shift computed operand by
+                        // operand first (as above), then the same sum at each sample.
+                        (Mode::Smooth(kk), false, Soft::Lse) => {
+                            out.iter_mut().for_each(|o| *o = f64::INFINITY);
+                            for x in ops {
+                                for (o, x) in out.iter_mut().zip(*x) {
+                                    *o = o.min(*x);
+                                }
+                            }
+                            for (i, o) in out.iter_mut().enumerate() {
+                                let m = *o;
+                                if m.is_finite() {
+                                    let s: f64 = ops.iter().map(|x| expn(-kk * (x[i] - m))).sum();
+                                    *o = m - s.ln() / kk;
+                                }
+                            }
+                        }
+                        (Mode::Smooth(kk), true, Soft::Lse) => {
+                            out.iter_mut().for_each(|o| *o = f64::NEG_INFINITY);
+                            for x in ops {
+                                for (o, x) in out.iter_mut().zip(*x) {
+                                    *o = o.max(*x);
+                                }
+                            }
+                            for (i, o) in out.iter_mut().enumerate() {
+                                let m = *o;
+                                if m.is_finite() {
+                                    let s: f64 = ops.iter().map(|x| expn(kk * (x[i] - m))).sum();
+                                    *o = m + s.ln() / kk;
+                                }
+                            }
+                        }
                         (Mode::Smooth(kk), false, Soft::Mean) => {
                             each!(it => -boltz_max(it.map(|x| -x), kk).value())
                         }
@@ -1658,24 +1702,35 @@ impl<'t> Evaluator<'t> {
                     heap = xs.iter().map(|s| at(*s, lo)).collect();
                     &heap
                 };
-                for i in 0..n {
-                    if g[i] == 0.0 {
-                        continue;
+                match (max, soft) {
+                    // Operand by operand over all samples: each operand's samples are its own
+                    // (operands are distinct slots or the same slot repeated, and a slot's
+                    // adjoint receives its contributions in the operands' order either way).
+                    (false, Soft::Lse) => {
+                        for &b in bases {
+                            let (xs, ax) = (&val[b..b + n], &mut abefore[b..b + n]);
+                            for i in 0..n {
+                                if g[i] != 0.0 {
+                                    ax[i] += g[i] * dlse_min(xs[i], v[i], kk);
+                                }
+                            }
+                        }
                     }
-                    match (max, soft) {
-                        (false, Soft::Lse) => {
-                            for &b in bases {
-                                let p = b + i;
-                                abefore[p] += g[i] * dlse_min(val[p], v[i], kk);
+                    (true, Soft::Lse) => {
+                        for &b in bases {
+                            let (xs, ax) = (&val[b..b + n], &mut abefore[b..b + n]);
+                            for i in 0..n {
+                                if g[i] != 0.0 {
+                                    ax[i] += g[i] * dlse_max(xs[i], v[i], kk);
+                                }
                             }
                         }
-                        (true, Soft::Lse) => {
-                            for &b in bases {
-                                let p = b + i;
-                                abefore[p] += g[i] * dlse_max(val[p], v[i], kk);
+                    }
+                    (_, Soft::Mean) => {
+                        for i in 0..n {
+                            if g[i] == 0.0 {
+                                continue;
                             }
-                        }
-                        (_, Soft::Mean) => {
                             let sgn = if max { 1.0 } else { -1.0 };
                             let bz = boltz_max(bases.iter().map(|&b| sgn * val[b + i]), kk);
                             for &b in bases {

@@ -45,6 +45,8 @@ pub struct SplineMap {
     /// `lp`, `lv`, `la` row-major, for the planner's inner loop ([`SplineMap::apply`],
     /// [`SplineMap::apply_transpose`]).
     rows: [Vec<f64>; 3],
+    /// Each sample's row width ([`SplineMap::width`]), computed once.
+    widths: Vec<usize>,
 }
 
 impl SplineMap {
@@ -98,7 +100,7 @@ impl SplineMap {
             r
         };
         let rows = [row_major(&lp), row_major(&lv), row_major(&la)];
-        SplineMap {
+        let mut map = SplineMap {
             segments,
             tau,
             dt,
@@ -109,7 +111,10 @@ impl SplineMap {
             la,
             vw,
             rows,
-        }
+            widths: Vec::new(),
+        };
+        map.widths = (0..samples).map(|k| map.width(k)).collect();
+        map
     }
 
     /// Position, velocity and acceleration at time `t` (one axis), from the waypoints directly:
@@ -165,7 +170,7 @@ impl SplineMap {
     /// of the waypoints `0 .. len` in sample `k`.
     pub fn row(&self, which: usize, k: usize) -> &[f64] {
         let n1 = self.segments + 1;
-        &self.rows[which][k * n1..k * n1 + self.width(k)]
+        &self.rows[which][k * n1..k * n1 + self.widths[k]]
     }
 
     /// `out = L w` for one axis, `which` = 0 (position), 1 (velocity) or 2 (acceleration).
