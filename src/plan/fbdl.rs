@@ -329,6 +329,9 @@ pub(crate) struct InProcess<'p, 't> {
     grads: Vec<Vec<f64>>,
     pub ev: Evaluator<'t>,
     sig: Signals,
+    /// The signals the tape reads ([`Problem::loaded_signals`]): the only ones of `sig` an
+    /// iteration updates.
+    loaded: [bool; 3],
     grad: Signals,
     want: Vec<bool>,
     in_group: Vec<bool>,
@@ -366,6 +369,7 @@ impl<'p, 't> InProcess<'p, 't> {
                 ev
             },
             sig: p.signals(&hover),
+            loaded: p.loaded_signals(),
             grad: Signals::zeros(agents, p.map.samples),
             want: vec![false; agents],
             in_group: vec![false; agents],
@@ -463,19 +467,20 @@ impl Fleet for InProcess<'_, '_> {
         }
         self.qp_s += tq.elapsed().as_secs_f64();
         let tt = Instant::now();
+        // Each agent's signals are its own run of the buffer; only those the tape reads are
+        // updated (the buffer is the evaluator's alone).
+        let per = self.sig.data.len() / self.sig.agents.max(1);
+        let (ex, data, loaded) = (&self.ex, &mut self.sig.data, self.loaded);
         if self.threads == 1 || group.len() == 1 {
             for &a in group {
-                p.fill_signals(a, self.ex.waypoints(a), &mut self.sig);
+                p.fill_agent_only(ex.waypoints(a), &mut data[a * per..(a + 1) * per], loaded);
             }
         } else {
-            // Each agent's signals are its own run of the buffer.
-            let per = self.sig.data.len() / self.sig.agents.max(1);
-            let (ex, data) = (&self.ex, &mut self.sig.data);
             self.pool.install(|| {
                 data.par_chunks_mut(per)
                     .enumerate()
                     .filter(|(a, _)| in_group[*a])
-                    .for_each(|(a, run)| p.fill_agent(ex.waypoints(a), run));
+                    .for_each(|(a, run)| p.fill_agent_only(ex.waypoints(a), run, loaded));
             });
         }
         // The gradient is used next by the next group only.

@@ -619,8 +619,31 @@ impl<'t> Problem<'t> {
 
     /// As [`Problem::fill_signals`], into one agent's run of a signal buffer.
     pub fn fill_agent(&self, y: &[f64], run: &mut [f64]) {
+        self.fill_agent_only(y, run, [true; 3]);
+    }
+
+    /// Which signals (position, velocity, acceleration, in [`Signal::ALL`]'s order) the tape
+    /// reads of any agent.
+    pub fn loaded_signals(&self) -> [bool; 3] {
+        let mut used = [false; 3];
+        for ins in self.tape.instrs() {
+            if let crate::ir::Op::Load { signal, .. } = ins.op
+                && let Some(i) = Signal::ALL.iter().position(|s| *s == signal)
+            {
+                used[i] = true;
+            }
+        }
+        used
+    }
+
+    /// As [`Problem::fill_agent`], but only the signals marked in `which` (the others are left
+    /// as they are): for a buffer only the tape reads ([`Problem::loaded_signals`]).
+    pub fn fill_agent_only(&self, y: &[f64], run: &mut [f64], which: [bool; 3]) {
         let (n1, s) = (self.n1(), self.map.samples);
         for (i, signal) in Signal::ALL.into_iter().enumerate() {
+            if !which[i] {
+                continue;
+            }
             let start = sig_base(0, signal, s);
             for l in 0..3 {
                 let out = &mut run[start + l * s..start + (l + 1) * s];

@@ -247,12 +247,18 @@ impl Rows {
         let n = self.n;
         let mut theta: f64 = 1.0;
         let mut violated = false;
-        for ((row, &b), &h) in self.a.chunks_exact(n).zip(&self.b).zip(&self.a_hover) {
+        // Rows come in pairs, the upper row and the lower one negated (exactly, by
+        // [`Rows::new`]): the lower row's product is `−r` to the bit (negation is exact and
+        // rounding symmetric), so each pair takes one product.
+        for (i, row) in self.a.chunks_exact(n).step_by(2).enumerate() {
             let r = dot(row, x);
-            if r > b {
-                // h <= b by construction; r(θ) = h + θ (r - h).
-                theta = theta.min(((b - h) / (r - h)).max(0.0));
-                violated = true;
+            for (side, r) in [(2 * i, r), (2 * i + 1, -r)] {
+                let (b, h) = (self.b[side], self.a_hover[side]);
+                if r > b {
+                    // h <= b by construction; r(θ) = h + θ (r - h).
+                    theta = theta.min(((b - h) / (r - h)).max(0.0));
+                    violated = true;
+                }
             }
         }
         if !violated {

@@ -99,6 +99,40 @@ fn spline_samples_match_the_waypoints_map() {
 }
 
 #[test]
+fn an_iteration_fills_only_the_signals_the_tape_reads() {
+    // reach_avoid reads positions only; a speed limit in the mission adds velocities.
+    let (m, t) = spec("reach_avoid", Some(2));
+    let starts = plan::starts::resolve(&m, 3).unwrap();
+    let p = Problem::new(&m, &t, starts.clone()).unwrap();
+    assert_eq!(p.loaded_signals(), [true, false, false]);
+    let src = std::fs::read_to_string(crate::common::root("specs/reach_avoid.stl"))
+        .unwrap()
+        .replace(
+            "mission (forall d in uav: reach_avoid(d))",
+            "mission (forall d in uav: reach_avoid(d) && always[0, T] norm(d.vel) <= 1)",
+        );
+    let (m2, t2) = mission_of(&src, Some(2));
+    let p2 = Problem::new(&m2, &t2, starts).unwrap();
+    assert_eq!(p2.loaded_signals(), [true, true, false]);
+
+    // The marked signals are written as `fill_agent` writes them, the others left alone.
+    let mut y = p.hover();
+    for (i, v) in y.iter_mut().enumerate() {
+        *v += 0.05 * ((i * 5 % 13) as f64 - 6.0);
+    }
+    let per = 9 * p.map.samples;
+    let mut full = vec![f64::NAN; per];
+    p.fill_agent(&y[..3 * p.n1()], &mut full);
+    let mut part = vec![7.0; per];
+    p.fill_agent_only(&y[..3 * p.n1()], &mut part, [true, false, true]);
+    let s3 = 3 * p.map.samples;
+    assert!(full.iter().all(|x| x.is_finite()));
+    assert_eq!(part[..s3], full[..s3]);
+    assert!(part[s3..2 * s3].iter().all(|x| *x == 7.0));
+    assert_eq!(part[2 * s3..], full[2 * s3..]);
+}
+
+#[test]
 fn waypoint_gradient_is_l_transpose_times_the_adjoint() {
     // Lᵀ∇ against central finite differences of the smooth robustness in the waypoints.
     let (m, t) = spec("reach_avoid", Some(2));
