@@ -155,6 +155,40 @@ fn min_max(it: impl Iterator<Item = f64> + Clone, mode: Mode, max: bool, soft: S
     }
 }
 
+/// `out[i] = f(…f(f(init, ops[0][i]), ops[1][i])…)` for every sample `i`, operand by operand.
+#[inline(always)]
+fn fold_operands(out: &mut [f64], ops: &[&[f64]], init: f64, f: impl Fn(f64, f64) -> f64) {
+    out.iter_mut().for_each(|o| *o = init);
+    for x in ops {
+        for (o, x) in out.iter_mut().zip(*x) {
+            *o = f(*o, *x);
+        }
+    }
+}
+
+/// The adjoint of a pointwise operation over the operands whose samples start at `bases`:
+/// `ā[b + i] += ḡ[i] · d(x[b + i], i)` wherever `ḡ[i] ≠ 0`, operand by operand. Each
+/// operand's samples are its own slots (operands are distinct slots or one slot repeated), so
+/// each slot receives its contributions in the operands' order, as sample by sample.
+#[inline(always)]
+fn adjoint_operands(
+    bases: &[usize],
+    val: &[f64],
+    abefore: &mut [f64],
+    g: &[f64],
+    d: impl Fn(f64, usize) -> f64,
+) {
+    let n = g.len();
+    for &b in bases {
+        let (xs, ax) = (&val[b..b + n], &mut abefore[b..b + n]);
+        for i in 0..n {
+            if g[i] != 0.0 {
+                ax[i] += g[i] * d(xs[i], i);
+            }
+        }
+    }
+}
+
 /// The second thread's adjoint buffers ([`Evaluator::set_parallel`]).
 struct Second {
     adj: Vec<f64>,
@@ -1369,51 +1403,27 @@ impl<'t> Evaluator<'t> {
                     match (mode, max, soft) {
                         // Operand by operand over all samples: each sample's fold in the
                         // same order as at one sample at a time, in loops that vectorise.
-                        (Mode::Exact, false, _) => {
-                            out.iter_mut().for_each(|o| *o = f64::INFINITY);
-                            for x in ops {
-                                for (o, x) in out.iter_mut().zip(*x) {
-                                    *o = o.min(*x);
-                                }
-                            }
-                        }
+                        (Mode::Exact, false, _) => fold_operands(out, ops, f64::INFINITY, f64::min),
                         (Mode::Exact, true, _) => {
-                            out.iter_mut().for_each(|o| *o = f64::NEG_INFINITY);
-                            for x in ops {
-                                for (o, x) in out.iter_mut().zip(*x) {
-                                    *o = o.max(*x);
-                                }
-                            }
+                            fold_operands(out, ops, f64::NEG_INFINITY, f64::max)
                         }
-                        // `lse_min` and `lse_max` with the shift computed operand by
-                        // operand first (as above), then the same sum at each sample.
-                        (Mode::Smooth(kk), false, Soft::Lse) => {
-                            out.iter_mut().for_each(|o| *o = f64::INFINITY);
-                            for x in ops {
-                                for (o, x) in out.iter_mut().zip(*x) {
-                                    *o = o.min(*x);
-                                }
-                            }
+                        // `lse_min` and `lse_max` with the shift computed operand by operand
+                        // first (as above), then the same sum at each sample: `sk` is `-k`
+                        // for a min (`(-k) (x - m)` is what `lse_min` computes, and
+                        // `m + ln s / (-k)` is `m - ln s / k` to the bit).
+                        (Mode::Smooth(kk), max, Soft::Lse) => {
+                            let sk = if max {
+                                fold_operands(out, ops, f64::NEG_INFINITY, f64::max);
+                                kk
+                            } else {
+                                fold_operands(out, ops, f64::INFINITY, f64::min);
+                                -kk
+                            };
                             for (i, o) in out.iter_mut().enumerate() {
                                 let m = *o;
                                 if m.is_finite() {
-                                    let s: f64 = ops.iter().map(|x| expn(-kk * (x[i] - m))).sum();
-                                    *o = m - s.ln() / kk;
-                                }
-                            }
-                        }
-                        (Mode::Smooth(kk), true, Soft::Lse) => {
-                            out.iter_mut().for_each(|o| *o = f64::NEG_INFINITY);
-                            for x in ops {
-                                for (o, x) in out.iter_mut().zip(*x) {
-                                    *o = o.max(*x);
-                                }
-                            }
-                            for (i, o) in out.iter_mut().enumerate() {
-                                let m = *o;
-                                if m.is_finite() {
-                                    let s: f64 = ops.iter().map(|x| expn(kk * (x[i] - m))).sum();
-                                    *o = m + s.ln() / kk;
+                                    let s: f64 = ops.iter().map(|x| expn(sk * (x[i] - m))).sum();
+                                    *o = m + s.ln() / sk;
                                 }
                             }
                         }
@@ -1703,28 +1713,12 @@ impl<'t> Evaluator<'t> {
                     &heap
                 };
                 match (max, soft) {
-                    // Operand by operand over all samples: each operand's samples are its own
-                    // (operands are distinct slots or the same slot repeated, and a slot's
-                    // adjoint receives its contributions in the operands' order either way).
+                    // Operand by operand over all samples ([`adjoint_operands`]).
                     (false, Soft::Lse) => {
-                        for &b in bases {
-                            let (xs, ax) = (&val[b..b + n], &mut abefore[b..b + n]);
-                            for i in 0..n {
-                                if g[i] != 0.0 {
-                                    ax[i] += g[i] * dlse_min(xs[i], v[i], kk);
-                                }
-                            }
-                        }
+                        adjoint_operands(bases, val, abefore, g, |x, i| dlse_min(x, v[i], kk))
                     }
                     (true, Soft::Lse) => {
-                        for &b in bases {
-                            let (xs, ax) = (&val[b..b + n], &mut abefore[b..b + n]);
-                            for i in 0..n {
-                                if g[i] != 0.0 {
-                                    ax[i] += g[i] * dlse_max(xs[i], v[i], kk);
-                                }
-                            }
-                        }
+                        adjoint_operands(bases, val, abefore, g, |x, i| dlse_max(x, v[i], kk))
                     }
                     (_, Soft::Mean) => {
                         for i in 0..n {
