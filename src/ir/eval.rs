@@ -1391,15 +1391,6 @@ impl<'t> Evaluator<'t> {
                         *op = slice(*s, lo, n);
                     }
                     let ops = &ops[..xs.len()];
-                    // One loop per case, so that the case is not decided at every sample.
-                    macro_rules! each {
-                        ($it:ident => $f:expr) => {
-                            for (i, o) in out.iter_mut().enumerate() {
-                                let $it = ops.iter().map(|x| x[i]);
-                                *o = $f;
-                            }
-                        };
-                    }
                     match (mode, max, soft) {
                         // Operand by operand over all samples: each sample's fold in the
                         // same order as at one sample at a time, in loops that vectorise.
@@ -1427,11 +1418,10 @@ impl<'t> Evaluator<'t> {
                                 }
                             }
                         }
-                        (Mode::Smooth(kk), false, Soft::Mean) => {
-                            each!(it => -boltz_max(it.map(|x| -x), kk).value())
-                        }
-                        (Mode::Smooth(kk), true, Soft::Mean) => {
-                            each!(it => boltz_max(it, kk).value())
+                        (Mode::Smooth(_), _, Soft::Mean) => {
+                            for (i, o) in out.iter_mut().enumerate() {
+                                *o = min_max(ops.iter().map(|x| x[i]), mode, max, *soft);
+                            }
                         }
                     }
                 } else {
