@@ -42,6 +42,9 @@ enum Mode {
 /// Evaluates one tape; reuse it across evaluations.
 pub struct Evaluator<'t> {
     tape: &'t Tape,
+    /// Per instruction: whether it is transient ([`Tape::transient`]): not stored (no values
+    /// in the buffers), recomputed by its one reader.
+    transient: Vec<bool>,
     offset: Vec<usize>,
     val: Vec<f64>,
     adj: Vec<f64>,
@@ -79,10 +82,14 @@ struct Scratch {
     uc: Vec<f64>,
     ud: Vec<f64>,
     ubz: Vec<Boltz>,
+    /// The transient operands of the instruction being computed ([`Tape::transient`]), one
+    /// run of its samples each, and their adjoints.
+    rows: Vec<f64>,
+    radj: Vec<f64>,
 }
 
 impl Scratch {
-    fn new(win: usize, pad: usize, until: usize) -> Scratch {
+    fn new(win: usize, pad: usize, until: usize, rows: usize) -> Scratch {
         Scratch {
             pre: vec![0.0; win],
             suf: vec![0.0; win],
@@ -101,6 +108,8 @@ impl Scratch {
             uc: vec![0.0; until],
             ud: vec![0.0; until],
             ubz: vec![Boltz::EMPTY; until],
+            rows: vec![0.0; rows],
+            radj: vec![0.0; rows],
         }
     }
 }
@@ -108,6 +117,7 @@ impl Scratch {
 /// What the adjoint reads: the tape, where values go, the forward pass's values.
 struct Ctx<'a> {
     tape: &'a Tape,
+    transient: &'a [bool],
     offset: &'a [usize],
     val: &'a [f64],
     foreign: Option<&'a Foreign>,
@@ -116,6 +126,7 @@ struct Ctx<'a> {
 /// What a forward pass reads besides the values.
 struct Fwd<'a> {
     tape: &'a Tape,
+    transient: &'a [bool],
     offset: &'a [usize],
     foreign: Option<&'a Foreign>,
 }
@@ -503,14 +514,16 @@ impl Groups {
     /// root and the culling read one contiguous run), then the root, then the dead
     /// instructions. Operands still come before the instructions reading them, as in tape
     /// order.
-    fn layout(&mut self, tape: &Tape) -> Vec<usize> {
+    fn layout(&mut self, tape: &Tape, transient: &[bool]) -> Vec<usize> {
         let n = tape.instrs.len();
         let mut offset = vec![usize::MAX; n];
         let mut total = 0;
         let put = |i: usize, offset: &mut [usize], total: &mut usize| {
             if offset[i] == usize::MAX {
                 offset[i] = *total;
-                *total += tape.instrs[i].len();
+                if !transient[i] {
+                    *total += tape.instrs[i].len();
+                }
             }
         };
         let is_top = |i: usize, g: u32| self.conj && self.top[g as usize] as usize == i;
@@ -656,12 +669,27 @@ fn boltz_of(x: f64, k: f64) -> Boltz {
 impl<'t> Evaluator<'t> {
     /// Allocates every buffer the tape needs.
     pub fn new(tape: &'t Tape) -> Self {
+        Self::with_transient(tape, tape.transient())
+    }
+
+    /// An evaluator that stores every instruction's values, the transient ones
+    /// ([`Tape::transient`]) included: the reference that [`Evaluator::new`]'s passes equal bit
+    /// for bit (tests and benchmarks).
+    #[doc(hidden)]
+    pub fn storing_all(tape: &'t Tape) -> Self {
+        Self::with_transient(tape, vec![false; tape.instrs.len()])
+    }
+
+    fn with_transient(tape: &'t Tape, transient: Vec<bool>) -> Self {
         let mut offset = Vec::with_capacity(tape.instrs.len());
         let mut total = 0;
-        let (mut win, mut pad, mut until) = (1, 1, 1);
-        for i in &tape.instrs {
+        let (mut win, mut pad, mut until, mut longest) = (1, 1, 1, 1);
+        for (i, &t) in tape.instrs.iter().zip(&transient) {
             offset.push(total);
-            total += i.len();
+            if !t {
+                total += i.len();
+            }
+            longest = longest.max(i.len());
             match i.op {
                 Op::WinMin { a, b, .. } | Op::WinMax { a, b, .. } => {
                     let w = b - a + 1;
@@ -677,12 +705,15 @@ impl<'t> Evaluator<'t> {
                 | Op::Max(..) => {}
             }
         }
+        // A transient operand's run: the samples its reader reads (a window's included).
+        let rows = (INLINE_OPERANDS * longest).max(win);
         Evaluator {
             tape,
+            transient,
             offset,
             val: vec![0.0; total],
             adj: vec![0.0; total],
-            sc: Scratch::new(win, pad, until),
+            sc: Scratch::new(win, pad, until, rows),
             smooth_k: None,
             inc: None,
             foreign: None,
@@ -788,7 +819,7 @@ impl<'t> Evaluator<'t> {
         let groups = Groups::of(tape, &deps);
         let (n, ng) = (tape.instrs.len(), groups.count());
         let mut groups = groups;
-        ev.offset = groups.layout(tape);
+        ev.offset = groups.layout(tape, &ev.transient);
         ev.inc = Some(Incremental {
             deps,
             groups,
@@ -1051,18 +1082,22 @@ impl<'t> Evaluator<'t> {
     /// The value of a slot at absolute sample `k` after the last forward pass.
     pub fn value(&self, s: SlotId, k: usize) -> f64 {
         let i = self.tape.get(s);
+        if self.transient[s.index()] {
+            // Recomputed as its reader does, to the bit.
+            let Op::Affine { c, terms } = &i.op else {
+                unreachable!("only affines are transient")
+            };
+            let mut v = *c;
+            for (x, w) in terms {
+                v += w * self.value(*x, k);
+            }
+            return v;
+        }
         self.val[self.offset[s.index()] + k - i.lo]
     }
 
     fn root_value(&self) -> f64 {
         self.value(self.tape.root, 0)
-    }
-
-    /// Values of slot `s` over its absolute samples `[from, to)`.
-    fn vals(&self, s: SlotId, from: usize, to: usize) -> &[f64] {
-        let i = self.tape.get(s);
-        let o = self.offset[s.index()];
-        &self.val[o + from - i.lo..o + to - i.lo]
     }
 
     fn forward(&mut self, sig: &Signals, mode: Mode) {
@@ -1262,6 +1297,7 @@ impl<'t> Evaluator<'t> {
         let shared = &*shared;
         let cx = Fwd {
             tape: self.tape,
+            transient: &self.transient,
             offset: &self.offset,
             foreign: self.foreign.as_ref(),
         };
@@ -1274,7 +1310,7 @@ impl<'t> Evaluator<'t> {
             for &(g, all) in work {
                 for &i in gr.instrs(g) {
                     let i = i as usize;
-                    if !(all || inc.deps.any(i, &inc.moved)) {
+                    if cx.transient[i] || !(all || inc.deps.any(i, &inc.moved)) {
                         continue;
                     }
                     let o = cx.offset[i];
@@ -1312,6 +1348,7 @@ impl<'t> Evaluator<'t> {
         let (before, after) = self.val.split_at_mut(o);
         let cx = Fwd {
             tape: self.tape,
+            transient: &self.transient,
             offset: &self.offset,
             foreign: self.foreign.as_ref(),
         };
@@ -1337,6 +1374,10 @@ impl<'t> Evaluator<'t> {
         let tape = cx.tape;
         let ins = &tape.instrs[idx];
         let (lo, hi) = (ins.lo, ins.hi);
+        if cx.transient[idx] {
+            // Its reader computes it.
+            return;
+        }
         if let Some(f) = cx.foreign
             && !f.computable[idx]
         {
@@ -1358,6 +1399,20 @@ impl<'t> Evaluator<'t> {
         let read = |s: SlotId, k: usize| src.at(offs[s.index()] + k - tape.get(s).lo, 1)[0];
         let slice = |s: SlotId, from: usize, len: usize| {
             src.at(offs[s.index()] + from - tape.get(s).lo, len)
+        };
+        // A transient affine `t` over samples `[from, from + buf.len())`, as its own forward
+        // pass would compute it (the same operations in the same order).
+        let fill = |buf: &mut [f64], t: SlotId, from: usize| {
+            let Op::Affine { c, terms } = &tape.get(t).op else {
+                unreachable!("only affines are transient")
+            };
+            buf.iter_mut().for_each(|x| *x = *c);
+            for (s, w) in terms {
+                let xs = slice(*s, from, buf.len());
+                for (x, y) in buf.iter_mut().zip(xs) {
+                    *x += w * y;
+                }
+            }
         };
         match &ins.op {
             Op::Load {
@@ -1384,11 +1439,22 @@ impl<'t> Evaluator<'t> {
             Op::Min(xs, soft) | Op::Max(xs, soft) => {
                 let max = matches!(ins.op, Op::Max(..));
                 if xs.len() <= INLINE_OPERANDS {
+                    // The transient operands recomputed, one run of `rows` each.
+                    for (r, s) in xs.iter().enumerate() {
+                        if cx.transient[s.index()] {
+                            fill(&mut sc.rows[r * n..(r + 1) * n], *s, lo);
+                        }
+                    }
                     // The operands' samples looked up once, not at every sample (same values,
                     // same order of operations: same bits).
+                    let rows = &sc.rows;
                     let mut ops: [&[f64]; INLINE_OPERANDS] = [&[]; INLINE_OPERANDS];
-                    for (op, s) in ops.iter_mut().zip(xs) {
-                        *op = slice(*s, lo, n);
+                    for (r, (op, s)) in ops.iter_mut().zip(xs).enumerate() {
+                        *op = if cx.transient[s.index()] {
+                            &rows[r * n..(r + 1) * n]
+                        } else {
+                            slice(*s, lo, n)
+                        };
                     }
                     let ops = &ops[..xs.len()];
                     match (mode, max, soft) {
@@ -1434,7 +1500,13 @@ impl<'t> Evaluator<'t> {
             Op::WinMin { x, a, b, soft } | Op::WinMax { x, a, b, soft } => {
                 let max = matches!(ins.op, Op::WinMax { .. });
                 let w = b - a + 1;
-                let xs = slice(*x, lo + a, n + w - 1);
+                let nx = n + w - 1;
+                let xs = if cx.transient[x.index()] {
+                    fill(&mut sc.rows[..nx], *x, lo + a);
+                    &sc.rows[..nx]
+                } else {
+                    slice(*x, lo + a, nx)
+                };
                 let (pre, suf) = (&mut sc.pre[..xs.len()], &mut sc.suf[..xs.len()]);
                 match (mode, soft) {
                     (Mode::Exact, _) => {
@@ -1514,6 +1586,7 @@ impl<'t> Evaluator<'t> {
         let restricted = self.inc.is_some() && (want.is_some() || culling);
         let cx = Ctx {
             tape: self.tape,
+            transient: &self.transient,
             offset: &self.offset,
             val: &self.val,
             foreign: self.foreign.as_ref(),
@@ -1591,8 +1664,11 @@ impl<'t> Evaluator<'t> {
     ) {
         let root = cx.tape.root.index();
         for &idx in order {
-            let (o, n) = (cx.offset[idx as usize], cx.tape.instrs[idx as usize].len());
-            adj[o..o + n].iter_mut().for_each(|x| *x = 0.0);
+            let idx = idx as usize;
+            if !cx.transient[idx] {
+                let (o, n) = (cx.offset[idx], cx.tape.instrs[idx].len());
+                adj[o..o + n].iter_mut().for_each(|x| *x = 0.0);
+            }
         }
         if order.last() == Some(&(root as u32)) {
             adj[cx.offset[root]] = 1.0;
@@ -1646,7 +1722,8 @@ impl<'t> Evaluator<'t> {
         let ins = &tape.instrs[idx];
         let (lo, hi, o) = (ins.lo, ins.hi, cx.offset[idx]);
         let n = hi - lo;
-        if cx.foreign.as_ref().is_some_and(|f| !f.computable[idx]) {
+        if cx.transient[idx] || cx.foreign.as_ref().is_some_and(|f| !f.computable[idx]) {
+            // (A transient instruction's reader takes its adjoint to its operands.)
             return;
         }
         let (abefore, arest) = adj.split_at_mut(o);
@@ -1658,6 +1735,38 @@ impl<'t> Evaluator<'t> {
         let offs = &cx.offset;
         let at = |s: SlotId, k: usize| offs[s.index()] + k - tape.get(s).lo;
         let v = &val[o..o + n];
+        let transient = cx.transient;
+        // A transient affine `t` over samples `[from, from + buf.len())`, as the forward pass
+        // computed it.
+        let fill = |buf: &mut [f64], t: SlotId, from: usize| {
+            let Op::Affine { c, terms } = &tape.get(t).op else {
+                unreachable!("only affines are transient")
+            };
+            buf.iter_mut().for_each(|x| *x = *c);
+            let len = buf.len();
+            for (s, w) in terms {
+                let b = at(*s, from);
+                for (x, y) in buf.iter_mut().zip(&val[b..b + len]) {
+                    *x += w * y;
+                }
+            }
+        };
+        // A transient affine's adjoint `ga` (over samples `[from, ..)`) taken to its operands,
+        // as its own adjoint step would (nothing when it is all zero).
+        let spread = |abefore: &mut [f64], ga: &[f64], t: SlotId, from: usize| {
+            if ga.iter().all(|x| *x == 0.0) {
+                return;
+            }
+            let Op::Affine { terms, .. } = &tape.get(t).op else {
+                unreachable!("only affines are transient")
+            };
+            for (s, w) in terms {
+                let b = at(*s, from);
+                for (i, gi) in ga.iter().enumerate() {
+                    abefore[b + i] += w * gi;
+                }
+            }
+        };
         match &ins.op {
             Op::Load {
                 agent,
@@ -1686,6 +1795,41 @@ impl<'t> Evaluator<'t> {
                             abefore[bj + i] += g[i] * val[bj + i] / v[i];
                         }
                     }
+                }
+            }
+            Op::Min(xs, Soft::Lse) | Op::Max(xs, Soft::Lse)
+                if xs.iter().any(|s| transient[s.index()]) =>
+            {
+                // Some operands transient (at most INLINE_OPERANDS, all operands then): each
+                // operand's adjoint as below, a transient one's into its run of `radj`, then
+                // the transient ones taken to their operands, last instruction first (the
+                // order of a whole reverse sweep, see [`Tape::transient`]).
+                let max = matches!(ins.op, Op::Max(..));
+                let d = |x: f64, i: usize| {
+                    if max {
+                        dlse_max(x, v[i], kk)
+                    } else {
+                        dlse_min(x, v[i], kk)
+                    }
+                };
+                let mut ts = [(0u32, 0usize); INLINE_OPERANDS];
+                let mut nt = 0;
+                for (r, s) in xs.iter().enumerate() {
+                    if transient[s.index()] {
+                        let run = r * n..(r + 1) * n;
+                        fill(&mut sc.rows[run.clone()], *s, lo);
+                        sc.radj[run].iter_mut().for_each(|x| *x = 0.0);
+                        adjoint_operands(&[r * n], &sc.rows, &mut sc.radj, g, d);
+                        ts[nt] = (s.0, r);
+                        nt += 1;
+                    } else {
+                        adjoint_operands(&[at(*s, lo)], val, abefore, g, d);
+                    }
+                }
+                let ts = &mut ts[..nt];
+                ts.sort_unstable_by_key(|p| std::cmp::Reverse(p.0));
+                for &(t, r) in ts.iter() {
+                    spread(abefore, &sc.radj[r * n..(r + 1) * n], SlotId(t), lo);
                 }
             }
             Op::Min(xs, soft) | Op::Max(xs, soft) => {
@@ -1731,6 +1875,18 @@ impl<'t> Evaluator<'t> {
                 let nx = n + w - 1;
                 let xb = at(*x, lo + a);
                 let pad = n + 2 * (w - 1);
+                // The operand's values and adjoint: stored, or a transient one's recomputed
+                // into `rows`, its adjoint gathered in `radj` and taken to its operands after.
+                let tr = transient[x.index()];
+                if tr {
+                    fill(&mut sc.rows[..nx], *x, lo + a);
+                    sc.radj[..nx].iter_mut().for_each(|x| *x = 0.0);
+                }
+                let (xs, ax): (&[f64], &mut [f64]) = if tr {
+                    (&sc.rows[..nx], &mut sc.radj[..nx])
+                } else {
+                    (&val[xb..xb + nx], &mut abefore[xb..xb + nx])
+                };
                 let sgn = if max { 1.0 } else { -1.0 };
                 match soft {
                     Soft::Lse if direct(n, w) => {
@@ -1739,13 +1895,13 @@ impl<'t> Evaluator<'t> {
                                 continue;
                             }
                             for j in i..i + w {
-                                let xj = val[xb + j];
+                                let xj = xs[j];
                                 let d = if max {
                                     dlse_max(xj, v[i], kk)
                                 } else {
                                     dlse_min(xj, v[i], kk)
                                 };
-                                abefore[xb + j] += g[i] * d;
+                                ax[j] += g[i] * d;
                             }
                         }
                     }
@@ -1772,16 +1928,15 @@ impl<'t> Evaluator<'t> {
                             Shifted::sum,
                         );
                         for (j, r) in out.iter().enumerate() {
-                            let xj = val[xb + j];
+                            let xj = xs[j];
                             if r.m != f64::NEG_INFINITY && xj.is_finite() {
-                                abefore[xb + j] += r.s * (r.m + sgn * kk * xj).exp();
+                                ax[j] += r.s * (r.m + sgn * kk * xj).exp();
                             }
                         }
                     }
                     Soft::Mean => {
                         // v_k = ±B(±x over window k); ∂v_k/∂x_j = e^{k y_j - m_k}/s0_k (1 + k (y_j - u_k))
                         // with y = ±x, u = ±v: two sliding sums of α_k e^{-m_k} and α_k u_k e^{-m_k}.
-                        let xs = &val[xb..xb + nx];
                         let belems = &mut sc.belems[..nx];
                         for (e, &xv) in belems.iter_mut().zip(xs) {
                             *e = boltz_of(sgn * xv, kk);
@@ -1841,9 +1996,12 @@ impl<'t> Evaluator<'t> {
                                 d -= kk * r2.s * (r2.m + kk * y).exp();
                             }
                             // d is ∂(Σ ḡ u)/∂y; x = ±y and v = ±u, so the two signs cancel.
-                            abefore[xb + j] += d;
+                            ax[j] += d;
                         }
                     }
+                }
+                if tr {
+                    spread(abefore, &sc.radj[..nx], *x, lo + a);
                 }
             }
             Op::Until { l, r, a, b, soft } | Op::Release { l, r, a, b, soft } => {
@@ -2281,10 +2439,11 @@ pub fn critical_sample(ev: &Evaluator, mut s: SlotId, mut k: usize) -> (SlotId, 
 }
 
 impl Evaluator<'_> {
-    /// The values of a slot over its samples after the last forward pass.
-    pub fn values(&self, s: SlotId) -> &[f64] {
+    /// The values of a slot over its samples after the last forward pass (a transient one's
+    /// recomputed).
+    pub fn values(&self, s: SlotId) -> Vec<f64> {
         let i = self.tape.get(s);
-        self.vals(s, i.lo, i.hi)
+        (i.lo..i.hi).map(|k| self.value(s, k)).collect()
     }
 }
 

@@ -16,8 +16,15 @@ use crate::sema::{
 use crate::span::Span;
 use std::collections::{HashMap, HashSet};
 
-/// The largest tape accepted, in stored values (64 Mi f64 = 512 MiB).
-pub const MAX_VALUES: usize = 64 << 20;
+use foldhash::fast::FixedState;
+
+/// Lowering's tables, hashed fast (deterministically: a fixed seed).
+type Map<K, V> = HashMap<K, V, FixedState>;
+type Set<K> = HashSet<K, FixedState>;
+
+/// The largest tape accepted, in stored values (128 Mi f64 = 1 GiB a buffer; a planner's
+/// incremental evaluator keeps three or four such buffers).
+pub const MAX_VALUES: usize = 128 << 20;
 
 /// Why a mission cannot be lowered.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -122,10 +129,10 @@ impl Lin {
 struct Lower<'m> {
     m: &'m Mission,
     tape: Tape,
-    cse: HashMap<Vec<u64>, SlotId>,
+    cse: Map<Vec<u64>, SlotId>,
     /// Slots that are formula-level conjunctions / disjunctions (flattened into their parent).
-    ands: HashSet<SlotId>,
-    ors: HashSet<SlotId>,
+    ands: Set<SlotId>,
+    ors: Set<SlotId>,
     smoothing: Smoothing,
 }
 
@@ -135,9 +142,9 @@ pub fn lower(m: &Mission, smoothing: Smoothing) -> Result<Tape, LowerError> {
     let mut l = Lower {
         m,
         tape: Tape::new(names, m.samples, m.planner.dt, smoothing),
-        cse: HashMap::new(),
-        ands: HashSet::new(),
-        ors: HashSet::new(),
+        cse: Map::default(),
+        ands: Set::default(),
+        ors: Set::default(),
         smoothing,
     };
     // Top-level conjuncts are lowered one by one so that an evaluation can be explained.
@@ -423,6 +430,23 @@ impl Lower<'_> {
             (f64::NEG_INFINITY, f64::INFINITY)
         };
         let mut slots: Vec<SlotId> = Vec::new();
+        // Operands already in `slots`, once there are many (a fleet's pairs): a linear
+        // search each would make the root of a large conjunction quadratic.
+        let mut seen: Set<SlotId> = Set::default();
+        let mut fresh = |slots: &mut Vec<SlotId>, s: SlotId| {
+            if slots.len() < 32 {
+                if slots.contains(&s) {
+                    return false;
+                }
+                if slots.len() == 31 {
+                    seen.extend(slots.iter().copied());
+                    seen.insert(s);
+                }
+                true
+            } else {
+                seen.insert(s)
+            }
+        };
         let mut konst: Option<f64> = None;
         for v in vals {
             match v {
@@ -441,11 +465,11 @@ impl Lower<'_> {
                     if formula && nested && same_soft {
                         let inner = self.tape.get(s).op.operands();
                         for i in inner {
-                            if !slots.contains(&i) {
+                            if fresh(&mut slots, i) {
                                 slots.push(i);
                             }
                         }
-                    } else if !slots.contains(&s) {
+                    } else if fresh(&mut slots, s) {
                         slots.push(s);
                     }
                 }

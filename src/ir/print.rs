@@ -97,6 +97,8 @@ pub fn dump(tape: &Tape, src: &str, k: f64) -> String {
         Smoothing::Lse => "lse",
         Smoothing::Under => "under (LSE min, Boltzmann max)",
     };
+    let transient = tape.transient();
+    let recomputed = transient.iter().filter(|t| **t).count();
     writeln!(
         o,
         "; {} instructions, {} values, {} samples at dt = {} s, {} agents",
@@ -107,6 +109,13 @@ pub fn dump(tape: &Tape, src: &str, k: f64) -> String {
         tape.agents
     )
     .unwrap();
+    if recomputed > 0 {
+        writeln!(
+            o,
+            "; {recomputed} instructions marked `:` are not stored: their one reader recomputes them"
+        )
+        .unwrap();
+    }
     writeln!(
         o,
         "; robustness = {} at sample 0; smoothing {smoothing}, k = {}: smooth in [exact - {}, exact + {}]",
@@ -127,9 +136,10 @@ pub fn dump(tape: &Tape, src: &str, k: f64) -> String {
     for (i, (ins, text)) in tape.instrs.iter().zip(&ops).enumerate() {
         let id = format!("%{i}");
         let range = format!("@[{}, {})", ins.lo, ins.hi);
+        let mark = if transient[i] { ':' } else { '=' };
         writeln!(
             o,
-            "{id:>id_width$} = {text:<width$}  {range:<12} ; {}",
+            "{id:>id_width$} {mark} {text:<width$}  {range:<12} ; {}",
             source_text(src, ins.span)
         )
         .unwrap();

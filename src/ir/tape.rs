@@ -151,6 +151,14 @@ impl Op {
     }
 }
 
+/// A `min`/`max` with at most this many operands may recompute its `affine` operands instead
+/// of reading them stored ([`Tape::transient`]).
+pub const TRANSIENT_READER_OPERANDS: usize = 8;
+
+/// An `affine` is transient only if its reader comes at most this many instructions after it
+/// (so that checking the order condition stays cheap).
+pub const TRANSIENT_REACH: usize = 64;
+
 /// One instruction: an operation computed over the samples `[lo, hi)`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Instr {
@@ -454,8 +462,92 @@ impl Tape {
         out
     }
 
-    /// Total number of values stored for one evaluation.
+    /// Total number of values stored for one evaluation: every instruction's samples but
+    /// those of the transient ones ([`Tape::transient`]).
     pub fn value_count(&self) -> usize {
-        self.instrs.iter().map(Instr::len).sum()
+        let transient = self.transient();
+        self.instrs
+            .iter()
+            .zip(&transient)
+            .filter(|(_, t)| !**t)
+            .map(|(i, _)| i.len())
+            .sum()
+    }
+
+    /// Which instructions the evaluator does not store but recomputes inside their one
+    /// reader (box faces, the components of an ∞-norm distance, a predicate's difference
+    /// under a window): an `affine` whose only reader is an LSE `min`/`max` of at most
+    /// [`TRANSIENT_READER_OPERANDS`] operands, or a `winmin`/`winmax`, and is neither the root
+    /// nor one of its operands. So that the adjoint still adds every contribution to a slot
+    /// in the same order (the same bits), no other instruction between it and its reader may
+    /// read one of its operands, unless it is another transient operand of the same reader.
+    pub fn transient(&self) -> Vec<bool> {
+        let n = self.instrs.len();
+        let root = self.root.index();
+        // The one reader of each instruction (NONE: none yet, MANY: several).
+        const NONE: u32 = u32::MAX;
+        const MANY: u32 = u32::MAX - 1;
+        let mut reader = vec![NONE; n];
+        for (j, ins) in self.instrs.iter().enumerate() {
+            ins.op.visit_operands(|s| {
+                let r = &mut reader[s.index()];
+                *r = if *r == NONE { j as u32 } else { MANY };
+            });
+        }
+        let eligible = |r: usize| match &self.instrs[r].op {
+            Op::Min(xs, Soft::Lse) | Op::Max(xs, Soft::Lse) => {
+                r != root && xs.len() <= TRANSIENT_READER_OPERANDS
+            }
+            Op::WinMin { .. } | Op::WinMax { .. } => true,
+            Op::Load { .. }
+            | Op::Const(_)
+            | Op::Affine { .. }
+            | Op::Norm(_)
+            | Op::Min(..)
+            | Op::Max(..)
+            | Op::Until { .. }
+            | Op::Release { .. } => false,
+        };
+        let mut t: Vec<bool> = (0..n)
+            .map(|i| {
+                let r = reader[i];
+                i != root
+                    && r != NONE
+                    && r != MANY
+                    && (r as usize) != root
+                    && (r as usize) - i <= TRANSIENT_REACH
+                    && matches!(self.instrs[i].op, Op::Affine { .. })
+                    && eligible(r as usize)
+            })
+            .collect();
+        // The order condition, until no candidate fails it.
+        loop {
+            let mut changed = false;
+            for i in 0..n {
+                if !t[i] {
+                    continue;
+                }
+                let r = reader[i] as usize;
+                let Op::Affine { terms, .. } = &self.instrs[i].op else {
+                    unreachable!("only affines are transient")
+                };
+                let ok = (i + 1..r).all(|j| {
+                    (t[j] && reader[j] as usize == r) || {
+                        let mut reads = false;
+                        self.instrs[j]
+                            .op
+                            .visit_operands(|s| reads |= terms.iter().any(|(x, _)| *x == s));
+                        !reads
+                    }
+                });
+                if !ok {
+                    t[i] = false;
+                    changed = true;
+                }
+            }
+            if !changed {
+                return t;
+            }
+        }
     }
 }

@@ -137,7 +137,7 @@ fn a_tape_beyond_its_limit_is_rejected_by_check_at_the_mission() {
     let f = write(
         &dir,
         "tape.stl",
-        "region G = box([-100, -100, 0], [100, 100, 100]);\nfleet u[20] { start in G; }\nplanner { tau = 32s; dt = 1ms; }\nmission forall d in u: always[0, 990] (d in G);\n",
+        "region G = box([-100, -100, 0], [100, 100, 100]);\nfleet u[40] { start in G; }\nplanner { tau = 32s; dt = 1ms; }\nmission forall d in u: always[0, 990] (d in G);\n",
     );
     let f = f.to_str().unwrap();
     let (_, err) = expect(&["check", f], 1);

@@ -382,6 +382,30 @@ proptest! {
         }
     }
 
+    /// The evaluator that recomputes transient instructions inside their readers (box faces,
+    /// ∞-norm components, a predicate's difference under a window) computes every value and
+    /// gradient of the one that stores them all, bit for bit.
+    #[test]
+    fn transient_instructions_change_no_bit(f in formula(), seed in any::<u64>(), k in prop_oneof![Just(10.0), Just(50.0)]) {
+        let m = compile(&f, DT);
+        let s = random_signals(&m, seed, 1.0);
+        for smoothing in [Smoothing::Lse, Smoothing::Under] {
+            let tape = stlc::ir::lower(&m, smoothing).unwrap();
+            let (mut ev, mut all) = (Evaluator::new(&tape), Evaluator::storing_all(&tape));
+            let slots = (0..tape.instrs().len() as u32).map(stlc::ir::SlotId);
+            prop_assert_eq!(ev.exact(&s).to_bits(), all.exact(&s).to_bits());
+            for (x, y) in slots.clone().map(|s| (ev.values(s), all.values(s))) {
+                prop_assert!(x.iter().zip(&y).all(|(x, y)| x.to_bits() == y.to_bits()), "{f}");
+            }
+            let (mut g, mut ga) = (Signals::zeros(s.agents, s.samples), Signals::zeros(s.agents, s.samples));
+            prop_assert_eq!(ev.gradient(&s, k, &mut g).to_bits(), all.gradient(&s, k, &mut ga).to_bits());
+            prop_assert!(g.data.iter().zip(&ga.data).all(|(x, y)| x.to_bits() == y.to_bits()), "{f}: gradient");
+            for (x, y) in slots.map(|s| (ev.values(s), all.values(s))) {
+                prop_assert!(x.iter().zip(&y).all(|(x, y)| x.to_bits() == y.to_bits()), "{f}: smooth");
+            }
+        }
+    }
+
     /// Large k and large coordinates give finite values and gradients.
     #[test]
     fn no_overflow_for_large_k_and_coordinates(f in formula(), seed in any::<u64>(), k in prop_oneof![Just(1e3), Just(1e4)], scale in prop_oneof![Just(1.0), Just(1e2), Just(1e4)]) {
@@ -433,6 +457,33 @@ fn assert_wanted_gradients(want: &[bool], got: &Signals, whole: &Signals, others
             assert!(x.iter().all(|x| *x == 0.0), "agent {a}");
         }
     }
+}
+
+#[test]
+fn transient_instructions_on_a_fleet() {
+    // reach_avoid with 8 agents: box faces and the pairs' ∞-norm components are not stored
+    // (the tape holds far fewer values), and the planner's passes give the same bits.
+    let (m, tape) = reach_avoid(8);
+    let transient = tape.transient();
+    let stored: usize = tape.instrs().iter().map(|i| i.len()).sum();
+    assert!(
+        transient.iter().filter(|t| **t).count() >= 100,
+        "{} transient",
+        transient.len()
+    );
+    assert!(
+        tape.value_count() * 4 < stored,
+        "{} of {stored} values stored",
+        tape.value_count()
+    );
+    let s = random_signals(&m, 7, 1.0);
+    let (mut ev, mut all) = (Evaluator::incremental(&tape), Evaluator::storing_all(&tape));
+    let (mut g, mut ga) = (s.clone(), s.clone());
+    let want = vec![true; 8];
+    let (e, v) = ev.exact_and_gradient(&s, 50.0, &mut g, &want);
+    assert_eq!(e.to_bits(), all.exact(&s).to_bits());
+    assert_eq!(v.to_bits(), all.gradient(&s, 50.0, &mut ga).to_bits());
+    assert_wanted_gradients(&want, &g, &ga, true);
 }
 
 #[test]
