@@ -271,6 +271,8 @@ impl Key {
 /// computed from the signals `sig`; `other_*` is the previous pass of the other kind.
 struct Incremental {
     deps: Deps,
+    /// The part of the signals the tape reads.
+    read: Read,
     key: Option<Key>,
     sig: Vec<f64>,
     other: Vec<f64>,
@@ -344,25 +346,65 @@ impl Deps {
     }
 }
 
+/// What of each agent's run of a signal buffer the tape reads: the components it loads
+/// (`signal * 3 + axis`, ascending) over its first `samples` samples. Only that part of the
+/// signals can change a value, so only that part is compared and kept.
+struct Read {
+    comps: Vec<usize>,
+    samples: usize,
+}
+
+impl Read {
+    fn of(tape: &Tape) -> Read {
+        let mut comps: Vec<usize> = tape
+            .instrs
+            .iter()
+            .filter_map(|i| {
+                if let Op::Load { signal, axis, .. } = i.op {
+                    Some(signal as usize * 3 + axis as usize)
+                } else {
+                    None
+                }
+            })
+            .collect();
+        comps.sort_unstable();
+        comps.dedup();
+        Read {
+            comps,
+            samples: tape.samples,
+        }
+    }
+
+    /// The read ranges of agent `a`'s run, in a buffer of `per` values per agent.
+    fn ranges(&self, a: usize, per: usize) -> impl Iterator<Item = std::ops::Range<usize>> + '_ {
+        let stride = per / 9;
+        self.comps.iter().map(move |&c| {
+            let b = a * per + c * stride;
+            b..b + self.samples.min(stride)
+        })
+    }
+}
+
 /// Flags in `moved` the agents whose signals in `new` differ from those in `old` (bit for bit,
-/// one run of the buffer per agent); whether any does.
-fn compare_agents(new: &[f64], old: &[f64], moved: &mut [bool]) -> bool {
+/// in the part the tape reads, [`Read`]); whether any does.
+fn compare_agents(new: &[f64], old: &[f64], moved: &mut [bool], read: &Read) -> bool {
     let per = new.len() / moved.len().max(1);
     let mut any = false;
     for (a, m) in moved.iter_mut().enumerate() {
-        let run = a * per..(a + 1) * per;
-        *m = new[run.clone()]
-            .iter()
-            .zip(&old[run])
-            .any(|(x, y)| x.to_bits() != y.to_bits());
+        *m = read.ranges(a, per).any(|r| {
+            new[r.clone()]
+                .iter()
+                .zip(&old[r])
+                .any(|(x, y)| x.to_bits() != y.to_bits())
+        });
         any |= *m;
     }
     any
 }
 
 /// Copies into `dst` the buffer `src` (one run per agent): all of it when `whole`, else the
-/// runs of the agents flagged in `agents`.
-fn copy_agents(dst: &mut Vec<f64>, src: &[f64], agents: &[bool], whole: bool) {
+/// runs of the agents flagged in `agents` (only the part the tape reads, with `read`).
+fn copy_agents(dst: &mut Vec<f64>, src: &[f64], agents: &[bool], whole: bool, read: Option<&Read>) {
     if whole {
         dst.clear();
         dst.extend_from_slice(src);
@@ -370,7 +412,14 @@ fn copy_agents(dst: &mut Vec<f64>, src: &[f64], agents: &[bool], whole: bool) {
     }
     let per = src.len() / agents.len().max(1);
     for (a, _) in agents.iter().enumerate().filter(|(_, m)| **m) {
-        dst[a * per..(a + 1) * per].copy_from_slice(&src[a * per..(a + 1) * per]);
+        match read {
+            Some(read) => {
+                for r in read.ranges(a, per) {
+                    dst[r.clone()].copy_from_slice(&src[r]);
+                }
+            }
+            None => dst[a * per..(a + 1) * per].copy_from_slice(&src[a * per..(a + 1) * per]),
+        }
     }
 }
 
@@ -822,6 +871,7 @@ impl<'t> Evaluator<'t> {
         ev.offset = groups.layout(tape, &ev.transient);
         ev.inc = Some(Incremental {
             deps,
+            read: Read::of(tape),
             groups,
             key: None,
             sig: Vec::new(),
@@ -902,7 +952,7 @@ impl<'t> Evaluator<'t> {
         // Only what reads an agent whose signals changed since the last bounds.
         let whole = inc.bsig.len() != sig.data.len();
         if !whole {
-            compare_agents(&sig.data, &inc.bsig, &mut inc.moved);
+            compare_agents(&sig.data, &inc.bsig, &mut inc.moved, &inc.read);
         }
         {
             let Incremental {
@@ -962,7 +1012,7 @@ impl<'t> Evaluator<'t> {
                 }
             }
         }
-        copy_agents(&mut inc.bsig, &sig.data, &inc.moved, whole);
+        copy_agents(&mut inc.bsig, &sig.data, &inc.moved, whole, Some(&inc.read));
         let m = xs
             .iter()
             .map(|s| inc.bhi[s.index()])
@@ -1142,7 +1192,7 @@ impl<'t> Evaluator<'t> {
         let culling = inc.culling && matches!(mode, Mode::Smooth(_));
         let skipping = inc.skipping && mode == Mode::Exact;
         let whole = inc.key.is_none() || inc.sig.len() != sig.data.len();
-        let any = whole || compare_agents(&sig.data, &inc.sig, &mut inc.moved);
+        let any = whole || compare_agents(&sig.data, &inc.sig, &mut inc.moved, &inc.read);
         let root = self.tape.root.index();
         if any || culling || skipping || inc.stale.any() {
             let conj = inc.groups.conj;
@@ -1227,7 +1277,7 @@ impl<'t> Evaluator<'t> {
                 }
             }
             inc.groups.dead = dead;
-            copy_agents(&mut inc.sig, &sig.data, &inc.moved, whole);
+            copy_agents(&mut inc.sig, &sig.data, &inc.moved, whole, Some(&inc.read));
         }
         // A root computed over the kept terms only must be recomputed over all of them by
         // the next pass that does not cull (or skip).
@@ -1643,7 +1693,7 @@ impl<'t> Evaluator<'t> {
                     || Self::adjoint(&cx, adj, sc, o2, kept, k, g2),
                 );
                 *passes += 1;
-                copy_agents(&mut grad.data, &g2.data, w2, false);
+                copy_agents(&mut grad.data, &g2.data, w2, false, None);
             }
             _ => Self::adjoint(&cx, &mut self.adj, &mut self.sc, &order, kept, k, grad),
         }
