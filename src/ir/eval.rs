@@ -200,6 +200,23 @@ fn adjoint_operands(
     }
 }
 
+/// `buf = c + w x`, as an `affine` of one operand computes it (`c`, then `+= w x`: the same
+/// rounding).
+#[inline(always)]
+fn affine1(buf: &mut [f64], c: f64, x: &[f64], w: f64) {
+    for (o, x) in buf.iter_mut().zip(x) {
+        *o = c + w * x;
+    }
+}
+
+/// `buf = (c + w x) + v y`, as an `affine` of two operands computes it.
+#[inline(always)]
+fn affine2(buf: &mut [f64], c: f64, x: &[f64], w: f64, y: &[f64], v: f64) {
+    for ((o, x), y) in buf.iter_mut().zip(x).zip(y) {
+        *o = c + w * x + v * y;
+    }
+}
+
 /// The second thread's adjoint buffers ([`Evaluator::set_parallel`]).
 struct Second {
     adj: Vec<f64>,
@@ -1456,11 +1473,24 @@ impl<'t> Evaluator<'t> {
             let Op::Affine { c, terms } = &tape.get(t).op else {
                 unreachable!("only affines are transient")
             };
-            buf.iter_mut().for_each(|x| *x = *c);
-            for (s, w) in terms {
-                let xs = slice(*s, from, buf.len());
-                for (x, y) in buf.iter_mut().zip(xs) {
-                    *x += w * y;
+            let len = buf.len();
+            match terms.as_slice() {
+                [(s0, w0)] => affine1(buf, *c, slice(*s0, from, len), *w0),
+                [(s0, w0), (s1, w1)] => affine2(
+                    buf,
+                    *c,
+                    slice(*s0, from, len),
+                    *w0,
+                    slice(*s1, from, len),
+                    *w1,
+                ),
+                _ => {
+                    buf.iter_mut().for_each(|x| *x = *c);
+                    for (s, w) in terms {
+                        for (x, y) in buf.iter_mut().zip(slice(*s, from, len)) {
+                            *x += w * y;
+                        }
+                    }
                 }
             }
         };
@@ -1792,12 +1822,21 @@ impl<'t> Evaluator<'t> {
             let Op::Affine { c, terms } = &tape.get(t).op else {
                 unreachable!("only affines are transient")
             };
-            buf.iter_mut().for_each(|x| *x = *c);
             let len = buf.len();
-            for (s, w) in terms {
+            let xs = |s: &SlotId| {
                 let b = at(*s, from);
-                for (x, y) in buf.iter_mut().zip(&val[b..b + len]) {
-                    *x += w * y;
+                &val[b..b + len]
+            };
+            match terms.as_slice() {
+                [(s0, w0)] => affine1(buf, *c, xs(s0), *w0),
+                [(s0, w0), (s1, w1)] => affine2(buf, *c, xs(s0), *w0, xs(s1), *w1),
+                _ => {
+                    buf.iter_mut().for_each(|x| *x = *c);
+                    for (s, w) in terms {
+                        for (x, y) in buf.iter_mut().zip(xs(s)) {
+                            *x += w * y;
+                        }
+                    }
                 }
             }
         };
