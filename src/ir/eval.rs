@@ -284,10 +284,42 @@ impl Key {
     }
 }
 
+/// The root's operands (the terms of the top-level conjunction) in one place each: where
+/// their values start, their first sample, their smoothing bounds. The culling and skipping
+/// scan them all at every pass; reading the instructions instead would touch one scattered
+/// cache line per term.
+struct RootTerms {
+    off: Vec<usize>,
+    lo: Vec<usize>,
+    down: Vec<f64>,
+    up: Vec<f64>,
+}
+
+impl RootTerms {
+    fn of(tape: &Tape, offset: &[usize]) -> RootTerms {
+        let xs = tape.get(tape.root).op.operands();
+        let ins = |s: &SlotId| tape.get(*s);
+        RootTerms {
+            off: xs.iter().map(|s| offset[s.index()]).collect(),
+            lo: xs.iter().map(|s| ins(s).lo).collect(),
+            down: xs.iter().map(|s| ins(s).down).collect(),
+            up: xs.iter().map(|s| ins(s).up).collect(),
+        }
+    }
+
+    /// Operand `j`'s value at sample `k` in the buffer `val` (never a transient one's: the
+    /// root's operands are stored).
+    fn value(&self, val: &[f64], j: usize, k: usize) -> f64 {
+        val[self.off[j] + k - self.lo[j]]
+    }
+}
+
 /// The state of incremental passes: `Evaluator::val` holds the values of the pass `key`
 /// computed from the signals `sig`; `other_*` is the previous pass of the other kind.
 struct Incremental {
     deps: Deps,
+    /// Where the root's operands are, for the scans over them.
+    rterms: RootTerms,
     /// The part of the signals the tape reads.
     read: Read,
     key: Option<Key>,
@@ -886,8 +918,10 @@ impl<'t> Evaluator<'t> {
         let (n, ng) = (tape.instrs.len(), groups.count());
         let mut groups = groups;
         ev.offset = groups.layout(tape, &ev.transient);
+        let rterms = RootTerms::of(tape, &ev.offset);
         ev.inc = Some(Incremental {
             deps,
+            rterms,
             read: Read::of(tape),
             groups,
             key: None,
@@ -1076,21 +1110,20 @@ impl<'t> Evaluator<'t> {
             // A term the exact pass skipped has no exact value: it counts with its lower
             // bound, and not in U* (a min over fewer terms is still at least m).
             let skipped = |j: usize| inc.skipping && !inc.ekept[j];
+            let (rt, val) = (&inc.rterms, &self.val);
             for sample in root.lo..root.hi {
                 // U* = min over the terms of (exact + up/k): at least the smooth minimum m.
-                let ustar = xs
-                    .iter()
-                    .enumerate()
-                    .filter(|(j, _)| !skipped(*j))
-                    .map(|(_, s)| self.value(*s, sample) + tape.get(*s).up / k)
+                let ustar = (0..xs.len())
+                    .filter(|j| !skipped(*j))
+                    .map(|j| rt.value(val, j, sample) + rt.up[j] / k)
                     .fold(f64::INFINITY, f64::min);
                 for (j, s) in xs.iter().enumerate() {
                     let exact = if skipped(j) {
                         inc.blo[s.index()]
                     } else {
-                        self.value(*s, sample)
+                        rt.value(val, j, sample)
                     };
-                    let low = exact - tape.get(*s).down / k;
+                    let low = exact - rt.down[j] / k;
                     // (NaN compares false: kept)
                     let negligible = k * (low - ustar) > CULL_EXPONENT;
                     inc.kept[j] |= !negligible;
@@ -1277,9 +1310,9 @@ impl<'t> Evaluator<'t> {
             if conj {
                 let dirty = whole || inc.deps.any(root, &inc.moved);
                 if culling {
-                    self.root_culled(&inc.kept, mode);
+                    self.root_culled(&inc.rterms, &inc.kept, mode);
                 } else if skipping {
-                    self.root_culled(&inc.ekept, mode);
+                    self.root_culled(&inc.rterms, &inc.ekept, mode);
                 } else if dirty || inc.stale.instr[root] {
                     self.forward_one(root, sig, mode);
                 }
@@ -1308,7 +1341,7 @@ impl<'t> Evaluator<'t> {
 
     /// The root (a soft-min) over the `kept` operands only: the same sum as [`Evaluator::forward_one`]
     /// less terms that are exactly 0 in it.
-    fn root_culled(&mut self, kept: &[bool], mode: Mode) {
+    fn root_culled(&mut self, rt: &RootTerms, kept: &[bool], mode: Mode) {
         let tape = self.tape;
         let idx = tape.root.index();
         let ins = &tape.instrs[idx];
@@ -1319,11 +1352,11 @@ impl<'t> Evaluator<'t> {
         };
         for i in 0..ins.hi - ins.lo {
             let k = ins.lo + i;
-            let it = xs
-                .iter()
+            let val = &self.val;
+            let it = (0..xs.len())
                 .zip(kept)
                 .filter(|(_, kept)| **kept)
-                .map(|(s, _)| self.value(*s, k));
+                .map(|(j, _)| rt.value(val, j, k));
             self.val[o + i] = match mode {
                 Mode::Smooth(kk) => lse_min(it, kk),
                 Mode::Exact => it.fold(f64::INFINITY, f64::min),
