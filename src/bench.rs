@@ -63,7 +63,7 @@ pub const SUITES: [(&str, &str); 6] = [
     ("surveillance", "FBDL §VI-D: D = 3, 5 runs"),
     (
         "scale",
-        "swarm (a goal per UAV, grows with the fleet) with D = 16, 64, 256, 1 run each",
+        "swarm (a goal per UAV, grows with the fleet) with D = 16, 64, 256, 1024, 1 run each",
     ),
     (
         "crowded",
@@ -110,7 +110,7 @@ pub fn suite(name: &str) -> Result<Vec<Study>, String> {
         "reach_avoid" => vec![ra(2, 20), ra(4, 20), ra(8, 20)],
         "reach_avoid_until" => vec![until],
         "surveillance" => vec![surv],
-        "scale" => vec![swarm(16), swarm(64), swarm(256)],
+        "scale" => vec![swarm(16), swarm(64), swarm(256), swarm(1024)],
         "crowded" => vec![ra(16, 3), ra(32, 3), ra(64, 3)],
         _ => {
             let names: Vec<String> = SUITES.iter().map(|(s, _)| format!("`{s}`")).collect();

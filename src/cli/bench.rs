@@ -13,7 +13,7 @@ use stlc::plan::{Polish, Solver};
 #[command(after_long_help = "\
 Suites: paper (the default: reach_avoid, reach_avoid_until, surveillance), reach_avoid \
 (D = 2, 4, 8; 20 runs each), reach_avoid_until (20 runs), surveillance (5 runs), scale \
-(swarm, a goal per UAV, with D = 16, 64, 256; 1 run each: its starts are fixed), crowded \
+(swarm, a goal per UAV, with D = 16, 64, 256, 1024; 1 run each: its starts are fixed), crowded \
 (reach_avoid with D = 16, 32, 64; 3 runs each). `reach_avoid:D`, `scale:D` or `crowded:D` \
 runs one fleet size.
 

@@ -479,7 +479,8 @@ fn suites_and_the_summary_table() {
         [
             ("swarm", Some(16), 1),
             ("swarm", Some(64), 1),
-            ("swarm", Some(256), 1)
+            ("swarm", Some(256), 1),
+            ("swarm", Some(1024), 1)
         ]
     );
     assert_eq!(names("scale:1024"), [("swarm", Some(1024), 1)]);
