@@ -200,6 +200,41 @@ fn adjoint_operands(
     }
 }
 
+/// Transient `affine` `t` over samples `[from, from + buf.len())`, its operands read through
+/// `stored(slot, from, len)`: what its own forward pass computes there, to the bit.
+#[inline(always)]
+fn affine_into<'a>(
+    buf: &mut [f64],
+    tape: &Tape,
+    t: SlotId,
+    from: usize,
+    stored: impl Fn(SlotId, usize, usize) -> &'a [f64],
+) {
+    let Op::Affine { c, terms } = &tape.get(t).op else {
+        unreachable!("only affines are transient")
+    };
+    let len = buf.len();
+    match terms.as_slice() {
+        [(s0, w0)] => affine1(buf, *c, stored(*s0, from, len), *w0),
+        [(s0, w0), (s1, w1)] => affine2(
+            buf,
+            *c,
+            stored(*s0, from, len),
+            *w0,
+            stored(*s1, from, len),
+            *w1,
+        ),
+        _ => {
+            buf.iter_mut().for_each(|x| *x = *c);
+            for (s, w) in terms {
+                for (x, y) in buf.iter_mut().zip(stored(*s, from, len)) {
+                    *x += w * y;
+                }
+            }
+        }
+    }
+}
+
 /// `buf = c + w x`, as an `affine` of one operand computes it (`c`, then `+= w x`: the same
 /// rounding).
 #[inline(always)]
@@ -1502,31 +1537,7 @@ impl<'t> Evaluator<'t> {
         };
         // A transient affine `t` over samples `[from, from + buf.len())`, as its own forward
         // pass would compute it (the same operations in the same order).
-        let fill = |buf: &mut [f64], t: SlotId, from: usize| {
-            let Op::Affine { c, terms } = &tape.get(t).op else {
-                unreachable!("only affines are transient")
-            };
-            let len = buf.len();
-            match terms.as_slice() {
-                [(s0, w0)] => affine1(buf, *c, slice(*s0, from, len), *w0),
-                [(s0, w0), (s1, w1)] => affine2(
-                    buf,
-                    *c,
-                    slice(*s0, from, len),
-                    *w0,
-                    slice(*s1, from, len),
-                    *w1,
-                ),
-                _ => {
-                    buf.iter_mut().for_each(|x| *x = *c);
-                    for (s, w) in terms {
-                        for (x, y) in buf.iter_mut().zip(slice(*s, from, len)) {
-                            *x += w * y;
-                        }
-                    }
-                }
-            }
-        };
+        let fill = |buf: &mut [f64], t: SlotId, from: usize| affine_into(buf, tape, t, from, slice);
         match &ins.op {
             Op::Load {
                 agent,
@@ -1851,28 +1862,12 @@ impl<'t> Evaluator<'t> {
         let transient = cx.transient;
         // A transient affine `t` over samples `[from, from + buf.len())`, as the forward pass
         // computed it.
-        let fill = |buf: &mut [f64], t: SlotId, from: usize| {
-            let Op::Affine { c, terms } = &tape.get(t).op else {
-                unreachable!("only affines are transient")
-            };
-            let len = buf.len();
-            let xs = |s: &SlotId| {
-                let b = at(*s, from);
-                &val[b..b + len]
-            };
-            match terms.as_slice() {
-                [(s0, w0)] => affine1(buf, *c, xs(s0), *w0),
-                [(s0, w0), (s1, w1)] => affine2(buf, *c, xs(s0), *w0, xs(s1), *w1),
-                _ => {
-                    buf.iter_mut().for_each(|x| *x = *c);
-                    for (s, w) in terms {
-                        for (x, y) in buf.iter_mut().zip(xs(s)) {
-                            *x += w * y;
-                        }
-                    }
-                }
-            }
+        let stored = |s: SlotId, from: usize, len: usize| {
+            let b = at(s, from);
+            &val[b..b + len]
         };
+        let fill =
+            |buf: &mut [f64], t: SlotId, from: usize| affine_into(buf, tape, t, from, stored);
         // A transient affine's adjoint `ga` (over samples `[from, ..)`) taken to its operands,
         // as its own adjoint step would (nothing when it is all zero).
         let spread = |abefore: &mut [f64], ga: &[f64], t: SlotId, from: usize| {
