@@ -49,9 +49,13 @@ pub struct Compiled {
 /// A mission that is accepted can also be lowered: the tape's size is checked here, so that
 /// every command accepts what `stlc check` accepts.
 pub fn compile(src: &str, opts: &sema::Options) -> Compiled {
-    let parsed = syntax::parse(src);
-    let (mut mission, mut diagnostics) = sema::check(&parsed, opts);
-    diagnostics.extend(parsed.diagnostics);
+    // The syntax tree is dropped before lowering: on a large file it is a third of the peak.
+    let (mut mission, mut diagnostics) = {
+        let parsed = syntax::parse(src);
+        let (mission, mut diagnostics) = sema::check(&parsed, opts);
+        diagnostics.extend(parsed.diagnostics);
+        (mission, diagnostics)
+    };
     if let Some(m) = &mission {
         if let Err(e) = ir::lower(m, ir::Smoothing::Lse) {
             diagnostics.push(e.diagnostic(m));

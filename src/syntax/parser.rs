@@ -129,7 +129,8 @@ fn parse_with(src: &str, by_conjuncts: bool) -> Parsed {
                     Some((at, tokens)) => (pos + at, Some(tokens)),
                     None => (pos + error_pos(&e), None),
                 };
-                out.diagnostics.push(syntax_error(src_full, at, &e, punct));
+                out.diagnostics
+                    .push(syntax_error(src_full, pos, at, &e, punct));
                 out.broken.push(item_head(rest));
                 match resync(src, pos, at) {
                     Some(next) => pos = next,
@@ -167,7 +168,7 @@ fn parse_rule(
     StlParser::parse(rule, text)
 }
 
-/// Reads a `mission` item whose formula is a conjunction of two or more parts 64 conjuncts at
+/// Reads a `mission` item whose formula is a conjunction of two or more parts 65 conjuncts at
 /// a time (see `mission_open` in the grammar), so that pest's token queue holds those, not the
 /// file. Returns the item and its end in `rest`, or `None` (nothing consumed, nothing
 /// reported) when `rest` does not start with such an item: then the whole-item parse reads
@@ -347,7 +348,7 @@ fn item_head(text: &str) -> (String, Option<String>) {
 fn describe(rule: Rule) -> Option<&'static str> {
     use Rule::*;
     Some(match rule {
-        ident | formula_ref => "a name",
+        ident => "a name",
         number | quantity => "a number",
         unit => "a time unit",
         kw_param => "`param`",
@@ -380,7 +381,9 @@ fn describe(rule: Rule) -> Option<&'static str> {
         cmp_op => "a comparison (`<=`, `>=`, `<`, `>`)",
         add_op | mul_op => "an arithmetic operator",
         interval => "an interval `[a, b]`",
-        formula | imp_chain | or_chain | and_chain | until_chain | unary | atom => "a formula",
+        formula | imp_chain | or_chain | and_chain | until_chain | unary | atom | term_atom => {
+            "a formula"
+        }
         expr | sum | product | neg_term | postfix | primary => "a term",
         region_expr | box_expr | ball_expr | region_ref => "a region",
         field | assign_field | in_field => "a field",
@@ -421,10 +424,122 @@ fn furthest_punctuation(rest: &str, e: &pest::error::Error<Rule>) -> Option<(usi
     Some((rest.len() - skip_trivia(&rest[at..]).len(), tokens))
 }
 
+/// What may follow the term that `before` ends with (see [`what_follows`]).
+#[derive(Debug, PartialEq)]
+enum Follows {
+    /// Only what continues a term: a number, a field, a sum, a bracketed term inside a term.
+    Term,
+    /// Only what continues a formula: a bracketed formula.
+    Formula,
+    /// Both: a name or a call (a `let` or an agent, a macro or a function), a bracketed term.
+    Either,
+}
+
+/// What may follow the term at the end of `before` (an item's text up to a syntax error), read
+/// from the text: the grammar reads every atom as a term, maybe compared (`term_atom`), so at
+/// the end of one pest expects both what continues a term and what continues a formula.
+fn what_follows(before: &str) -> Follows {
+    // The text without the comments and spaces at its end.
+    let mut text = before.trim_end();
+    loop {
+        let last_line = &text[text.rfind('\n').map_or(0, |i| i + 1)..];
+        if let Some(c) = last_line.find("//") {
+            text = text[..text.len() - last_line.len() + c].trim_end();
+        } else if text.ends_with("*/") {
+            match text[..text.len() - 2].rfind("/*") {
+                Some(c) => text = text[..c].trim_end(),
+                None => return Follows::Either,
+            }
+        } else {
+            break;
+        }
+    }
+    let is_word = |c: char| c.is_ascii_alphanumeric() || c == '_';
+    let start = match text.chars().last() {
+        Some(')') => {
+            let mut depth = 0usize;
+            let matching = text.char_indices().rev().find(|&(_, c)| {
+                match c {
+                    ')' => depth += 1,
+                    '(' => depth = depth.saturating_sub(1),
+                    _ => return false,
+                }
+                depth == 0
+            });
+            let Some((open, _)) = matching else {
+                return Follows::Either;
+            };
+            let head = text[..open].trim_end();
+            let word = &head[head.trim_end_matches(is_word).len()..];
+            if !word.is_empty() && !RESERVED.contains(&word) {
+                head.len() - word.len() // a call
+            } else if fast_parse(Rule::whole_term, &text[open + 1..text.len() - 1]).is_ok() {
+                open
+            } else {
+                return Follows::Formula;
+            }
+        }
+        Some(c) if is_word(c) => {
+            let rest = text.trim_end_matches(is_word);
+            if text[rest.len()..].starts_with(|c: char| c.is_ascii_digit()) || rest.ends_with('.') {
+                return Follows::Term; // a number, maybe with its unit, or a field
+            }
+            rest.len()
+        }
+        _ => return Follows::Term, // `]`: an index or a vector
+    };
+    let prev = text[..start].trim_end();
+    if !prev.ends_with("->") && prev.ends_with(['+', '-', '*', '/', '.']) {
+        Follows::Term // an operand of a sum or a product
+    } else {
+        Follows::Either
+    }
+}
+
+/// Whether the innermost bracket open at the end of `before` (an item's text up to a syntax
+/// error) holds a term, not a formula: it follows an arithmetic operator, a comparison, `,`,
+/// `[`, a function's name or `box`/`ball`, or the `=` of an item other than `let`.
+fn in_term_bracket(before: &str) -> bool {
+    let mut depth = 0usize;
+    let open = before.char_indices().rev().find(|&(_, c)| {
+        match c {
+            ')' => depth += 1,
+            '(' if depth == 0 => return true,
+            '(' => depth -= 1,
+            _ => {}
+        }
+        false
+    });
+    let Some((open, _)) = open else {
+        return false;
+    };
+    let head = before[..open].trim_end_matches(|c: char| c == '(' || c.is_whitespace());
+    let is_word = |c: char| c.is_ascii_alphanumeric() || c == '_';
+    if head.ends_with(is_word) {
+        let word = &head[head.trim_end_matches(is_word).len()..];
+        return word == "box" || word == "ball" || !RESERVED.contains(&word);
+    }
+    if head.ends_with("->") || head.ends_with("&&") || head.ends_with("||") || head.ends_with('!') {
+        return false;
+    }
+    if head.ends_with(['<', '>', '+', '-', '*', '/', ',', '[']) {
+        return true;
+    }
+    if head.ends_with('=') {
+        let cmp = head.ends_with("==")
+            || head.ends_with("<=")
+            || head.ends_with(">=")
+            || head.ends_with("!=");
+        return cmp || !before.trim_start().starts_with("let");
+    }
+    false
+}
+
 /// The diagnostic for a syntax error at `at`. `punct`: the marks expected there when pest got
 /// furthest with one (see [`furthest_punctuation`]); else the rules and marks pest reports.
 fn syntax_error(
     src: &str,
+    item_start: usize,
     at: usize,
     e: &pest::error::Error<Rule>,
     punct: Option<Vec<String>>,
@@ -456,6 +571,37 @@ fn syntax_error(
     }
     if expected.iter().any(|x| x == "a formula" || x == "a term") {
         expected.retain(|x| x != "`(`" && x != "`[`");
+    }
+    // Right after a term that stands alone where a formula may stand, pest expects what goes on
+    // with a term and what goes on with a formula: only one of them can follow most terms.
+    let term_goes_on = |x: &String| {
+        x == "`in`" || x.starts_with("a comparison") || x == "an arithmetic operator" || x == "`==`"
+    };
+    let formula_goes_on = |x: &String| {
+        matches!(
+            x.as_str(),
+            "`&&`" | "`||`" | "`until[a, b]`" | "`U[a, b]`" | "`->`" | "`<->`" | "`;`"
+        )
+    };
+    let tail_expected = expected.iter().any(|x| x.starts_with("a comparison"));
+    let before = &src[item_start..at];
+    if tail_expected && expected.iter().any(formula_goes_on) {
+        match what_follows(before) {
+            Follows::Term => expected.retain(|x| !formula_goes_on(x)),
+            Follows::Formula => expected.retain(|x| !term_goes_on(x)),
+            Follows::Either => {}
+        }
+    }
+    // Inside a bracketed term, neither a comparison nor `in` can follow a term.
+    if tail_expected && in_term_bracket(before) {
+        let tail = |x: &String| x == "`in`" || x.starts_with("a comparison") || x == "`==`";
+        if expected.iter().any(|x| !tail(x) && !formula_goes_on(x)) {
+            expected.retain(|x| !tail(x) && !formula_goes_on(x));
+        }
+    }
+    // The grammar reads what a bracket holds as a formula, which may be a term.
+    if expected == ["a formula"] && before.trim_end().ends_with('(') {
+        expected[0] = "a formula or a term".into();
     }
     let found = token_at(src, at);
     let message = if expected.is_empty() {
@@ -622,6 +768,51 @@ fn expr_placeholder(span: Span) -> Expr {
         },
         span,
     }
+}
+
+/// What an `atom` of the grammar is (see `term_atom` there).
+enum Atom<'i> {
+    /// A term compared with another (`cmp_tail`) or asked `in` a region (`in_tail`).
+    Compared(P<'i>, P<'i>),
+    /// A bare name: a `let` formula.
+    Name(P<'i>),
+    /// A bare call: a macro.
+    Macro(P<'i>),
+    /// A bracketed formula.
+    Bracketed(P<'i>),
+    /// Any other bare term: not a formula.
+    Term(P<'i>),
+    /// `true`, `false` or a quantifier.
+    Other(P<'i>),
+}
+
+/// The only child of `p`, if it has exactly one.
+fn only_child(p: P) -> Option<P> {
+    let mut it = p.into_inner();
+    let only = it.next()?;
+    it.next().is_none().then_some(only)
+}
+
+/// What a term (`expr`) consists of when it is a single primary, with no operator, sign or
+/// field: the primary's alternative (a name, a call, a bracket, ...).
+fn bare_primary(expr: P) -> Option<P> {
+    // expr > sum > product > neg_term > postfix > primary > its alternative
+    let mut p = expr;
+    for _ in 0..6 {
+        p = only_child(p)?;
+    }
+    Some(p)
+}
+
+/// The term a bracketed `formula` holds when it is only a term (no connective, temporal
+/// operator, comparison or `in`).
+fn bare_term(formula: P) -> Option<P> {
+    // formula > imp_chain > or_chain > and_chain > until_chain > unary > atom > term_atom > expr
+    let mut p = formula;
+    for _ in 0..8 {
+        p = only_child(p)?;
+    }
+    (p.as_rule() == Rule::expr).then_some(p)
 }
 
 impl Lower<'_> {
@@ -976,43 +1167,81 @@ impl Lower<'_> {
 
     fn atom(&mut self, p: P) -> Formula {
         let inner = p.into_inner().next().unwrap();
-        let span = self.span(&inner);
+        let shape = match inner.as_rule() {
+            Rule::term_atom => {
+                let mut it = inner.into_inner();
+                let term = it.next().unwrap();
+                match it.next() {
+                    Some(tail) => Atom::Compared(term, tail),
+                    None => match bare_primary(term.clone()) {
+                        Some(p) if p.as_rule() == Rule::ident => Atom::Name(p),
+                        Some(p) if p.as_rule() == Rule::call => Atom::Macro(p),
+                        Some(p) if p.as_rule() == Rule::paren => Atom::Bracketed(p),
+                        _ => Atom::Term(term),
+                    },
+                }
+            }
+            _ => Atom::Other(inner),
+        };
+        let span = match &shape {
+            Atom::Compared(term, tail) => self.span(term).to(self.span(tail)),
+            Atom::Name(p)
+            | Atom::Macro(p)
+            | Atom::Bracketed(p)
+            | Atom::Term(p)
+            | Atom::Other(p) => self.span(p),
+        };
         let depth = self.depth;
-        let leaf = matches!(
-            inner.as_rule(),
-            Rule::kw_true | Rule::kw_false | Rule::formula_ref | Rule::paren_formula
-        );
+        let leaf = match &shape {
+            Atom::Name(_) | Atom::Bracketed(_) | Atom::Term(_) => true,
+            Atom::Other(p) => matches!(p.as_rule(), Rule::kw_true | Rule::kw_false),
+            Atom::Compared(..) | Atom::Macro(_) => false,
+        };
         if !self.deeper(usize::from(!leaf), span) {
             self.depth = depth;
             return placeholder(span);
         }
-        let f = self.atom_inner(inner, span);
+        let f = self.atom_inner(shape, span);
         self.depth = depth;
         f
     }
 
-    fn atom_inner(&mut self, inner: P, span: Span) -> Formula {
-        let kind = match inner.as_rule() {
-            Rule::kw_true => FormulaKind::True,
-            Rule::kw_false => FormulaKind::False,
-            Rule::paren_formula => {
+    fn atom_inner(&mut self, shape: Atom, span: Span) -> Formula {
+        let inner = match shape {
+            Atom::Bracketed(p) => {
                 // Keep the parentheses in the span: `!(d in U)` reads better than `!(d in U`.
-                let mut f = self.formula(inner.into_inner().next().unwrap());
+                let mut f = self.formula(p.into_inner().next().unwrap());
                 f.span = span;
                 return f;
             }
-            Rule::formula_ref => FormulaKind::Ref(self.ident(inner.into_inner().next().unwrap())),
-            Rule::macro_call => {
-                let mut it = inner.into_inner();
+            Atom::Name(p) => {
+                return Formula {
+                    kind: FormulaKind::Ref(self.ident(p)),
+                    span,
+                };
+            }
+            Atom::Macro(p) => {
+                let mut it = p.into_inner();
                 let name = self.ident(it.next().unwrap());
-                FormulaKind::Call {
+                let kind = FormulaKind::Call {
                     name,
                     args: it.map(|a| self.arg(a)).collect(),
-                }
+                };
+                return Formula { kind, span };
             }
-            Rule::predicate => {
-                let mut it = inner.into_inner();
-                let lhs = self.expr(it.next().unwrap());
+            Atom::Term(term) => {
+                // The built term's span: the pair's would take in the spaces after it.
+                let at = self.expr(term).span;
+                self.diags.push(
+                    Diagnostic::new(Code::Syntax, at, "expected a formula, found a term")
+                        .label("a term, not a formula")
+                        .help("compare it (`<=`, `>=`, `<`, `>`, `==`, `!=`) or ask whether an agent is `in` a region"),
+                );
+                return placeholder(span);
+            }
+            Atom::Compared(term, tail) if tail.as_rule() == Rule::cmp_tail => {
+                let lhs = self.expr(term);
+                let mut it = tail.into_inner();
                 let op_pair = it.next().unwrap();
                 let op_span = self.span(&op_pair);
                 let op = match op_pair.as_str() {
@@ -1024,22 +1253,31 @@ impl Lower<'_> {
                     _ => CmpOp::Gt,
                 };
                 let rhs = self.expr(it.next().unwrap());
-                FormulaKind::Pred {
-                    lhs,
-                    op,
-                    op_span,
-                    rhs,
-                }
+                return Formula {
+                    kind: FormulaKind::Pred {
+                        lhs,
+                        op,
+                        op_span,
+                        rhs,
+                    },
+                    span,
+                };
             }
-            Rule::membership => {
-                let mut it = inner.into_inner();
-                let agent = self.expr(it.next().unwrap());
+            Atom::Compared(term, tail) => {
+                let agent = self.expr(term);
+                let mut it = tail.into_inner();
                 it.next(); // `in`
-                FormulaKind::In {
+                let kind = FormulaKind::In {
                     agent,
                     region: self.region_ref(it.next().unwrap()),
-                }
+                };
+                return Formula { kind, span };
             }
+            Atom::Other(p) => p,
+        };
+        let kind = match inner.as_rule() {
+            Rule::kw_true => FormulaKind::True,
+            Rule::kw_false => FormulaKind::False,
             Rule::quantifier => {
                 let mut it = inner.into_inner();
                 let quant = match it.next().unwrap().into_inner().next().unwrap().as_rule() {
@@ -1217,7 +1455,22 @@ impl Lower<'_> {
                 ExprKind::Number { value, unit }
             }
             Rule::ident => ExprKind::Name(self.ident(inner)),
-            Rule::paren_expr => return self.expr(inner.into_inner().next().unwrap()),
+            Rule::paren => {
+                let f = inner.into_inner().next().unwrap();
+                return match bare_term(f.clone()) {
+                    Some(term) => self.expr(term),
+                    None => {
+                        let at = self.span(&f);
+                        let at = Span::new(at.start, at.start + f.as_str().trim_end().len());
+                        self.diags.push(
+                            Diagnostic::new(Code::Syntax, at, "expected a term, found a formula")
+                                .label("a formula, not a term")
+                                .help("formulas combine with `&&`, `||`, `!` and temporal operators; arithmetic and comparisons take terms"),
+                        );
+                        expr_placeholder(span)
+                    }
+                };
+            }
             Rule::vector => ExprKind::Vector(inner.into_inner().map(|e| self.expr(e)).collect()),
             Rule::indexed => {
                 let mut it = inner.into_inner();
@@ -1294,11 +1547,11 @@ mod tests {
         );
         assert!(d.is_empty());
         drop(turn);
-        // Long chains: batches of 64 conjuncts, a broken conjunct or an `||` in any batch.
-        for n in [63, 64, 65, 127, 128, 129, 200] {
+        // Long chains: batches of 65 conjuncts, a broken conjunct or an `||` in any batch.
+        for n in [63, 64, 65, 66, 127, 128, 129, 130, 131, 200] {
             let chain: Vec<String> = (0..n).map(|i| format!("a.x <= {i}")).collect();
             same_both_ways(&format!("{head}mission {};\n", chain.join(" && ")));
-            for at in [0, 1, 62, 63, 64, n - 1] {
+            for at in [0, 1, 7, 8, 9, 62, 63, 64, 65, n - 1] {
                 let mut broken = chain.clone();
                 broken[at.min(n - 1)] = "a.x <=".into();
                 same_both_ways(&format!("{head}mission {};\n", broken.join(" && ")));
@@ -1318,6 +1571,115 @@ mod tests {
             include_str!("../../specs/surveillance.stl"),
         ] {
             same_both_ways(spec);
+        }
+    }
+
+    /// pest's rule calls for parsing `text` as `rule` (to its end or to its error), found by
+    /// bisecting pest's call limit: the smallest limit that does not stop the parse.
+    fn rule_calls(rule: Rule, text: &str) -> usize {
+        let _turn = PARSE_TURN.lock().unwrap_or_else(|e| e.into_inner());
+        let stopped = |limit: usize| {
+            pest::set_call_limit(std::num::NonZeroUsize::new(limit));
+            let r = fast_parse(rule, text);
+            pest::set_call_limit(None);
+            matches!(r, Err(e) if matches!(&e.variant,
+                pest::error::ErrorVariant::CustomError { message } if message.contains("limit")))
+        };
+        let (mut lo, mut hi) = (1, 1usize << 40);
+        assert!(!stopped(hi), "{text}");
+        while lo < hi {
+            let mid = lo + (hi - lo) / 2;
+            if stopped(mid) { lo = mid + 1 } else { hi = mid }
+        }
+        lo
+    }
+
+    #[test]
+    fn a_broken_conjunct_is_not_parsed_again_for_every_place_left_in_its_batch() {
+        // `{, 63}` in the grammar was 63 optionals in a row: a deep broken conjunct after an
+        // `&&` was parsed 63 more times (1.0 s for 100 open brackets, 14x the whole-item
+        // reading: 18.2 M rule calls against 0.29 M). Now a batch costs about one.
+        for tail in ["o-deep\nagent b { start = [1, 2]; }\n", "a.x > 0;\n"] {
+            let body = format!("a.x > 0 && {}{tail}", "(".repeat(60));
+            let batch = rule_calls(Rule::conjuncts, &body);
+            let whole = rule_calls(Rule::next_item, &format!("mission {body}"));
+            assert!(
+                batch <= 2 * whole,
+                "{batch} > 2 x {whole} rule calls for {body}"
+            );
+        }
+    }
+
+    #[test]
+    fn parsing_is_linear_in_bracket_depth() {
+        // With a rule per kind of atom (a comparison, `in`, a macro, a bracketed formula), each
+        // level of brackets was read again by each: rule calls grew 4x when the depth doubled.
+        let open = |n: usize| "(".repeat(n);
+        let close = |n: usize| ")".repeat(n);
+        let texts: [&dyn Fn(usize) -> String; 5] = [
+            &|n| format!("mission {}o-deep\nagent b {{ start = [1, 2]; }}\n", open(n)),
+            &|n| format!("mission {}a.x > 0{};", open(n), close(n)),
+            &|n| format!("mission {}a.x{} > 0;", open(n), close(n)),
+            &|n| format!("mission a.x > {}0{};", open(n), close(n)),
+            &|n| {
+                format!(
+                    "mission a in G && {}!(a in G) U[0, 1] a.x - 1 >= 0{};",
+                    open(n),
+                    close(n)
+                )
+            },
+        ];
+        for text in texts {
+            let (small, large) = (
+                rule_calls(Rule::next_item, &text(100)),
+                rule_calls(Rule::next_item, &text(200)),
+            );
+            assert!(
+                large * 10 <= small * 25,
+                "{small} -> {large} rule calls for\n{}",
+                text(100)
+            );
+        }
+    }
+
+    #[test]
+    fn what_may_follow_a_term_is_read_from_the_text_before_the_error() {
+        use Follows::*;
+        for (before, want) in [
+            ("mission a.x", Term),
+            ("mission a.x + p", Term),
+            ("mission 2s", Term),
+            ("mission 2", Term),
+            ("mission 0.5", Term),
+            ("mission uav[1]", Term),
+            ("mission -(a.x)", Term),
+            ("mission reach", Either),
+            ("mission reach(G, a)", Either),
+            ("mission !reach(G)  // c\n  ", Either),
+            ("mission x -> reach", Either),
+            ("mission (a.x)", Either),
+            ("mission (a in G)", Formula),
+            ("mission eventually[0, 2] (a in G) /* c */ ", Formula),
+            ("mission ((a in G) && (b in G))", Formula),
+        ] {
+            let _turn = PARSE_TURN.lock().unwrap_or_else(|e| e.into_inner());
+            assert_eq!(what_follows(before), want, "{before}");
+        }
+        for (before, want) in [
+            ("mission a.x > (0", true),
+            ("mission a.x > ((0", true),
+            ("mission dist(a, (b", true),
+            ("region G = box((1", true),
+            ("param p = (1", true),
+            ("mission [1, (2", true),
+            ("mission (a.x", false),
+            ("mission a in G && (b", false),
+            ("mission !(b", false),
+            ("mission always[0, 1] (b", false),
+            ("let m = (a", false),
+            ("mission (a.x) > (1) && (b", false),
+        ] {
+            assert_eq!(in_term_bracket(before), want, "{before}");
         }
     }
 
