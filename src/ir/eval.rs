@@ -357,6 +357,12 @@ struct Incremental {
     rterms: RootTerms,
     /// The part of the signals the tape reads.
     read: Read,
+    /// During [`Evaluator::exact_and_gradient_moved`]: the only agents whose signals may
+    /// differ from the last passes' (the others are not compared).
+    hint: Option<Vec<bool>>,
+    /// Whether the last passes were an `exact_and_gradient` (so that every signal copy is the
+    /// signals of that call, and a hint relative to it holds for all of them).
+    hint_ok: bool,
     key: Option<Key>,
     sig: Vec<f64>,
     other: Vec<f64>,
@@ -471,10 +477,29 @@ impl Read {
 
 /// Flags in `moved` the agents whose signals in `new` differ from those in `old` (bit for bit,
 /// in the part the tape reads, [`Read`]); whether any does.
-fn compare_agents(new: &[f64], old: &[f64], moved: &mut [bool], read: &Read) -> bool {
+/// With `hint`, only the agents it flags are compared: the caller vouches that the others
+/// are unchanged (checked in debug builds).
+fn compare_agents(
+    new: &[f64],
+    old: &[f64],
+    moved: &mut [bool],
+    read: &Read,
+    hint: Option<&[bool]>,
+) -> bool {
     let per = new.len() / moved.len().max(1);
     let mut any = false;
     for (a, m) in moved.iter_mut().enumerate() {
+        if hint.is_some_and(|h| !h[a]) {
+            debug_assert!(
+                read.ranges(a, per).all(|r| new[r.clone()]
+                    .iter()
+                    .zip(&old[r])
+                    .all(|(x, y)| x.to_bits() == y.to_bits())),
+                "agent {a}'s signals changed, but it was not said to have moved"
+            );
+            *m = false;
+            continue;
+        }
         *m = read.ranges(a, per).any(|r| {
             new[r.clone()]
                 .iter()
@@ -958,6 +983,8 @@ impl<'t> Evaluator<'t> {
             deps,
             rterms,
             read: Read::of(tape),
+            hint: None,
+            hint_ok: false,
             groups,
             key: None,
             sig: Vec::new(),
@@ -1007,6 +1034,26 @@ impl<'t> Evaluator<'t> {
         grad: &mut Signals,
         want: &[bool],
     ) -> (f64, f64) {
+        self.exact_and_gradient_moved(sig, k, grad, want, None)
+    }
+
+    /// [`Evaluator::exact_and_gradient`], told that since its last call (with no other pass
+    /// in between) only the signals of the agents flagged in `moved` changed: the others are
+    /// not compared with their copies, three scans of every agent's signals saved. The same
+    /// results, bit for bit, when that holds (checked in debug builds); when the last passes
+    /// were others, or `moved` is `None`, every agent is compared.
+    pub fn exact_and_gradient_moved(
+        &mut self,
+        sig: &Signals,
+        k: f64,
+        grad: &mut Signals,
+        want: &[bool],
+        moved: Option<&[bool]>,
+    ) -> (f64, f64) {
+        if let Some(inc) = self.inc.as_mut() {
+            let hint = moved.filter(|m| inc.hint_ok && m.len() == self.tape.agents);
+            inc.hint = hint.map(<[bool]>::to_vec);
+        }
         self.plan_skipping(sig);
         let exact = self.exact(sig);
         self.plan_culling(k);
@@ -1014,6 +1061,8 @@ impl<'t> Evaluator<'t> {
         if let Some(inc) = self.inc.as_mut() {
             inc.culling = false;
             inc.skipping = false;
+            inc.hint = None;
+            inc.hint_ok = true;
         }
         (exact, smooth)
     }
@@ -1038,7 +1087,8 @@ impl<'t> Evaluator<'t> {
         // Only what reads an agent whose signals changed since the last bounds.
         let whole = inc.bsig.len() != sig.data.len();
         if !whole {
-            compare_agents(&sig.data, &inc.bsig, &mut inc.moved, &inc.read);
+            let hint = inc.hint.as_deref();
+            compare_agents(&sig.data, &inc.bsig, &mut inc.moved, &inc.read, hint);
         }
         {
             let Incremental {
@@ -1277,7 +1327,14 @@ impl<'t> Evaluator<'t> {
         let culling = inc.culling && matches!(mode, Mode::Smooth(_));
         let skipping = inc.skipping && mode == Mode::Exact;
         let whole = inc.key.is_none() || inc.sig.len() != sig.data.len();
-        let any = whole || compare_agents(&sig.data, &inc.sig, &mut inc.moved, &inc.read);
+        if inc.hint.is_none() {
+            // Not within `exact_and_gradient`: its next call compares every agent.
+            inc.hint_ok = false;
+        }
+        let any = whole || {
+            let hint = inc.hint.as_deref();
+            compare_agents(&sig.data, &inc.sig, &mut inc.moved, &inc.read, hint)
+        };
         let root = self.tape.root.index();
         if any || culling || skipping || inc.stale.any() {
             let conj = inc.groups.conj;

@@ -489,8 +489,10 @@ impl Fleet for InProcess<'_, '_> {
             self.want[a] = true;
         }
         let (ev, sig, grad, want) = (&mut self.ev, &self.sig, &mut self.grad, &self.want);
+        // Only the group's signals changed since the last iteration's passes.
+        let moved = Some(&in_group[..]);
         let r = on(&self.pool, self.threads, || {
-            ev.exact_and_gradient(sig, k, grad, want)
+            ev.exact_and_gradient_moved(sig, k, grad, want, moved)
         });
         self.tape_s += tt.elapsed().as_secs_f64();
         Ok(r)

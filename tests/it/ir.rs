@@ -487,6 +487,43 @@ fn transient_instructions_on_a_fleet() {
 }
 
 #[test]
+fn told_who_moved_the_planner_pass_compares_no_one_else_and_computes_the_same() {
+    // One agent moves per step (as in a fully coupled fleet), the planner's pass told which;
+    // at step 3 another pass runs in between and every agent changes, while the pass is told
+    // that no one moved: that hint must be ignored (the pass compares everyone again).
+    let (m, tape) = reach_avoid(8);
+    for parallel in [false, true] {
+        let mut inc = Evaluator::incremental(&tape);
+        inc.set_parallel(parallel);
+        let mut s = random_signals(&m, 3, 1.0);
+        let per = s.data.len() / s.agents;
+        let (mut g, mut gw) = (s.clone(), s.clone());
+        for step in 0..10 {
+            let mut moved = vec![false; 8];
+            if step == 3 {
+                s = random_signals(&m, 77, 1.0);
+                inc.exact(&s);
+            } else {
+                let a = (step * 3) % 8;
+                moved[a] = true;
+                let fresh = random_signals(&m, 200 + step as u64, 1.0);
+                s.data[a * per..(a + 1) * per].copy_from_slice(&fresh.data[a * per..(a + 1) * per]);
+            }
+            let want: Vec<bool> = (0..8).map(|a| a == (step * 3 + 3) % 8).collect();
+            let (e, v) = inc.exact_and_gradient_moved(&s, 50.0, &mut gw, &want, Some(&moved));
+            let mut whole = Evaluator::new(&tape);
+            assert_eq!(
+                v.to_bits(),
+                whole.gradient(&s, 50.0, &mut g).to_bits(),
+                "step {step}"
+            );
+            assert_eq!(e.to_bits(), whole.exact(&s).to_bits(), "step {step}");
+            assert_wanted_gradients(&want, &gw, &g, true);
+        }
+    }
+}
+
+#[test]
 fn incremental_passes_on_a_fleet_equal_whole_passes() {
     // reach_avoid with 8 agents, moved in FBDL's halves, with the gradient for the other half;
     // the adjoint on one thread and (`set_parallel`) on two, the planner's pass and the plain
