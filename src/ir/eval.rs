@@ -357,9 +357,11 @@ struct Incremental {
     rterms: RootTerms,
     /// The part of the signals the tape reads.
     read: Read,
-    /// During [`Evaluator::exact_and_gradient_moved`]: the only agents whose signals may
-    /// differ from the last passes' (the others are not compared).
-    hint: Option<Vec<bool>>,
+    /// During [`Evaluator::exact_and_gradient_moved`], when `hinting`: the only agents whose
+    /// signals may differ from the last passes' (the others are not compared). Kept between
+    /// calls so that no iteration allocates it.
+    hint: Vec<bool>,
+    hinting: bool,
     /// Whether the last passes were an `exact_and_gradient` (so that every signal copy is the
     /// signals of that call, and a hint relative to it holds for all of them).
     hint_ok: bool,
@@ -487,25 +489,25 @@ fn compare_agents(
     hint: Option<&[bool]>,
 ) -> bool {
     let per = new.len() / moved.len().max(1);
+    let differs = |a: usize| {
+        read.ranges(a, per).any(|r| {
+            new[r.clone()]
+                .iter()
+                .zip(&old[r])
+                .any(|(x, y)| x.to_bits() != y.to_bits())
+        })
+    };
     let mut any = false;
     for (a, m) in moved.iter_mut().enumerate() {
         if hint.is_some_and(|h| !h[a]) {
             debug_assert!(
-                read.ranges(a, per).all(|r| new[r.clone()]
-                    .iter()
-                    .zip(&old[r])
-                    .all(|(x, y)| x.to_bits() == y.to_bits())),
+                !differs(a),
                 "agent {a}'s signals changed, but it was not said to have moved"
             );
             *m = false;
             continue;
         }
-        *m = read.ranges(a, per).any(|r| {
-            new[r.clone()]
-                .iter()
-                .zip(&old[r])
-                .any(|(x, y)| x.to_bits() != y.to_bits())
-        });
+        *m = differs(a);
         any |= *m;
     }
     any
@@ -983,7 +985,8 @@ impl<'t> Evaluator<'t> {
             deps,
             rterms,
             read: Read::of(tape),
-            hint: None,
+            hint: Vec::new(),
+            hinting: false,
             hint_ok: false,
             groups,
             key: None,
@@ -1052,7 +1055,9 @@ impl<'t> Evaluator<'t> {
     ) -> (f64, f64) {
         if let Some(inc) = self.inc.as_mut() {
             let hint = moved.filter(|m| inc.hint_ok && m.len() == self.tape.agents);
-            inc.hint = hint.map(<[bool]>::to_vec);
+            inc.hinting = hint.is_some();
+            inc.hint.clear();
+            inc.hint.extend_from_slice(hint.unwrap_or(&[]));
         }
         self.plan_skipping(sig);
         let exact = self.exact(sig);
@@ -1061,7 +1066,7 @@ impl<'t> Evaluator<'t> {
         if let Some(inc) = self.inc.as_mut() {
             inc.culling = false;
             inc.skipping = false;
-            inc.hint = None;
+            inc.hinting = false;
             inc.hint_ok = true;
         }
         (exact, smooth)
@@ -1087,7 +1092,7 @@ impl<'t> Evaluator<'t> {
         // Only what reads an agent whose signals changed since the last bounds.
         let whole = inc.bsig.len() != sig.data.len();
         if !whole {
-            let hint = inc.hint.as_deref();
+            let hint = inc.hinting.then_some(&inc.hint[..]);
             compare_agents(&sig.data, &inc.bsig, &mut inc.moved, &inc.read, hint);
         }
         {
@@ -1327,12 +1332,12 @@ impl<'t> Evaluator<'t> {
         let culling = inc.culling && matches!(mode, Mode::Smooth(_));
         let skipping = inc.skipping && mode == Mode::Exact;
         let whole = inc.key.is_none() || inc.sig.len() != sig.data.len();
-        if inc.hint.is_none() {
+        if !inc.hinting {
             // Not within `exact_and_gradient`: its next call compares every agent.
             inc.hint_ok = false;
         }
         let any = whole || {
-            let hint = inc.hint.as_deref();
+            let hint = inc.hinting.then_some(&inc.hint[..]);
             compare_agents(&sig.data, &inc.sig, &mut inc.moved, &inc.read, hint)
         };
         let root = self.tape.root.index();

@@ -424,6 +424,13 @@ fn furthest_punctuation(rest: &str, e: &pest::error::Error<Rule>) -> Option<(usi
     Some((rest.len() - skip_trivia(&rest[at..]).len(), tokens))
 }
 
+/// The word (letters, digits, `_`) at the end of `text`, maybe empty.
+fn trailing_word(text: &str) -> &str {
+    &text[text
+        .trim_end_matches(|c: char| c.is_ascii_alphanumeric() || c == '_')
+        .len()..]
+}
+
 /// What may follow the term that `before` ends with (see [`what_follows`]).
 #[derive(Debug, PartialEq)]
 enum Follows {
@@ -454,7 +461,6 @@ fn what_follows(before: &str) -> Follows {
             break;
         }
     }
-    let is_word = |c: char| c.is_ascii_alphanumeric() || c == '_';
     let start = match text.chars().last() {
         Some(')') => {
             let mut depth = 0usize;
@@ -470,7 +476,7 @@ fn what_follows(before: &str) -> Follows {
                 return Follows::Either;
             };
             let head = text[..open].trim_end();
-            let word = &head[head.trim_end_matches(is_word).len()..];
+            let word = trailing_word(head);
             if !word.is_empty() && !RESERVED.contains(&word) {
                 head.len() - word.len() // a call
             } else if fast_parse(Rule::whole_term, &text[open + 1..text.len() - 1]).is_ok() {
@@ -479,9 +485,10 @@ fn what_follows(before: &str) -> Follows {
                 return Follows::Formula;
             }
         }
-        Some(c) if is_word(c) => {
-            let rest = text.trim_end_matches(is_word);
-            if text[rest.len()..].starts_with(|c: char| c.is_ascii_digit()) || rest.ends_with('.') {
+        Some(_) if !trailing_word(text).is_empty() => {
+            let word = trailing_word(text);
+            let rest = &text[..text.len() - word.len()];
+            if word.starts_with(|c: char| c.is_ascii_digit()) || rest.ends_with('.') {
                 return Follows::Term; // a number, maybe with its unit, or a field
             }
             rest.len()
@@ -514,9 +521,8 @@ fn in_term_bracket(before: &str) -> bool {
         return false;
     };
     let head = before[..open].trim_end_matches(|c: char| c == '(' || c.is_whitespace());
-    let is_word = |c: char| c.is_ascii_alphanumeric() || c == '_';
-    if head.ends_with(is_word) {
-        let word = &head[head.trim_end_matches(is_word).len()..];
+    let word = trailing_word(head);
+    if !word.is_empty() {
         return word == "box" || word == "ball" || !RESERVED.contains(&word);
     }
     if head.ends_with("->") || head.ends_with("&&") || head.ends_with("||") || head.ends_with('!') {
