@@ -377,8 +377,10 @@ struct Incremental {
     /// Scratch: groups to visit, and which are listed.
     visit: Vec<u32>,
     listed: Vec<bool>,
-    /// Scratch: the instructions an adjoint pass visits; the groups a forward pass computes.
+    /// Scratch: the instructions an adjoint pass visits, and one bit per instruction to list
+    /// them in ascending order (all 0 between calls); the groups a forward pass computes.
     order: Vec<u32>,
+    marks: Vec<u64>,
     work: Vec<(u32, bool)>,
     /// What of `val` (`other`) was left out of a pass while its inputs changed (culled).
     stale: Stale,
@@ -998,6 +1000,7 @@ impl<'t> Evaluator<'t> {
             visit: Vec::new(),
             listed: vec![false; ng],
             order: Vec::new(),
+            marks: vec![0; n.div_ceil(64)],
             work: Vec::new(),
             stale: Stale::new(n, ng),
             other_stale: Stale::new(n, ng),
@@ -1787,42 +1790,46 @@ impl<'t> Evaluator<'t> {
         }
         let mut inc = self.inc.take().expect("restricted passes are incremental");
         let mut order = std::mem::take(&mut inc.order);
-        adjoint_order(&mut inc, want, culling, root, &mut order);
-        let kept = culling.then_some(&inc.kept[..]);
         // With threads, the wanted agents in two halves, each adjoint on a thread of its own
         // with its own buffers: each half's gradient is what the whole pass computes for it
         // (see the module doc), so the result is the same, bit for bit, however many threads.
         let wanted = want.map_or(0, |w| w.iter().filter(|x| **x).count());
-        match want {
-            Some(w) if self.parallel && wanted >= 2 && order.len() >= PARALLEL_ADJOINT => {
-                let second = self
-                    .second
-                    .get_or_insert_with(|| Second::new(self.adj.len(), &self.sc, grad));
-                if (second.grad.agents, second.grad.samples) != (grad.agents, grad.samples) {
-                    second.grad = Signals::zeros(grad.agents, grad.samples);
+        let mut serial = true;
+        if let Some(w) = want.filter(|_| self.parallel && wanted >= 2) {
+            let second = self
+                .second
+                .get_or_insert_with(|| Second::new(self.adj.len(), &self.sc, grad));
+            let mut seen = 0;
+            second.first.clear();
+            second.want.clear();
+            for &x in w {
+                seen += usize::from(x);
+                let first = x && seen <= wanted / 2;
+                second.first.push(first);
+                second.want.push(x && !first);
+            }
+            adjoint_order(&mut inc, Some(&second.first), culling, root, &mut order);
+            let Second {
+                adj,
+                sc,
+                grad: g2,
+                want: w2,
+                order: o2,
+                passes,
+                ..
+            } = &mut **second;
+            adjoint_order(&mut inc, Some(w2), culling, root, o2);
+            if order.len() + o2.len() >= PARALLEL_ADJOINT {
+                serial = false;
+                if (g2.agents, g2.samples) != (grad.agents, grad.samples) {
+                    *g2 = Signals::zeros(grad.agents, grad.samples);
                 }
-                let mut seen = 0;
-                second.first.clear();
-                second.want.clear();
-                for &x in w {
-                    seen += usize::from(x);
-                    let first = x && seen <= wanted / 2;
-                    second.first.push(first);
-                    second.want.push(x && !first);
+                // Only the second half's runs of `g2` are written, and only they are read.
+                let per = g2.data.len() / g2.agents.max(1);
+                for (a, _) in w2.iter().enumerate().filter(|(_, x)| **x) {
+                    g2.data[a * per..(a + 1) * per].fill(0.0);
                 }
-                adjoint_order(&mut inc, Some(&second.first), culling, root, &mut order);
-                let Second {
-                    adj,
-                    sc,
-                    grad: g2,
-                    want: w2,
-                    order: o2,
-                    passes,
-                    ..
-                } = &mut **second;
-                adjoint_order(&mut inc, Some(w2), culling, root, o2);
                 let kept = culling.then_some(&inc.kept[..]);
-                g2.clear();
                 let (adj1, sc1) = (&mut self.adj, &mut self.sc);
                 rayon::join(
                     || Self::adjoint(&cx, adj1, sc1, &order, kept, k, grad),
@@ -1831,7 +1838,11 @@ impl<'t> Evaluator<'t> {
                 *passes += 1;
                 copy_agents(&mut grad.data, &g2.data, w2, false, None);
             }
-            _ => Self::adjoint(&cx, &mut self.adj, &mut self.sc, &order, kept, k, grad),
+        }
+        if serial {
+            adjoint_order(&mut inc, want, culling, root, &mut order);
+            let kept = culling.then_some(&inc.kept[..]);
+            Self::adjoint(&cx, &mut self.adj, &mut self.sc, &order, kept, k, grad);
         }
         inc.order = order;
         self.inc = Some(inc);
@@ -2220,14 +2231,16 @@ impl<'t> Evaluator<'t> {
     }
 }
 
-/// A signal's range `[l, h]` widened by an eighth of its width and a thousandth of its size,
-/// so that the small steps of a planner rarely leave it: the bound of a load, which holds as
+/// A signal's range `[l, h]` widened by its width on each side and a thousandth of its size,
+/// so that the steps of a planner rarely leave it (an eighth of the width made 19 of a
+/// D = 256 swarm's 128 moving UAVs leave it per iteration, the whole width 8, for the same
+/// skipping; docs/performance.md): the bound of a load, which holds as
 /// long as the signal stays in it. Every other bound is monotone under inclusion (narrower
 /// operand bounds give narrower bounds, in floating point too: each operation is monotone in
 /// each operand and rounding is monotone), so the bounds computed from a widened range still
 /// hold for the signals inside it.
 fn widen(l: f64, h: f64) -> (f64, f64) {
-    let d = 0.125 * (h - l) + 1e-3 * (1.0 + l.abs().max(h.abs()));
+    let d = (h - l) + 1e-3 * (1.0 + l.abs().max(h.abs()));
     let (l, h) = (l - d, h + d);
     if l.is_nan() || h.is_nan() {
         (f64::NEG_INFINITY, f64::INFINITY)
@@ -2253,22 +2266,36 @@ fn adjoint_order(
         visit,
         listed,
         live,
+        marks,
         ..
     } = inc;
     let reads = |i: usize| want.is_none_or(|w| deps.any(i, w));
-    order.extend(groups.shared.iter().filter(|&&i| reads(i as usize)));
+    // Marked, then read out in ascending order (a sort of the 150,000 instructions a D = 256
+    // swarm's adjoint visits cost a third of its bookkeeping).
+    let mut mark = |i: u32| marks[i as usize / 64] |= 1u64 << (i % 64);
+    for &i in groups.shared.iter().filter(|&&i| reads(i as usize)) {
+        mark(i);
+    }
     visit.clear();
     groups.list(want.is_none(), want.unwrap_or(&[]), visit, listed);
     for &g in visit.iter() {
         listed[g as usize] = false;
         if !culling || live[g as usize] {
-            order.extend(groups.instrs(g).iter().filter(|&&i| reads(i as usize)));
+            for &i in groups.instrs(g).iter().filter(|&&i| reads(i as usize)) {
+                mark(i);
+            }
         }
     }
     if groups.conj && reads(root) {
-        order.push(root as u32);
+        mark(root as u32);
     }
-    order.sort_unstable();
+    for (w, m) in marks.iter_mut().enumerate() {
+        let mut bits = std::mem::take(m);
+        while bits != 0 {
+            order.push((w * 64) as u32 + bits.trailing_zeros());
+            bits &= bits - 1;
+        }
+    }
 }
 
 /// Bounds on instruction `ins`'s exact values over its samples, from the ranges of the
