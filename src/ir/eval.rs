@@ -30,7 +30,9 @@
 use super::signals::Signals;
 use super::soft::*;
 use super::tape::*;
-use crate::sema::{Axis, Signal};
+use crate::sema::{AgentId, Axis, Signal};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// Which semantics a forward pass computes.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -256,25 +258,26 @@ fn affine2(buf: &mut [f64], c: f64, x: &[f64], w: f64, y: &[f64], v: f64) {
 struct Second {
     adj: Vec<f64>,
     sc: Scratch,
-    grad: Signals,
-    /// Scratch: the wanted agents of each half, and the second half's instructions.
+    /// Scratch: the wanted agents of each half, and the second half's instructions (and
+    /// what [`adjoint_order`] lists them with).
     first: Vec<bool>,
     want: Vec<bool>,
     order: Vec<u32>,
+    list: Listing,
     /// Adjoint and forward passes run on two threads.
     passes: usize,
     forward: usize,
 }
 
 impl Second {
-    fn new(len: usize, sc: &Scratch, like: &Signals) -> Box<Second> {
+    fn new(len: usize, sc: &Scratch, list: &Listing) -> Box<Second> {
         Box::new(Second {
             adj: vec![0.0; len],
             sc: sc.clone(),
-            grad: Signals::zeros(like.agents, like.samples),
             want: Vec::new(),
             first: Vec::new(),
             order: Vec::new(),
+            list: list.clone(),
             passes: 0,
             forward: 0,
         })
@@ -284,8 +287,55 @@ impl Second {
 /// Instructions of the groups a forward pass computes from which it uses two threads.
 const PARALLEL_FORWARD: usize = 64;
 
-/// Instructions in an adjoint pass from which it runs in two halves on two threads.
+/// The runs of groups the two threads of a forward pass share out
+/// ([`Evaluator::forward_groups_parallel`]).
+const CHUNKS: usize = 8;
+
+/// A run of groups to compute (with whether all their instructions), with the parts of the
+/// value buffer they write: their bodies (from `bbase`) and their terms (from `tbase`).
+struct Chunk<'a> {
+    work: &'a [(u32, bool)],
+    body: &'a mut [f64],
+    bbase: usize,
+    tops: &'a mut [f64],
+    tbase: usize,
+}
+
+/// Instructions in the groups an adjoint pass visits (counted once per wanted agent reading
+/// them) from which it runs in two halves on two threads.
 const PARALLEL_ADJOINT: usize = 64;
+
+/// Scratch of [`adjoint_order`]: the groups to visit and which are listed, and one bit per
+/// instruction (all 0 between calls).
+#[derive(Clone)]
+struct Listing {
+    visit: Vec<u32>,
+    listed: Vec<bool>,
+    marks: Vec<u64>,
+}
+
+/// The runs of the agents `first..` of a gradient buffer (laid out as [`Signals`]): the part
+/// one thread's adjoint writes.
+struct GradRuns<'g> {
+    data: &'g mut [f64],
+    first: usize,
+    samples: usize,
+}
+
+impl GradRuns<'_> {
+    fn of(g: &mut Signals) -> GradRuns<'_> {
+        GradRuns {
+            samples: g.samples,
+            data: &mut g.data,
+            first: 0,
+        }
+    }
+
+    fn component_mut(&mut self, agent: AgentId, signal: Signal, axis: Axis) -> &mut [f64] {
+        let b = Signals::flat_index(self.samples, agent.0 - self.first, signal, axis, 0);
+        &mut self.data[b..b + self.samples]
+    }
+}
 
 /// The part of the tape an agent of a distributed plan does not compute: the instructions that
 /// read an agent whose signals it does not know. The root operands among them (terms of the
@@ -377,10 +427,12 @@ struct Incremental {
     /// Scratch: groups to visit, and which are listed.
     visit: Vec<u32>,
     listed: Vec<bool>,
-    /// Scratch: the instructions an adjoint pass visits, and one bit per instruction to list
-    /// them in ascending order (all 0 between calls); the groups a forward pass computes.
+    /// Scratch: the instructions an adjoint pass visits, and what lists them; the groups a
+    /// forward pass computes.
     order: Vec<u32>,
-    marks: Vec<u64>,
+    list: Listing,
+    /// Per agent: the instructions of the groups reading it (to decide on threads).
+    ainstrs: Vec<usize>,
     work: Vec<(u32, bool)>,
     /// What of `val` (`other`) was left out of a pass while its inputs changed (culled).
     stale: Stale,
@@ -983,6 +1035,15 @@ impl<'t> Evaluator<'t> {
         let mut groups = groups;
         ev.offset = groups.layout(tape, &ev.transient);
         let rterms = RootTerms::of(tape, &ev.offset);
+        let ainstrs = (0..tape.agents)
+            .map(|a| {
+                groups
+                    .reading(a)
+                    .iter()
+                    .map(|&g| groups.instrs(g).len())
+                    .sum()
+            })
+            .collect();
         ev.inc = Some(Incremental {
             deps,
             rterms,
@@ -1000,7 +1061,12 @@ impl<'t> Evaluator<'t> {
             visit: Vec::new(),
             listed: vec![false; ng],
             order: Vec::new(),
-            marks: vec![0; n.div_ceil(64)],
+            list: Listing {
+                visit: Vec::new(),
+                listed: vec![false; ng],
+                marks: vec![0; n.div_ceil(64)],
+            },
+            ainstrs,
             work: Vec::new(),
             stale: Stale::new(n, ng),
             other_stale: Stale::new(n, ng),
@@ -1477,36 +1543,66 @@ impl<'t> Evaluator<'t> {
     ) {
         let gr = &inc.groups;
         work.sort_unstable_by_key(|w| w.0);
-        let (mut m, mut acc) = (0, 0);
-        while m < work.len() && 2 * acc < size {
-            acc += gr.instrs(work[m].0).len();
-            m += 1;
-        }
-        let m = m.clamp(1, work.len() - 1);
-        let gs = work[m].0 as usize;
         let ng = gr.count();
         let second = self
             .second
-            .get_or_insert_with(|| Second::new(self.adj.len(), &self.sc, sig));
+            .get_or_insert_with(|| Second::new(self.adj.len(), &self.sc, &inc.list));
         let (b0, bn, tn) = (gr.bstart[0], gr.bstart[ng], gr.tstart[ng]);
         let (shared, rest) = self.val.split_at_mut(b0);
         let (bodies, rest) = rest.split_at_mut(bn - b0);
-        let tops = &mut rest[..tn - bn];
-        let (b1, b2) = bodies.split_at_mut(gr.bstart[gs] - b0);
-        let (t1, t2) = tops.split_at_mut(gr.tstart[gs] - bn);
         let shared = &*shared;
+        // The groups in runs of about equal instruction counts, each with its parts of the
+        // layout; the two threads take the next run until none is left (the groups' costs
+        // differ: a split in two halves by count left one thread idle a fifth of the time).
+        let mut chunks: [Option<Chunk>; CHUNKS] = Default::default();
+        let (mut body, mut tops) = (bodies, &mut rest[..tn - bn]);
+        let (mut from, mut acc) = (0, 0);
+        for (c, chunk) in chunks.iter_mut().enumerate() {
+            let mut to = from;
+            while to < work.len() && CHUNKS * acc < (c + 1) * size {
+                acc += gr.instrs(work[to].0).len();
+                to += 1;
+            }
+            if c + 1 == CHUNKS {
+                to = work.len();
+            }
+            if to == from {
+                continue;
+            }
+            let g = work[from].0 as usize;
+            let gend = work.get(to).map_or(ng, |w| w.0 as usize);
+            let (bbase, tbase) = (gr.bstart[g], gr.tstart[g]);
+            let skip = bbase - (bn - body.len());
+            let (_, b) = std::mem::take(&mut body).split_at_mut(skip);
+            let (bc, brest) = b.split_at_mut(gr.bstart[gend] - bbase);
+            body = brest;
+            let skip = tbase - (tn - tops.len());
+            let (_, t) = std::mem::take(&mut tops).split_at_mut(skip);
+            let (tc, trest) = t.split_at_mut(gr.tstart[gend] - tbase);
+            tops = trest;
+            *chunk = Some(Chunk {
+                work: &work[from..to],
+                body: bc,
+                bbase,
+                tops: tc,
+                tbase,
+            });
+            from = to;
+        }
         let cx = Fwd {
             tape: self.tape,
             transient: &self.transient,
             offset: &self.offset,
             foreign: self.foreign.as_ref(),
         };
-        let run = |sc: &mut Scratch,
-                   work: &[(u32, bool)],
-                   body: &mut [f64],
-                   bbase: usize,
-                   tops: &mut [f64],
-                   tbase: usize| {
+        let run = |sc: &mut Scratch, ch: Chunk| {
+            let Chunk {
+                work,
+                body,
+                bbase,
+                tops,
+                tbase,
+            } = ch;
             for &(g, all) in work {
                 for &i in gr.instrs(g) {
                     let i = i as usize;
@@ -1534,12 +1630,19 @@ impl<'t> Evaluator<'t> {
                 }
             }
         };
-        let (w1, w2) = work.split_at(m);
-        let (bs, ts) = (gr.bstart[gs], gr.tstart[gs]);
-        rayon::join(
-            || run(&mut self.sc, w1, b1, b0, t1, bn),
-            || run(&mut second.sc, w2, b2, bs, t2, ts),
-        );
+        let chunks = chunks.map(Mutex::new);
+        let next = AtomicUsize::new(0);
+        let worker = |sc: &mut Scratch| {
+            loop {
+                let c = next.fetch_add(1, Ordering::Relaxed);
+                let Some(slot) = chunks.get(c) else { break };
+                // (poisoned only by a panic of the other thread, which `join` raises)
+                if let Some(ch) = slot.lock().ok().and_then(|mut ch| ch.take()) {
+                    run(sc, ch);
+                }
+            }
+        };
+        rayon::join(|| worker(&mut self.sc), || worker(&mut second.sc));
         second.forward += 1;
     }
 
@@ -1767,7 +1870,6 @@ impl<'t> Evaluator<'t> {
             grad.agents == self.tape.agents && grad.samples >= self.tape.samples,
             "gradient buffer of the wrong shape"
         );
-        grad.clear();
         // Restricted to what reads a wanted agent (without the agents each instruction reads,
         // a plain evaluator computes every gradient).
         let culling = self.inc.as_ref().is_some_and(|i| i.culling);
@@ -1781,68 +1883,97 @@ impl<'t> Evaluator<'t> {
             foreign: self.foreign.as_ref(),
         };
         if !restricted {
+            grad.clear();
+            let mut g = GradRuns::of(grad);
             self.adj.iter_mut().for_each(|x| *x = 0.0);
             self.adj[self.offset[root]] = 1.0;
             for idx in (0..self.tape.instrs.len()).rev() {
-                Self::backward_one(&cx, &mut self.adj, &mut self.sc, idx, k, grad);
+                Self::backward_one(&cx, &mut self.adj, &mut self.sc, idx, k, &mut g);
             }
             return;
         }
         let mut inc = self.inc.take().expect("restricted passes are incremental");
         let mut order = std::mem::take(&mut inc.order);
-        // With threads, the wanted agents in two halves, each adjoint on a thread of its own
-        // with its own buffers: each half's gradient is what the whole pass computes for it
-        // (see the module doc), so the result is the same, bit for bit, however many threads.
+        let kept = culling.then_some(&inc.kept[..]);
+        let parts = (&inc.deps, &inc.groups, &inc.live[..]);
+        // With threads, the wanted agents in two halves (the first half's indices all below
+        // the second's), each adjoint on a thread of its own with its own buffers and writing
+        // its own agents' runs of the gradient: each half's gradient is what the whole pass
+        // computes for it (see the module doc), so the result is the same, bit for bit,
+        // however many threads.
         let wanted = want.map_or(0, |w| w.iter().filter(|x| **x).count());
-        let mut serial = true;
-        if let Some(w) = want.filter(|_| self.parallel && wanted >= 2) {
-            let second = self
-                .second
-                .get_or_insert_with(|| Second::new(self.adj.len(), &self.sc, grad));
-            let mut seen = 0;
-            second.first.clear();
-            second.want.clear();
-            for &x in w {
-                seen += usize::from(x);
-                let first = x && seen <= wanted / 2;
-                second.first.push(first);
-                second.want.push(x && !first);
-            }
-            adjoint_order(&mut inc, Some(&second.first), culling, root, &mut order);
-            let Second {
-                adj,
-                sc,
-                grad: g2,
-                want: w2,
-                order: o2,
-                passes,
-                ..
-            } = &mut **second;
-            adjoint_order(&mut inc, Some(w2), culling, root, o2);
-            if order.len() + o2.len() >= PARALLEL_ADJOINT {
-                serial = false;
-                if (g2.agents, g2.samples) != (grad.agents, grad.samples) {
-                    *g2 = Signals::zeros(grad.agents, grad.samples);
+        let size = want.map_or(0, |w| {
+            (w.iter().zip(&inc.ainstrs))
+                .filter(|(x, _)| **x)
+                .map(|(_, n)| n)
+                .sum::<usize>()
+        });
+        match want {
+            Some(w) if self.parallel && wanted >= 2 && size >= PARALLEL_ADJOINT => {
+                let second = self
+                    .second
+                    .get_or_insert_with(|| Second::new(self.adj.len(), &self.sc, &inc.list));
+                let (mut seen, mut split) = (0, w.len());
+                second.first.clear();
+                second.want.clear();
+                for (a, &x) in w.iter().enumerate() {
+                    seen += usize::from(x);
+                    let first = x && seen <= wanted / 2;
+                    if x && !first {
+                        split = split.min(a);
+                    }
+                    second.first.push(first);
+                    second.want.push(x && !first);
                 }
-                // Only the second half's runs of `g2` are written, and only they are read.
-                let per = g2.data.len() / g2.agents.max(1);
-                for (a, _) in w2.iter().enumerate().filter(|(_, x)| **x) {
-                    g2.data[a * per..(a + 1) * per].fill(0.0);
-                }
-                let kept = culling.then_some(&inc.kept[..]);
-                let (adj1, sc1) = (&mut self.adj, &mut self.sc);
+                let Second {
+                    adj,
+                    sc,
+                    first: w1,
+                    want: w2,
+                    order: o2,
+                    list: l2,
+                    passes,
+                    ..
+                } = &mut **second;
+                let (adj1, sc1, l1) = (&mut self.adj, &mut self.sc, &mut inc.list);
+                let per = grad.data.len() / grad.agents.max(1);
+                let samples = grad.samples;
+                let (d1, d2) = grad.data.split_at_mut(split * per);
+                let run = |adj: &mut [f64],
+                           sc: &mut Scratch,
+                           list: &mut Listing,
+                           w: &[bool],
+                           order: &mut Vec<u32>,
+                           data: &mut [f64],
+                           first: usize| {
+                    data.fill(0.0);
+                    adjoint_order(parts, list, Some(w), culling, root, order);
+                    let mut g = GradRuns {
+                        data,
+                        first,
+                        samples,
+                    };
+                    Self::adjoint(&cx, adj, sc, order, kept, k, &mut g);
+                };
                 rayon::join(
-                    || Self::adjoint(&cx, adj1, sc1, &order, kept, k, grad),
-                    || Self::adjoint(&cx, adj, sc, o2, kept, k, g2),
+                    || run(adj1, sc1, l1, w1, &mut order, d1, 0),
+                    || run(adj, sc, l2, w2, o2, d2, split),
                 );
                 *passes += 1;
-                copy_agents(&mut grad.data, &g2.data, w2, false, None);
             }
-        }
-        if serial {
-            adjoint_order(&mut inc, want, culling, root, &mut order);
-            let kept = culling.then_some(&inc.kept[..]);
-            Self::adjoint(&cx, &mut self.adj, &mut self.sc, &order, kept, k, grad);
+            _ => {
+                grad.clear();
+                adjoint_order(parts, &mut inc.list, want, culling, root, &mut order);
+                Self::adjoint(
+                    &cx,
+                    &mut self.adj,
+                    &mut self.sc,
+                    &order,
+                    kept,
+                    k,
+                    &mut GradRuns::of(grad),
+                );
+            }
         }
         inc.order = order;
         self.inc = Some(inc);
@@ -1857,7 +1988,7 @@ impl<'t> Evaluator<'t> {
         order: &[u32],
         kept: Option<&[bool]>,
         k: f64,
-        grad: &mut Signals,
+        grad: &mut GradRuns,
     ) {
         let root = cx.tape.root.index();
         for &idx in order {
@@ -1913,7 +2044,7 @@ impl<'t> Evaluator<'t> {
         sc: &mut Scratch,
         idx: usize,
         kk: f64,
-        grad: &mut Signals,
+        grad: &mut GradRuns,
     ) {
         let tape = cx.tape;
         let ins = &tape.instrs[idx];
@@ -2253,22 +2384,19 @@ fn widen(l: f64, h: f64) -> (f64, f64) {
 /// reads a wanted agent, of the shared instructions, of the groups reading one (those the
 /// smooth pass computed, when it culled) and the root.
 fn adjoint_order(
-    inc: &mut Incremental,
+    (deps, groups, live): (&Deps, &Groups, &[bool]),
+    list: &mut Listing,
     want: Option<&[bool]>,
     culling: bool,
     root: usize,
     order: &mut Vec<u32>,
 ) {
     order.clear();
-    let Incremental {
-        deps,
-        groups,
+    let Listing {
         visit,
         listed,
-        live,
         marks,
-        ..
-    } = inc;
+    } = list;
     let reads = |i: usize| want.is_none_or(|w| deps.any(i, w));
     // Marked, then read out in ascending order (a sort of the 150,000 instructions a D = 256
     // swarm's adjoint visits cost a third of its bookkeeping).
