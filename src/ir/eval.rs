@@ -287,18 +287,97 @@ impl Second {
 /// Instructions of the groups a forward pass computes from which it uses two threads.
 const PARALLEL_FORWARD: usize = 64;
 
+/// Instructions of the groups whose bounds are recomputed from which two threads do it
+/// (a bound is a few operations: a hand-over costs a few hundred).
+const PARALLEL_BOUNDS: usize = 2048;
+
 /// The runs of groups the two threads of a forward pass share out
 /// ([`Evaluator::forward_groups_parallel`]).
 const CHUNKS: usize = 8;
 
-/// A run of groups to compute (with whether all their instructions), with the parts of the
-/// value buffer they write: their bodies (from `bbase`) and their terms (from `tbase`).
-struct Chunk<'a> {
+/// A run of groups to compute (with whether all their instructions), with the parts of a
+/// buffer in the groups' layout they write: their bodies (from `bbase`) and their terms
+/// (from `tbase`).
+struct Chunk<'a, T> {
     work: &'a [(u32, bool)],
-    body: &'a mut [f64],
+    body: &'a mut [T],
     bbase: usize,
-    tops: &'a mut [f64],
+    tops: &'a mut [T],
     tbase: usize,
+}
+
+/// `work` (sorted by group) in up to [`CHUNKS`] runs of about equal instruction counts (`size`
+/// in all), each with its groups' parts of `bodies` and `tops`: the groups' bodies and terms
+/// in a layout where group `g`'s start at `bstart[g]` and `tstart[g]`.
+fn chunks<'a, T>(
+    gr: &Groups,
+    work: &'a [(u32, bool)],
+    size: usize,
+    (bstart, tstart): (&[usize], &[usize]),
+    bodies: &'a mut [T],
+    tops: &'a mut [T],
+) -> [Option<Chunk<'a, T>>; CHUNKS] {
+    let ng = gr.count();
+    let (bn, tn) = (bstart[ng], tstart[ng]);
+    let mut chunks: [Option<Chunk<T>>; CHUNKS] = Default::default();
+    let (mut body, mut tops) = (bodies, tops);
+    let (mut from, mut acc) = (0, 0);
+    for (c, chunk) in chunks.iter_mut().enumerate() {
+        let mut to = from;
+        while to < work.len() && CHUNKS * acc < (c + 1) * size {
+            acc += gr.instrs(work[to].0).len();
+            to += 1;
+        }
+        if c + 1 == CHUNKS {
+            to = work.len();
+        }
+        if to == from {
+            continue;
+        }
+        let g = work[from].0 as usize;
+        let gend = work.get(to).map_or(ng, |w| w.0 as usize);
+        let (bbase, tbase) = (bstart[g], tstart[g]);
+        // (where the parts left start: `bn`, `tn` less their lengths)
+        let (bskip, tskip) = (bbase - (bn - body.len()), tbase - (tn - tops.len()));
+        let (_, b) = std::mem::take(&mut body).split_at_mut(bskip);
+        let (bc, brest) = b.split_at_mut(bstart[gend] - bbase);
+        body = brest;
+        let (_, t) = std::mem::take(&mut tops).split_at_mut(tskip);
+        let (tc, trest) = t.split_at_mut(tstart[gend] - tbase);
+        tops = trest;
+        *chunk = Some(Chunk {
+            work: &work[from..to],
+            body: bc,
+            bbase,
+            tops: tc,
+            tbase,
+        });
+        from = to;
+    }
+    chunks
+}
+
+/// Runs `run` on every chunk on two threads, each taking the next chunk until none is left
+/// (the groups' costs differ: two halves by instruction count left one thread idle a fifth
+/// of the time), each with its scratch.
+fn share_out<'a, T: Send, S: Send>(
+    chunks: [Option<Chunk<'a, T>>; CHUNKS],
+    (s1, s2): (&mut S, &mut S),
+    run: impl Fn(&mut S, Chunk<'a, T>) + Sync,
+) {
+    let chunks = chunks.map(Mutex::new);
+    let next = AtomicUsize::new(0);
+    let worker = |sc: &mut S| {
+        loop {
+            let c = next.fetch_add(1, Ordering::Relaxed);
+            let Some(slot) = chunks.get(c) else { break };
+            // (poisoned only by a panic of the other thread, which `join` raises)
+            if let Some(ch) = slot.lock().ok().and_then(|mut ch| ch.take()) {
+                run(sc, ch);
+            }
+        }
+    };
+    rayon::join(|| worker(s1), || worker(s2));
 }
 
 /// Instructions in the groups an adjoint pass visits (counted once per wanted agent reading
@@ -442,11 +521,20 @@ struct Incremental {
     live: Vec<bool>,
     /// Whether the last smooth pass culled (then `kept` and `live` apply to it and its adjoint).
     culling: bool,
-    /// Bounds on each instruction's exact values over its samples, from the signals' ranges
-    /// (see [`Evaluator::plan_skipping`]), and the signals they are of.
-    blo: Vec<f64>,
-    bhi: Vec<f64>,
+    /// Bounds on each instruction's exact values over its samples (low, high), from the
+    /// signals' ranges (see [`Evaluator::plan_skipping`]), and the signals they are of. They
+    /// are laid out as the values are, one place per instruction: instruction `i`'s at
+    /// `bpos[i]`, group `g`'s body from `bbody[g]`, its term at `bterm[g]` (so that two threads
+    /// can write the groups' bounds, and the scans over the terms read one run); the root's
+    /// operands' at `rpos`.
+    bnd: Vec<[f64; 2]>,
+    bpos: Vec<usize>,
+    bbody: Vec<usize>,
+    bterm: Vec<usize>,
+    rpos: Vec<usize>,
     bsig: Vec<f64>,
+    /// Bounds computed on two threads (times).
+    parallel_bounds: usize,
     /// The loads, ascending; scratch: the agents some load's bound of changed.
     loads: Vec<u32>,
     widened: Vec<bool>,
@@ -729,15 +817,32 @@ impl Groups {
     /// instructions. Operands still come before the instructions reading them, as in tape
     /// order.
     fn layout(&mut self, tape: &Tape, transient: &[bool]) -> Vec<usize> {
+        let size = |i: usize| {
+            if transient[i] {
+                0
+            } else {
+                tape.instrs[i].len()
+            }
+        };
+        let (offset, bstart, tstart) = self.place(tape, size);
+        (self.bstart, self.tstart) = (bstart, tstart);
+        offset
+    }
+
+    /// The order of [`Groups::layout`] with instruction `i` taking `size(i)` places: where
+    /// each instruction starts, and where each group's body and term start (and their ends).
+    fn place(
+        &self,
+        tape: &Tape,
+        size: impl Fn(usize) -> usize,
+    ) -> (Vec<usize>, Vec<usize>, Vec<usize>) {
         let n = tape.instrs.len();
         let mut offset = vec![usize::MAX; n];
         let mut total = 0;
         let put = |i: usize, offset: &mut [usize], total: &mut usize| {
             if offset[i] == usize::MAX {
                 offset[i] = *total;
-                if !transient[i] {
-                    *total += tape.instrs[i].len();
-                }
+                *total += size(i);
             }
         };
         let is_top = |i: usize, g: u32| self.conj && self.top[g as usize] as usize == i;
@@ -761,13 +866,12 @@ impl Groups {
             }
         }
         tstart.push(total);
-        (self.bstart, self.tstart) = (bstart, tstart);
         // The root before the dead instructions: one may read it.
         put(tape.root.index(), &mut offset, &mut total);
         for &i in &self.dead {
             put(i as usize, &mut offset, &mut total);
         }
-        offset
+        (offset, bstart, tstart)
     }
 
     fn instrs(&self, g: u32) -> &[u32] {
@@ -980,11 +1084,11 @@ impl<'t> Evaluator<'t> {
         }
     }
 
-    /// How many adjoint and forward passes ran on two threads ([`Evaluator::set_parallel`]).
-    pub fn parallel_passes(&self) -> (usize, usize) {
-        self.second
-            .as_ref()
-            .map_or((0, 0), |s| (s.passes, s.forward))
+    /// How many adjoint and forward passes, and how many plans of the exact pass's skipping
+    /// (their bounds), ran on two threads ([`Evaluator::set_parallel`]).
+    pub fn parallel_passes(&self) -> (usize, usize, usize) {
+        let (a, f) = (self.second.as_ref()).map_or((0, 0), |s| (s.passes, s.forward));
+        (a, f, self.inc.as_ref().map_or(0, |i| i.parallel_bounds))
     }
 
     /// The terms of the mission's top-level conjunction (the root's operands when it is a
@@ -1035,6 +1139,10 @@ impl<'t> Evaluator<'t> {
         let mut groups = groups;
         ev.offset = groups.layout(tape, &ev.transient);
         let rterms = RootTerms::of(tape, &ev.offset);
+        let (bpos, bbody, bterm) = groups.place(tape, |_| 1);
+        let rpos = (tape.get(tape.root).op.operands().iter())
+            .map(|s| bpos[s.index()])
+            .collect();
         let ainstrs = (0..tape.agents)
             .map(|a| {
                 groups
@@ -1074,9 +1182,13 @@ impl<'t> Evaluator<'t> {
             live: vec![true; ng],
             culling: false,
             culled: 0,
-            blo: vec![0.0; n],
-            bhi: vec![0.0; n],
+            bnd: vec![[0.0; 2]; n],
+            bpos,
+            bbody,
+            bterm,
+            rpos,
             bsig: Vec::new(),
+            parallel_bounds: 0,
             loads: (0..n as u32)
                 .filter(|&i| matches!(tape.instrs[i as usize].op, Op::Load { .. }))
                 .collect(),
@@ -1154,10 +1266,10 @@ impl<'t> Evaluator<'t> {
             return;
         };
         inc.skipping = false;
-        let Op::Min(xs, _) = &tape.get(tape.root).op else {
+        if !matches!(tape.get(tape.root).op, Op::Min(..)) {
             self.inc = Some(inc);
             return;
-        };
+        }
         // Only what reads an agent whose signals changed since the last bounds.
         let whole = inc.bsig.len() != sig.data.len();
         if !whole {
@@ -1171,10 +1283,14 @@ impl<'t> Evaluator<'t> {
                 moved,
                 visit,
                 listed,
-                blo,
-                bhi,
+                work,
+                bnd,
+                bpos,
+                bbody,
+                bterm,
                 loads,
                 widened,
+                parallel_bounds,
                 ..
             } = &mut inc;
             // A load's bound is its signal's range widened (`widen`); it changes only when the
@@ -1186,51 +1302,112 @@ impl<'t> Evaluator<'t> {
                     unreachable!("a load")
                 };
                 if whole || moved[agent.0] {
-                    let (l, h) = bound_one(ins, sig, blo, bhi);
-                    let i = i as usize;
-                    if whole || !(l >= blo[i] && h <= bhi[i]) {
-                        (blo[i], bhi[i]) = widen(l, h);
+                    let [l, h] = bound_one(ins, sig, |_| unreachable!("a load has no operand"));
+                    let b = &mut bnd[bpos[i as usize]];
+                    if whole || !(l >= b[0] && h <= b[1]) {
+                        *b = widen(l, h);
                         widened[agent.0] = true;
                     }
                 }
             }
-            let mut bound = |idx: usize| {
+            let bound = |bnd: &mut [[f64; 2]], idx: usize| {
                 if !matches!(tape.instrs[idx].op, Op::Load { .. }) {
-                    let (l, h) = bound_one(&tape.instrs[idx], sig, blo, bhi);
-                    blo[idx] = l;
-                    bhi[idx] = h;
+                    bnd[bpos[idx]] = bound_one(&tape.instrs[idx], sig, |s| bnd[bpos[s.index()]]);
                 }
             };
             if whole {
-                (0..tape.instrs.len()).for_each(&mut bound);
+                (0..tape.instrs.len()).for_each(|i| bound(bnd, i));
             } else {
                 let dirty = |i: u32| deps.any(i as usize, widened);
                 for &i in &groups.shared {
                     if dirty(i) {
-                        bound(i as usize);
+                        bound(bnd, i as usize);
                     }
                 }
                 visit.clear();
                 groups.list(false, widened, visit, listed);
+                work.clear();
+                let mut size = 0;
                 for &g in visit.iter() {
                     listed[g as usize] = false;
-                    for &i in groups.instrs(g) {
-                        if dirty(i) {
-                            bound(i as usize);
+                    work.push((g, false));
+                    size += groups.instrs(g).len();
+                }
+                let serial = |bnd: &mut [[f64; 2]]| {
+                    for &(g, _) in work.iter() {
+                        for &i in groups.instrs(g) {
+                            if dirty(i) {
+                                bound(bnd, i as usize);
+                            }
                         }
                     }
+                };
+                if self.parallel && work.len() >= 2 && size >= PARALLEL_BOUNDS {
+                    // (debug builds check the threads' bounds against one thread's)
+                    let check = cfg!(debug_assertions).then(|| {
+                        let mut b = bnd.clone();
+                        serial(&mut b);
+                        b
+                    });
+                    // The groups' bounds on two threads, each writing its runs of the layout.
+                    work.sort_unstable_by_key(|w| w.0);
+                    let ng = groups.count();
+                    let (b0, bn, tn) = (bbody[0], bbody[ng], bterm[ng]);
+                    let (shared, rest) = bnd.split_at_mut(b0);
+                    let (bodies, rest) = rest.split_at_mut(bn - b0);
+                    let shared = &*shared;
+                    let tops = &mut rest[..tn - bn];
+                    let chunks = chunks(groups, work, size, (bbody, bterm), bodies, tops);
+                    let run = |_: &mut (), ch: Chunk<[f64; 2]>| {
+                        let Chunk {
+                            work,
+                            body,
+                            bbase,
+                            tops,
+                            tbase,
+                        } = ch;
+                        for &(g, _) in work {
+                            for &i in groups.instrs(g) {
+                                if !dirty(i) {
+                                    continue;
+                                }
+                                let b = bound_one(&tape.instrs[i as usize], sig, |s| {
+                                    let q = bpos[s.index()];
+                                    match q {
+                                        _ if q < b0 => shared[q],
+                                        _ if q < bn => body[q - bbase],
+                                        _ => tops[q - tbase],
+                                    }
+                                });
+                                match bpos[i as usize] {
+                                    p if p < bn => body[p - bbase] = b,
+                                    p => tops[p - tbase] = b,
+                                }
+                            }
+                        }
+                    };
+                    share_out(chunks, (&mut (), &mut ()), run);
+                    *parallel_bounds += 1;
+                    if let Some(b) = check {
+                        let bits = |b: &[[f64; 2]]| -> Vec<u64> {
+                            b.iter().flatten().map(|x| x.to_bits()).collect()
+                        };
+                        debug_assert!(bits(&b) == bits(bnd), "bounds differ on two threads");
+                    }
+                } else {
+                    serial(bnd);
                 }
             }
         }
         copy_agents(&mut inc.bsig, &sig.data, &inc.moved, whole, Some(&inc.read));
-        let m = xs
-            .iter()
-            .map(|s| inc.bhi[s.index()])
+        let (bnd, rpos) = (&inc.bnd, &inc.rpos);
+        let m = (rpos.iter())
+            .map(|&p| bnd[p][1])
             .fold(f64::INFINITY, f64::min);
         inc.ekept.clear();
-        inc.ekept.extend(xs.iter().map(|s| {
+        inc.ekept.extend(rpos.iter().map(|&p| {
             // Skipped when certainly above (a NaN bound never is).
-            let skip = inc.blo[s.index()] > m;
+            let skip = bnd[p][0] > m;
             !skip
         }));
         inc.skipped = inc.ekept.iter().filter(|x| !**x).count();
@@ -1276,9 +1453,9 @@ impl<'t> Evaluator<'t> {
                     .filter(|j| !skipped(*j))
                     .map(|j| rt.value(val, j, sample) + rt.up[j] / k)
                     .fold(f64::INFINITY, f64::min);
-                for (j, s) in xs.iter().enumerate() {
+                for j in 0..xs.len() {
                     let exact = if skipped(j) {
-                        inc.blo[s.index()]
+                        inc.bnd[inc.rpos[j]][0]
                     } else {
                         rt.value(val, j, sample)
                     };
@@ -1551,51 +1728,16 @@ impl<'t> Evaluator<'t> {
         let (shared, rest) = self.val.split_at_mut(b0);
         let (bodies, rest) = rest.split_at_mut(bn - b0);
         let shared = &*shared;
-        // The groups in runs of about equal instruction counts, each with its parts of the
-        // layout; the two threads take the next run until none is left (the groups' costs
-        // differ: a split in two halves by count left one thread idle a fifth of the time).
-        let mut chunks: [Option<Chunk>; CHUNKS] = Default::default();
-        let (mut body, mut tops) = (bodies, &mut rest[..tn - bn]);
-        let (mut from, mut acc) = (0, 0);
-        for (c, chunk) in chunks.iter_mut().enumerate() {
-            let mut to = from;
-            while to < work.len() && CHUNKS * acc < (c + 1) * size {
-                acc += gr.instrs(work[to].0).len();
-                to += 1;
-            }
-            if c + 1 == CHUNKS {
-                to = work.len();
-            }
-            if to == from {
-                continue;
-            }
-            let g = work[from].0 as usize;
-            let gend = work.get(to).map_or(ng, |w| w.0 as usize);
-            let (bbase, tbase) = (gr.bstart[g], gr.tstart[g]);
-            let skip = bbase - (bn - body.len());
-            let (_, b) = std::mem::take(&mut body).split_at_mut(skip);
-            let (bc, brest) = b.split_at_mut(gr.bstart[gend] - bbase);
-            body = brest;
-            let skip = tbase - (tn - tops.len());
-            let (_, t) = std::mem::take(&mut tops).split_at_mut(skip);
-            let (tc, trest) = t.split_at_mut(gr.tstart[gend] - tbase);
-            tops = trest;
-            *chunk = Some(Chunk {
-                work: &work[from..to],
-                body: bc,
-                bbase,
-                tops: tc,
-                tbase,
-            });
-            from = to;
-        }
+        let tops = &mut rest[..tn - bn];
+        let starts = (&gr.bstart[..], &gr.tstart[..]);
+        let chunks = chunks(gr, work, size, starts, bodies, tops);
         let cx = Fwd {
             tape: self.tape,
             transient: &self.transient,
             offset: &self.offset,
             foreign: self.foreign.as_ref(),
         };
-        let run = |sc: &mut Scratch, ch: Chunk| {
+        let run = |sc: &mut Scratch, ch: Chunk<f64>| {
             let Chunk {
                 work,
                 body,
@@ -1630,19 +1772,7 @@ impl<'t> Evaluator<'t> {
                 }
             }
         };
-        let chunks = chunks.map(Mutex::new);
-        let next = AtomicUsize::new(0);
-        let worker = |sc: &mut Scratch| {
-            loop {
-                let c = next.fetch_add(1, Ordering::Relaxed);
-                let Some(slot) = chunks.get(c) else { break };
-                // (poisoned only by a panic of the other thread, which `join` raises)
-                if let Some(ch) = slot.lock().ok().and_then(|mut ch| ch.take()) {
-                    run(sc, ch);
-                }
-            }
-        };
-        rayon::join(|| worker(&mut self.sc), || worker(&mut second.sc));
+        share_out(chunks, (&mut self.sc, &mut second.sc), run);
         second.forward += 1;
     }
 
@@ -2370,13 +2500,13 @@ impl<'t> Evaluator<'t> {
 /// operand bounds give narrower bounds, in floating point too: each operation is monotone in
 /// each operand and rounding is monotone), so the bounds computed from a widened range still
 /// hold for the signals inside it.
-fn widen(l: f64, h: f64) -> (f64, f64) {
+fn widen(l: f64, h: f64) -> [f64; 2] {
     let d = (h - l) + 1e-3 * (1.0 + l.abs().max(h.abs()));
     let (l, h) = (l - d, h + d);
     if l.is_nan() || h.is_nan() {
-        (f64::NEG_INFINITY, f64::INFINITY)
+        [f64::NEG_INFINITY, f64::INFINITY]
     } else {
-        (l, h)
+        [l, h]
     }
 }
 
@@ -2428,7 +2558,9 @@ fn adjoint_order(
 
 /// Bounds on instruction `ins`'s exact values over its samples, from the ranges of the
 /// signals and the bounds `lo`, `hi` of its operands (see [`Evaluator::plan_skipping`]).
-fn bound_one(ins: &Instr, sig: &Signals, lo: &[f64], hi: &[f64]) -> (f64, f64) {
+fn bound_one(ins: &Instr, sig: &Signals, bound: impl Fn(SlotId) -> [f64; 2]) -> [f64; 2] {
+    let lo = |s: &SlotId| bound(*s)[0];
+    let hi = |s: &SlotId| bound(*s)[1];
     let b = match &ins.op {
         Op::Load {
             agent,
@@ -2443,7 +2575,7 @@ fn bound_one(ins: &Instr, sig: &Signals, lo: &[f64], hi: &[f64]) -> (f64, f64) {
         Op::Affine { c, terms } => {
             let (mut l, mut h) = (*c, *c);
             for (s, w) in terms {
-                let (sl, sh) = (lo[s.index()], hi[s.index()]);
+                let (sl, sh) = (lo(s), hi(s));
                 if *w >= 0.0 {
                     l += w * sl;
                     h += w * sh;
@@ -2455,13 +2587,13 @@ fn bound_one(ins: &Instr, sig: &Signals, lo: &[f64], hi: &[f64]) -> (f64, f64) {
             (l, h)
         }
         Op::Norm(v) => {
-            let sq = |s: SlotId| {
-                let (l, h) = (lo[s.index()], hi[s.index()]);
+            let sq = |s: &SlotId| {
+                let [l, h] = bound(*s);
                 let (a, b) = (l.abs(), h.abs());
                 let least = if l <= 0.0 && h >= 0.0 { 0.0 } else { a.min(b) };
                 (least, a.max(b))
             };
-            let (a, b, c) = (sq(v[0]), sq(v[1]), sq(v[2]));
+            let (a, b, c) = (sq(&v[0]), sq(&v[1]), sq(&v[2]));
             (
                 (a.0 * a.0 + b.0 * b.0 + c.0 * c.0).sqrt(),
                 (a.1 * a.1 + b.1 * b.1 + c.1 * c.1).sqrt(),
@@ -2470,25 +2602,22 @@ fn bound_one(ins: &Instr, sig: &Signals, lo: &[f64], hi: &[f64]) -> (f64, f64) {
         Op::Min(ops, _) => ops
             .iter()
             .fold((f64::INFINITY, f64::INFINITY), |(l, h), s| {
-                (l.min(lo[s.index()]), h.min(hi[s.index()]))
+                (l.min(lo(s)), h.min(hi(s)))
             }),
         Op::Max(ops, _) => ops
             .iter()
             .fold((f64::NEG_INFINITY, f64::NEG_INFINITY), |(l, h), s| {
-                (l.max(lo[s.index()]), h.max(hi[s.index()]))
+                (l.max(lo(s)), h.max(hi(s)))
             }),
-        Op::WinMin { x, .. } | Op::WinMax { x, .. } => (lo[x.index()], hi[x.index()]),
+        Op::WinMin { x, .. } | Op::WinMax { x, .. } => (lo(x), hi(x)),
         // The value is one of the operands' (a min of maxes, or a max of mins).
-        Op::Until { l, r, .. } | Op::Release { l, r, .. } => (
-            lo[l.index()].min(lo[r.index()]),
-            hi[l.index()].max(hi[r.index()]),
-        ),
+        Op::Until { l, r, .. } | Op::Release { l, r, .. } => (lo(l).min(lo(r)), hi(l).max(hi(r))),
     };
     // (NaN, from 0 × inf: no bound at all)
     if b.0.is_nan() || b.1.is_nan() {
-        (f64::NEG_INFINITY, f64::INFINITY)
+        [f64::NEG_INFINITY, f64::INFINITY]
     } else {
-        b
+        [b.0, b.1]
     }
 }
 

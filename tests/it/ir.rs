@@ -525,52 +525,60 @@ fn told_who_moved_the_planner_pass_compares_no_one_else_and_computes_the_same() 
 
 #[test]
 fn incremental_passes_on_a_fleet_equal_whole_passes() {
-    // reach_avoid with 8 agents, moved in FBDL's halves, with the gradient for the other half;
-    // the adjoint on one thread and (`set_parallel`) on two, the planner's pass and the plain
-    // one.
-    let (m, tape) = reach_avoid(8);
+    // reach_avoid with 8 agents and swarm with 32, moved in FBDL's halves, with the gradient
+    // for the other half; the passes on one thread and (`set_parallel`) on two, the planner's
+    // pass and the plain one. swarm is large enough for the bounds of the planner's pass to be
+    // computed on two threads too.
+    let swarm = |agents| {
+        let src = std::fs::read_to_string(crate::common::root("specs/swarm.stl")).unwrap();
+        let options = stlc::sema::Options {
+            agents: Some(agents),
+        };
+        let m = stlc::compile(&src, &options).mission.unwrap();
+        let tape = stlc::ir::lower(&m, Smoothing::Lse).unwrap();
+        (m, tape)
+    };
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(2)
         .build()
         .unwrap();
-    for (parallel, planner) in [(false, false), (true, false), (false, true), (true, true)] {
-        let mut inc = Evaluator::incremental(&tape);
-        inc.set_parallel(parallel);
-        let mut s = random_signals(&m, 1, 1.0);
-        let per = s.data.len() / s.agents;
-        let (mut g, mut gw) = (s.clone(), s.clone());
-        for step in 0..6 {
-            let moved = if step % 2 == 0 { 0..4 } else { 4..8 };
-            let fresh = random_signals(&m, 100 + step, 1.0);
-            for a in moved.clone() {
-                s.data[a * per..(a + 1) * per].copy_from_slice(&fresh.data[a * per..(a + 1) * per]);
-            }
-            let want: Vec<bool> = (0..8).map(|a| !moved.contains(&a)).collect();
-            let mut whole = Evaluator::new(&tape);
-            let v = pool.install(|| {
-                if planner {
-                    let (e, v) = inc.exact_and_gradient(&s, 50.0, &mut gw, &want);
-                    assert_eq!(e.to_bits(), Evaluator::new(&tape).exact(&s).to_bits());
-                    v
-                } else {
-                    inc.gradient_for(&s, 50.0, &mut gw, &want)
+    for (name, (m, tape)) in [("reach_avoid", reach_avoid(8)), ("swarm", swarm(32))] {
+        let d = m.agents.len();
+        for (parallel, planner) in [(false, false), (true, false), (false, true), (true, true)] {
+            let mut inc = Evaluator::incremental(&tape);
+            inc.set_parallel(parallel);
+            let mut s = random_signals(&m, 1, 1.0);
+            let per = s.data.len() / s.agents;
+            let (mut g, mut gw) = (s.clone(), s.clone());
+            for step in 0..6 {
+                let moved = if step % 2 == 0 { 0..d / 2 } else { d / 2..d };
+                // (growing, so that the moved agents' signals leave their widened bounds)
+                let fresh = random_signals(&m, 100 + step, 4f64.powi(step as i32));
+                for a in moved.clone() {
+                    s.data[a * per..(a + 1) * per]
+                        .copy_from_slice(&fresh.data[a * per..(a + 1) * per]);
                 }
-            });
-            assert_eq!(v.to_bits(), whole.gradient(&s, 50.0, &mut g).to_bits());
-            assert_eq!(inc.exact(&s).to_bits(), whole.exact(&s).to_bits());
-            assert_wanted_gradients(&want, &gw, &g, true);
+                let want: Vec<bool> = (0..d).map(|a| !moved.contains(&a)).collect();
+                let mut whole = Evaluator::new(&tape);
+                let v = pool.install(|| {
+                    if planner {
+                        let (e, v) = inc.exact_and_gradient(&s, 50.0, &mut gw, &want);
+                        assert_eq!(e.to_bits(), Evaluator::new(&tape).exact(&s).to_bits());
+                        v
+                    } else {
+                        inc.gradient_for(&s, 50.0, &mut gw, &want)
+                    }
+                });
+                assert_eq!(v.to_bits(), whole.gradient(&s, 50.0, &mut g).to_bits());
+                assert_eq!(inc.exact(&s).to_bits(), whole.exact(&s).to_bits());
+                assert_wanted_gradients(&want, &gw, &g, true);
+            }
+            let (adjoints, forwards, bounds) = inc.parallel_passes();
+            let case = format!("{name}, parallel {parallel}, planner {planner}");
+            assert_eq!(adjoints > 0, parallel, "{case}");
+            assert_eq!(forwards > 0, parallel, "{case}");
+            assert_eq!(bounds > 0, parallel && planner && name == "swarm", "{case}");
         }
-        let (adjoints, forwards) = inc.parallel_passes();
-        assert_eq!(
-            adjoints > 0,
-            parallel,
-            "parallel {parallel}, planner {planner}"
-        );
-        assert_eq!(
-            forwards > 0,
-            parallel,
-            "parallel {parallel}, planner {planner}"
-        );
     }
 }
 
