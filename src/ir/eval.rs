@@ -2000,6 +2000,16 @@ impl<'t> Evaluator<'t> {
             grad.agents == self.tape.agents && grad.samples >= self.tape.samples,
             "gradient buffer of the wrong shape"
         );
+        // With threads, every agent's gradient is that of every agent wanted, which the
+        // restricted pass below splits in two halves.
+        let every;
+        let want = match want {
+            None if self.parallel && self.inc.is_some() => {
+                every = vec![true; self.tape.agents];
+                Some(&every[..])
+            }
+            w => w,
+        };
         // Restricted to what reads a wanted agent (without the agents each instruction reads,
         // a plain evaluator computes every gradient).
         let culling = self.inc.as_ref().is_some_and(|i| i.culling);
