@@ -22,10 +22,14 @@
 //! the shared instructions and the groups that read an agent that moved, never the others; a
 //! group that a culled or skipped pass leaves out is stale as a whole and recomputed when next
 //! needed. The values are laid out shared first, then group by group (the terms themselves
-//! together), so that two threads can compute two runs of groups, each writing its own part
-//! ([`Evaluator::set_parallel`]); the adjoint of two threads splits the wanted agents in two
-//! halves instead, each with its own adjoint buffer: by the argument above each half's
-//! gradient is the whole pass's. So the results do not depend on the number of threads.
+//! together), so that two threads can compute runs of groups, each writing its own part
+//! ([`Evaluator::set_parallel`]: eight runs of about equal size, each thread taking the next
+//! until none is left); the interval bounds of the exact pass's skipping are laid out the
+//! same way and computed the same way. The adjoint of two threads splits the wanted agents in
+//! two halves instead (the first half's indices below the second's), each with its own
+//! adjoint buffer and writing its own agents' part of the gradient: by the argument above
+//! each half's gradient is the whole pass's. So the results do not depend on the number of
+//! threads.
 
 use super::signals::Signals;
 use super::soft::*;
@@ -1074,9 +1078,11 @@ impl<'t> Evaluator<'t> {
         }
     }
 
-    /// Lets the adjoint of an incremental evaluator's restricted passes run on two threads
-    /// (rayon's, of the pool it is called in): the agents wanted in two halves, each with its
-    /// own adjoint buffer (as large as the value buffer). Same results, bit for bit.
+    /// Lets an incremental evaluator's passes run on two threads (rayon's, of the pool it is
+    /// called in): the groups to recompute (and to bound) in runs the threads share out, the
+    /// adjoint of the agents wanted in two halves, each with its own adjoint buffer (as large
+    /// as the value buffer); a whole gradient is then that of every agent wanted. Same
+    /// results, bit for bit.
     pub fn set_parallel(&mut self, on: bool) {
         self.parallel = on;
         if !on {
