@@ -266,6 +266,7 @@ struct Second {
     /// what [`adjoint_order`] lists them with).
     first: Vec<bool>,
     want: Vec<bool>,
+    weights: Vec<usize>,
     order: Vec<u32>,
     list: Listing,
     /// Adjoint and forward passes run on two threads.
@@ -280,6 +281,7 @@ impl Second {
             sc: sc.clone(),
             want: Vec::new(),
             first: Vec::new(),
+            weights: Vec::new(),
             order: Vec::new(),
             list: list.clone(),
             passes: 0,
@@ -2059,14 +2061,31 @@ impl<'t> Evaluator<'t> {
                 let second = self
                     .second
                     .get_or_insert_with(|| Second::new(self.adj.len(), &self.sc, &inc.list));
-                let (mut seen, mut split) = (0, w.len());
+                // Halves of about equal work: each wanted agent weighs the instructions of
+                // the groups reading it that the pass visits (the live ones, when culling).
+                let gr = &inc.groups;
+                let weight = |a: usize| -> usize {
+                    (gr.reading(a).iter())
+                        .filter(|&&g| !culling || inc.live[g as usize])
+                        .map(|&g| gr.instrs(g).len())
+                        .sum()
+                };
+                second.weights.clear();
+                second
+                    .weights
+                    .extend((w.iter().enumerate()).map(|(a, &x)| if x { weight(a) } else { 0 }));
+                let total: usize = second.weights.iter().sum();
+                let (mut acc, mut split, mut any) = (0, w.len(), false);
                 second.first.clear();
                 second.want.clear();
                 for (a, &x) in w.iter().enumerate() {
-                    seen += usize::from(x);
-                    let first = x && seen <= wanted / 2;
-                    if x && !first {
-                        split = split.min(a);
+                    // (the first wanted agent always in the first half, the next ones in the
+                    // second once the first holds half the weight)
+                    let first = x && split == w.len() && (!any || 2 * acc < total);
+                    any |= x;
+                    acc += second.weights[a];
+                    if x && !first && split == w.len() {
+                        split = a;
                     }
                     second.first.push(first);
                     second.want.push(x && !first);
