@@ -312,19 +312,33 @@ struct Chunk<'a, T> {
     tbase: usize,
 }
 
-/// `work` (sorted by group) in up to [`CHUNKS`] runs of about equal instruction counts (`size`
-/// in all), each with its groups' parts of `bodies` and `tops`: the groups' bodies and terms
-/// in a layout where group `g`'s start at `bstart[g]` and `tstart[g]`.
+impl<'a, T> Chunk<'a, T> {
+    /// Its groups' instructions in order, each with whether all of its group's.
+    fn instrs(&self, gr: &'a Groups) -> impl Iterator<Item = (u32, bool)> + use<'a, T> {
+        let work = self.work;
+        work.iter()
+            .flat_map(move |&(g, all)| gr.instrs(g).iter().map(move |&i| (i, all)))
+    }
+}
+
+/// `work` (sorted here by group) in up to [`CHUNKS`] runs of about equal instruction counts
+/// (`size` in all), each with its groups' parts of `buf`, laid out as [`Groups::place`] lays
+/// out (group `g`'s body from `bstart[g]`, its term from `tstart[g]`); and the part of `buf`
+/// before the groups (the shared instructions'), which every run reads.
 fn chunks<'a, T>(
     gr: &Groups,
-    work: &'a [(u32, bool)],
+    work: &'a mut [(u32, bool)],
     size: usize,
     (bstart, tstart): (&[usize], &[usize]),
-    bodies: &'a mut [T],
-    tops: &'a mut [T],
-) -> [Option<Chunk<'a, T>>; CHUNKS] {
+    buf: &'a mut [T],
+) -> (&'a [T], [Option<Chunk<'a, T>>; CHUNKS]) {
+    work.sort_unstable_by_key(|w| w.0);
+    let work = &*work;
     let ng = gr.count();
-    let (bn, tn) = (bstart[ng], tstart[ng]);
+    let (b0, bn, tn) = (bstart[0], bstart[ng], tstart[ng]);
+    let (shared, rest) = buf.split_at_mut(b0);
+    let (bodies, rest) = rest.split_at_mut(bn - b0);
+    let tops = &mut rest[..tn - bn];
     let mut chunks: [Option<Chunk<T>>; CHUNKS] = Default::default();
     let (mut body, mut tops) = (bodies, tops);
     let (mut from, mut acc) = (0, 0);
@@ -360,7 +374,7 @@ fn chunks<'a, T>(
         });
         from = to;
     }
-    chunks
+    (shared, chunks)
 }
 
 /// Runs `run` on every chunk on two threads, each taking the next chunk until none is left
@@ -1358,39 +1372,22 @@ impl<'t> Evaluator<'t> {
                         b
                     });
                     // The groups' bounds on two threads, each writing its runs of the layout.
-                    work.sort_unstable_by_key(|w| w.0);
                     let ng = groups.count();
-                    let (b0, bn, tn) = (bbody[0], bbody[ng], bterm[ng]);
-                    let (shared, rest) = bnd.split_at_mut(b0);
-                    let (bodies, rest) = rest.split_at_mut(bn - b0);
-                    let shared = &*shared;
-                    let tops = &mut rest[..tn - bn];
-                    let chunks = chunks(groups, work, size, (bbody, bterm), bodies, tops);
+                    let (b0, bn) = (bbody[0], bbody[ng]);
+                    let (shared, chunks) = chunks(groups, work, size, (bbody, bterm), bnd);
                     let run = |_: &mut (), ch: Chunk<[f64; 2]>| {
-                        let Chunk {
-                            work,
-                            body,
-                            bbase,
-                            tops,
-                            tbase,
-                        } = ch;
-                        for &(g, _) in work {
-                            for &i in groups.instrs(g) {
-                                if !dirty(i) {
-                                    continue;
+                        for (i, _) in ch.instrs(groups).filter(|(i, _)| dirty(*i)) {
+                            let b = bound_one(&tape.instrs[i as usize], sig, |s| {
+                                let q = bpos[s.index()];
+                                match q {
+                                    _ if q < b0 => shared[q],
+                                    _ if q < bn => ch.body[q - ch.bbase],
+                                    _ => ch.tops[q - ch.tbase],
                                 }
-                                let b = bound_one(&tape.instrs[i as usize], sig, |s| {
-                                    let q = bpos[s.index()];
-                                    match q {
-                                        _ if q < b0 => shared[q],
-                                        _ if q < bn => body[q - bbase],
-                                        _ => tops[q - tbase],
-                                    }
-                                });
-                                match bpos[i as usize] {
-                                    p if p < bn => body[p - bbase] = b,
-                                    p => tops[p - tbase] = b,
-                                }
+                            });
+                            match bpos[i as usize] {
+                                p if p < bn => ch.body[p - ch.bbase] = b,
+                                p => ch.tops[p - ch.tbase] = b,
                             }
                         }
                     };
@@ -1727,18 +1724,12 @@ impl<'t> Evaluator<'t> {
         mode: Mode,
     ) {
         let gr = &inc.groups;
-        work.sort_unstable_by_key(|w| w.0);
-        let ng = gr.count();
+        let bn = gr.bstart[gr.count()];
         let second = self
             .second
             .get_or_insert_with(|| Second::new(self.adj.len(), &self.sc, &inc.list));
-        let (b0, bn, tn) = (gr.bstart[0], gr.bstart[ng], gr.tstart[ng]);
-        let (shared, rest) = self.val.split_at_mut(b0);
-        let (bodies, rest) = rest.split_at_mut(bn - b0);
-        let shared = &*shared;
-        let tops = &mut rest[..tn - bn];
         let starts = (&gr.bstart[..], &gr.tstart[..]);
-        let chunks = chunks(gr, work, size, starts, bodies, tops);
+        let (shared, chunks) = chunks(gr, work, size, starts, &mut self.val);
         let cx = Fwd {
             tape: self.tape,
             transient: &self.transient,
@@ -1746,37 +1737,30 @@ impl<'t> Evaluator<'t> {
             foreign: self.foreign.as_ref(),
         };
         let run = |sc: &mut Scratch, ch: Chunk<f64>| {
-            let Chunk {
-                work,
-                body,
-                bbase,
-                tops,
-                tbase,
-            } = ch;
-            for &(g, all) in work {
-                for &i in gr.instrs(g) {
-                    let i = i as usize;
-                    if cx.transient[i] || !(all || inc.deps.any(i, &inc.moved)) {
-                        continue;
-                    }
-                    let o = cx.offset[i];
-                    if o >= bn {
-                        // A term: it reads its group's body.
-                        let src = Src {
-                            low: shared,
-                            high: body,
-                            base: bbase,
-                        };
-                        Self::forward_into(&cx, sc, &src, &mut tops[o - tbase..], i, sig, mode);
-                    } else {
-                        let (before, after) = body.split_at_mut(o - bbase);
-                        let src = Src {
-                            low: shared,
-                            high: before,
-                            base: bbase,
-                        };
-                        Self::forward_into(&cx, sc, &src, after, i, sig, mode);
-                    }
+            let instrs = ch.instrs(gr);
+            let (body, bbase) = (ch.body, ch.bbase);
+            for (i, all) in instrs {
+                let i = i as usize;
+                if cx.transient[i] || !(all || inc.deps.any(i, &inc.moved)) {
+                    continue;
+                }
+                let o = cx.offset[i];
+                if o >= bn {
+                    // A term: it reads its group's body.
+                    let src = Src {
+                        low: shared,
+                        high: body,
+                        base: bbase,
+                    };
+                    Self::forward_into(&cx, sc, &src, &mut ch.tops[o - ch.tbase..], i, sig, mode);
+                } else {
+                    let (before, after) = body.split_at_mut(o - bbase);
+                    let src = Src {
+                        low: shared,
+                        high: before,
+                        base: bbase,
+                    };
+                    Self::forward_into(&cx, sc, &src, after, i, sig, mode);
                 }
             }
         };
