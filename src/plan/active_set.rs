@@ -65,6 +65,9 @@ const DEPENDENT: f64 = 1e-20;
 pub struct Polytope {
     n: usize,
     rows: Vec<f64>,
+    /// The rows again, column by column (`cols[c * m + i]` is row `i`'s entry `c`): every
+    /// row's product with a point in one pass that the compiler vectorizes across rows.
+    cols: Vec<f64>,
     lo: Vec<f64>,
     hi: Vec<f64>,
 }
@@ -79,6 +82,7 @@ impl Polytope {
         let mut p = Polytope {
             n,
             rows: Vec::with_capacity(rows.len()),
+            cols: Vec::new(),
             lo: Vec::with_capacity(lo.len()),
             hi: Vec::with_capacity(hi.len()),
         };
@@ -91,7 +95,22 @@ impl Polytope {
             p.lo.push(lo[i] / norm);
             p.hi.push(hi[i] / norm);
         }
+        let m = p.lo.len();
+        p.cols = (0..n * m).map(|j| p.rows[(j % m) * n + j / m]).collect();
         p
+    }
+
+    /// Every row's product with `x` into `out`, each summed left to right from −0, as
+    /// [`dot`] sums (the same bits): the rows side by side, one column at a time.
+    fn products(&self, x: &[f64], out: &mut Vec<f64>) {
+        let m = self.lo.len();
+        out.clear();
+        out.resize(m, -0.0);
+        for (col, &xc) in self.cols.chunks_exact(m.max(1)).zip(x) {
+            for (o, &r) in out.iter_mut().zip(col) {
+                *o += r * xc;
+            }
+        }
     }
 
     /// The number of variables.
@@ -191,6 +210,8 @@ pub struct ActiveSet {
     dir: Vec<f64>,
     dl: Vec<f64>,
     x: Vec<f64>,
+    /// Every row's product with the point [`ActiveSet::most_violated`] scans.
+    prods: Vec<f64>,
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {
@@ -224,6 +245,7 @@ impl ActiveSet {
             dir: vec![0.0; n],
             dl: vec![0.0; n],
             x: vec![0.0; n],
+            prods: Vec::new(),
             poly,
         };
         s.reset();
@@ -340,14 +362,15 @@ impl ActiveSet {
 
     /// The most violated side at `x` outside the working set, with its violation, if any
     /// exceeds [`TOL`].
-    fn most_violated(&self, x: &[f64]) -> Option<(Side, f64)> {
+    fn most_violated(&mut self, x: &[f64]) -> Option<(Side, f64)> {
         let mut best: Option<(Side, f64)> = None;
         let mut worst = TOL;
+        self.poly.products(x, &mut self.prods);
         for i in 0..self.poly.rows() {
             if self.in_work[i] != 0 {
                 continue;
             }
-            let v = dot(self.poly.row(i), x);
+            let v = self.prods[i];
             let up = v - self.poly.hi[i];
             let down = self.poly.lo[i] - v;
             // (NaN compares false: a non-finite value is caught by the caller's check.)
@@ -595,6 +618,45 @@ mod tests {
         }
         let st = g.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         (st, min_l, s.poly.violation(x), gap)
+    }
+
+    #[test]
+    fn the_rows_products_side_by_side_are_dot_products_bit_for_bit() {
+        // Rows of mixed signs and magnitudes (zeros, negative zeros, cancellations) and points
+        // with zero and negative-zero entries: `products` must give each row's `dot`, bits
+        // and all (the scans and the plans rest on it).
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            match x % 7 {
+                0 => 0.0,
+                1 => -0.0,
+                _ => {
+                    ((x >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 10f64.powi((x % 9) as i32 - 4)
+                }
+            }
+        };
+        for (n, m) in [(1, 1), (3, 7), (9, 40), (16, 5)] {
+            let rows: Vec<f64> = (0..n * m).map(|_| next()).collect();
+            let lo = vec![-1.0; m];
+            let hi = vec![1.0; m];
+            let poly = Polytope::new(n, &rows, &lo, &hi);
+            let mut out = Vec::new();
+            for _ in 0..20 {
+                let z: Vec<f64> = (0..n).map(|_| next()).collect();
+                poly.products(&z, &mut out);
+                assert_eq!(out.len(), poly.rows());
+                for (i, v) in out.iter().enumerate() {
+                    assert_eq!(
+                        v.to_bits(),
+                        dot(poly.row(i), &z).to_bits(),
+                        "n {n}, row {i}"
+                    );
+                }
+            }
+        }
     }
 
     #[test]

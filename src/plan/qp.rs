@@ -53,6 +53,9 @@ pub struct Rows {
     n: usize,
     /// `A` (`m × n`, row-major): each two-sided row as its upper side, then its negation.
     a: Vec<f64>,
+    /// The upper sides again, column by column (`cols[c * m/2 + i]` is pair `i`'s entry `c`):
+    /// every pair's product with a point in one pass vectorized across rows.
+    cols: Vec<f64>,
     b: Vec<f64>,
     /// The start: the hover point is `x = p⁰` everywhere.
     p0: f64,
@@ -177,9 +180,14 @@ impl Rows {
                 b[i] = a_hover[i];
             }
         }
+        let pairs = m / 2;
+        let cols = (0..n * pairs)
+            .map(|j| a[2 * (j % pairs) * n + j / pairs])
+            .collect();
         Ok(Rows {
             n,
             a,
+            cols,
             b,
             p0,
             a_hover,
@@ -244,14 +252,26 @@ impl Rows {
 
     /// Moves `x` towards the hover point until `A x ≤ b` holds row by row.
     pub fn pull_back(&self, x: &mut [f64]) {
-        let n = self.n;
+        self.pull_back_with(x, &mut Vec::new());
+    }
+
+    /// [`Rows::pull_back`] with a scratch buffer for the rows' products.
+    pub fn pull_back_with(&self, x: &mut [f64], prods: &mut Vec<f64>) {
         let mut theta: f64 = 1.0;
         let mut violated = false;
         // Rows come in pairs, the upper row and the lower one negated (exactly, by
         // [`Rows::new`]): the lower row's product is `−r` to the bit (negation is exact and
-        // rounding symmetric), so each pair takes one product.
-        for (i, row) in self.a.chunks_exact(n).step_by(2).enumerate() {
-            let r = dot(row, x);
+        // rounding symmetric), so each pair takes one product. The products are [`dot`]'s,
+        // summed left to right from −0, all pairs side by side one column at a time.
+        let pairs = self.b.len() / 2;
+        prods.clear();
+        prods.resize(pairs, -0.0);
+        for (col, &xc) in self.cols.chunks_exact(pairs.max(1)).zip(x.iter()) {
+            for (o, &r) in prods.iter_mut().zip(col) {
+                *o += r * xc;
+            }
+        }
+        for (i, &r) in prods.iter().enumerate() {
             for (side, r) in [(2 * i, r), (2 * i + 1, -r)] {
                 let (b, h) = (self.b[side], self.a_hover[side]);
                 if r > b {
@@ -374,6 +394,8 @@ pub struct AxisQp {
     /// The dense clarabel QP the active-set method falls back to, built on first use.
     fallback: Option<DefaultSolver<f64>>,
     q: Vec<f64>,
+    /// Scratch of the pull-back.
+    prods: Vec<f64>,
 }
 
 impl AxisQp {
@@ -410,6 +432,7 @@ impl AxisQp {
             lifted,
             fallback: None,
             q,
+            prods: Vec::new(),
         })
     }
 
@@ -440,7 +463,7 @@ impl AxisQp {
             }
             Solved::Clarabel
         };
-        self.rows.pull_back(out);
+        self.rows.pull_back_with(out, &mut self.prods);
         Outcome::Solved(how)
     }
 
