@@ -990,7 +990,12 @@ fn combine_boltz(a: Boltz, b: Boltz) -> Boltz {
             s1: f64::INFINITY,
         };
     }
-    let (ra, rb) = (expn(a.m - m), expn(b.m - m));
+    // The larger shift's factor is `e⁰ = 1` (not computed: the same bits).
+    let (ra, rb) = if a.m >= b.m {
+        (1.0, expn(b.m - m))
+    } else {
+        (expn(a.m - m), 1.0)
+    };
     Boltz {
         m,
         s0: a.s0 * ra + b.s0 * rb,
@@ -2400,7 +2405,7 @@ impl<'t> Evaluator<'t> {
                         for (j, r) in out.iter().enumerate() {
                             let xj = xs[j];
                             if r.m != f64::NEG_INFINITY && xj.is_finite() {
-                                ax[j] += r.s * (r.m + sgn * kk * xj).exp();
+                                ax[j] += r.s * expn(r.m + sgn * kk * xj);
                             }
                         }
                     }

@@ -7,17 +7,115 @@
 /// such a term is below 1e-26 next to the sum's largest term (which is 1), far under its
 /// rounding, and leaving it out avoids subnormal arithmetic, which is two orders of
 /// magnitude slower than normal arithmetic on this hardware.
-/// `x = 0` (the sum's largest term, one per sum) is 1 without a call: `e⁰ = 1` exactly.
+///
+/// Ours, not the platform's `exp`, for two reasons: it is inlined into the loops that call it
+/// (a quarter of an iteration's instructions went into the C library's `exp`, 48 instructions
+/// a call with its error-handling wrapper), and its bits are the same on every platform (the
+/// C library picks an FMA or a plain variant by CPU, and its results are not specified to the
+/// bit). The method: with `k = round(64 x / ln 2)`, `k = 64 e + j` (`0 ≤ j < 64`) and
+/// `r = x - k ln2/64` (`|r| ≤ ln2/128`, `ln2/64` split in a 32-bit head, so `k × head` is
+/// exact, and a tail), `e^x = 2^e · 2^{j/64} · e^r`: `2^{j/64}` from a table (the nearest
+/// doubles, computed to 60 digits), `e^r - 1` by its Taylor polynomial of degree 6 (the
+/// remainder below 3e-20 relative), `2^e` (`-87 ≤ e ≤ 0`) built from its bits. Within 1 ulp
+/// of the C library's `exp` over `[-60, 0]` (test `own_exp_is_within_an_ulp_of_exp`), and
+/// `e⁰ = 1` exactly. A positive or NaN `x` (never a shifted exponent) goes to `f64::exp`.
 #[inline]
 pub fn expn(x: f64) -> f64 {
     if x < -60.0 {
-        0.0
-    } else if x == 0.0 {
-        1.0
-    } else {
-        x.exp()
+        return 0.0;
     }
+    if x == 0.0 {
+        return 1.0;
+    }
+    if !(x <= 0.0) {
+        return x.exp();
+    }
+    // 1.5 · 2^52: adding it rounds `64 x / ln 2` to an integer, held in the low bits.
+    const SHIFT: f64 = 6_755_399_441_055_744.0;
+    const INV_STEP: f64 = 92.332_482_616_893_66; // 64 / ln 2
+    const STEP_HI: f64 = f64::from_bits(0x3f86_2e42_fee0_0000); // ln2/64, 32 bits
+    const STEP_LO: f64 = f64::from_bits(0x3d8a_39ef_3579_3c76); // ln2/64 - STEP_HI
+    let t = x * INV_STEP + SHIFT;
+    let kf = t - SHIFT;
+    let k = t.to_bits() as u32 as i32; // kf as an integer: -5540 ≤ k ≤ 0
+    let r = (x - kf * STEP_HI) - kf * STEP_LO;
+    // Estrin's scheme (a shorter chain of dependent operations than Horner's).
+    let r2 = r * r;
+    let a = 0.5 + r * (1.0 / 6.0);
+    let b = (1.0 / 24.0 + r * (1.0 / 120.0)) + r2 * (1.0 / 720.0);
+    let p = r + (r2 * a + (r2 * r2) * b);
+    let tj = f64::from_bits(EXP2_64THS[(k & 63) as usize]);
+    let scale = f64::from_bits((((k >> 6) + 1023) as u64) << 52);
+    (tj + tj * p) * scale
 }
+
+/// `2^{j/64}`, `j = 0..64`, the nearest doubles (their bits).
+const EXP2_64THS: [u64; 64] = [
+    0x3ff0000000000000,
+    0x3ff02c9a3e778061,
+    0x3ff059b0d3158574,
+    0x3ff0874518759bc8,
+    0x3ff0b5586cf9890f,
+    0x3ff0e3ec32d3d1a2,
+    0x3ff11301d0125b51,
+    0x3ff1429aaea92de0,
+    0x3ff172b83c7d517b,
+    0x3ff1a35beb6fcb75,
+    0x3ff1d4873168b9aa,
+    0x3ff2063b88628cd6,
+    0x3ff2387a6e756238,
+    0x3ff26b4565e27cdd,
+    0x3ff29e9df51fdee1,
+    0x3ff2d285a6e4030b,
+    0x3ff306fe0a31b715,
+    0x3ff33c08b26416ff,
+    0x3ff371a7373aa9cb,
+    0x3ff3a7db34e59ff7,
+    0x3ff3dea64c123422,
+    0x3ff4160a21f72e2a,
+    0x3ff44e086061892d,
+    0x3ff486a2b5c13cd0,
+    0x3ff4bfdad5362a27,
+    0x3ff4f9b2769d2ca7,
+    0x3ff5342b569d4f82,
+    0x3ff56f4736b527da,
+    0x3ff5ab07dd485429,
+    0x3ff5e76f15ad2148,
+    0x3ff6247eb03a5585,
+    0x3ff6623882552225,
+    0x3ff6a09e667f3bcd,
+    0x3ff6dfb23c651a2f,
+    0x3ff71f75e8ec5f74,
+    0x3ff75feb564267c9,
+    0x3ff7a11473eb0187,
+    0x3ff7e2f336cf4e62,
+    0x3ff82589994cce13,
+    0x3ff868d99b4492ed,
+    0x3ff8ace5422aa0db,
+    0x3ff8f1ae99157736,
+    0x3ff93737b0cdc5e5,
+    0x3ff97d829fde4e50,
+    0x3ff9c49182a3f090,
+    0x3ffa0c667b5de565,
+    0x3ffa5503b23e255d,
+    0x3ffa9e6b5579fdbf,
+    0x3ffae89f995ad3ad,
+    0x3ffb33a2b84f15fb,
+    0x3ffb7f76f2fb5e47,
+    0x3ffbcc1e904bc1d2,
+    0x3ffc199bdd85529c,
+    0x3ffc67f12e57d14b,
+    0x3ffcb720dcef9069,
+    0x3ffd072d4a07897c,
+    0x3ffd5818dcfba487,
+    0x3ffda9e603db3285,
+    0x3ffdfc97337b9b5f,
+    0x3ffe502ee78b3ff6,
+    0x3ffea4afa2a490da,
+    0x3ffefa1bee615a27,
+    0x3fff50765b6e4540,
+    0x3fffa7c1819e90d8,
+];
 
 /// `min(a, b) - ln(1 + e^{-k|a-b|}) / k`: the LSE soft-min of two values.
 pub fn smin2(a: f64, b: f64, k: f64) -> f64 {
@@ -172,10 +270,13 @@ impl Shifted {
         if m == f64::NEG_INFINITY {
             return Shifted::ZERO;
         }
-        Shifted {
-            m,
-            s: a.s * expn(a.m - m) + b.s * expn(b.m - m),
-        }
+        // The larger shift's factor is `e⁰ = 1`: left out (the same bits).
+        let s = if a.m >= b.m {
+            a.s + b.s * expn(b.m - m)
+        } else {
+            a.s * expn(a.m - m) + b.s
+        };
+        Shifted { m, s }
     }
 }
 
@@ -223,6 +324,52 @@ pub fn sliding<T: Copy>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn ulps(a: f64, b: f64) -> u64 {
+        (a.to_bits() as i64 - b.to_bits() as i64).unsigned_abs()
+    }
+
+    #[test]
+    fn own_exp_is_within_an_ulp_of_exp() {
+        // The table: the doubles nearest 2^{j/64} (the C library's exp2 is within an ulp).
+        for (j, &b) in EXP2_64THS.iter().enumerate() {
+            let t = f64::from_bits(b);
+            assert!(ulps(t, (j as f64 / 64.0).exp2()) <= 1, "2^({j}/64)");
+        }
+        // 2 million points over [-60, 0], the ends, the table's steps, tiny arguments.
+        let mut worst = 0;
+        let mut check = |x: f64| {
+            let u = ulps(expn(x), x.exp());
+            assert!(u <= 1, "expn({x:e}) = {:e}, exp = {:e}", expn(x), x.exp());
+            worst = worst.max(u);
+        };
+        for i in 0..=2_000_000 {
+            check(-60.0 * i as f64 / 2e6);
+        }
+        for k in 0..=5540 {
+            let x = -(k as f64) * std::f64::consts::LN_2 / 64.0;
+            for d in [-1e-12, 0.0, 1e-12] {
+                check((x + d).min(0.0).max(-60.0));
+            }
+            check(x / 2.0 - std::f64::consts::LN_2 / 128.0);
+        }
+        for x in [-1e-300, -5e-324, -1e-17, -1e-9, -0.5, -1.0, -59.999_999_999] {
+            check(x);
+        }
+        assert_eq!(
+            worst, 1,
+            "never differing would mean the test compares exp with itself"
+        );
+        // Exact where it must be; the cut; what is not a shifted exponent.
+        assert_eq!(expn(0.0), 1.0);
+        assert_eq!(expn(-0.0), 1.0);
+        assert_eq!(expn(-60.0), (-60f64).exp());
+        assert_eq!(expn(-60.000_000_1), 0.0);
+        assert_eq!(expn(f64::NEG_INFINITY), 0.0);
+        assert!(expn(f64::NAN).is_nan());
+        assert_eq!(expn(1.5), 1.5f64.exp());
+        assert_eq!(expn(800.0), f64::INFINITY);
+    }
 
     #[test]
     fn sliding_matches_naive_for_every_width() {

@@ -228,12 +228,13 @@ fn the_centralized_solver_improves_a_satisfying_plan_too() {
 
 #[test]
 fn sqp_is_the_last_attempt_when_every_spg_run_ends_unsatisfied() {
-    // reach_avoid_until, seed 10: SPG from hover and from all 20 restart points ends at the
-    // same tie (-4e-16 when this was written: uav[2] touches G before uav[1] is there); SQP
-    // from hover finds 0.171.
-    on_instance("reach_avoid_until", 10, |inst, p, _| {
+    // reach_avoid_until, seed 95: SPG from hover and from all 20 restart points ends
+    // unsatisfied (from hover exactly 0, the others between -0.0032 and -7e-16 when this was
+    // written); SQP from hover finds 0.0034. (Seed 10 did this until the smooth robustness's
+    // own `exp`, 2026-12-22: a tie at -4e-16 that the new bits break.)
+    on_instance("reach_avoid_until", 95, |inst, p, _| {
         let s = plan::SqpSettings {
-            seed: 10,
+            seed: 95,
             finish: 0,
             ..Default::default()
         };
