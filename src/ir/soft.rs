@@ -10,9 +10,9 @@
 ///
 /// Ours, not the platform's `exp`, for two reasons: it is inlined into the loops that call it
 /// (a quarter of an iteration's instructions went into the C library's `exp`, 48 instructions
-/// a call with its error-handling wrapper), and its bits are the same on every platform (the
-/// C library picks an FMA or a plain variant by CPU, and its results are not specified to the
-/// bit). The method: with `k = round(64 x / ln 2)`, `k = 64 e + j` (`0 ≤ j < 64`) and
+/// a call with its error-handling wrapper), and its bits do not depend on the C library (which
+/// picks an FMA or a plain variant by CPU, and whose results are not specified to the bit;
+/// `ln` is still the C library's: our own took more instructions, docs/performance.md). The method: with `k = round(64 x / ln 2)`, `k = 64 e + j` (`0 ≤ j < 64`) and
 /// `r = x - k ln2/64` (`|r| ≤ ln2/128`, `ln2/64` split in a 32-bit head, so `k × head` is
 /// exact, and a tail), `e^x = 2^e · 2^{j/64} · e^r`: `2^{j/64}` from a table (the nearest
 /// doubles, computed to 60 digits), `e^r - 1` by its Taylor polynomial of degree 6 (the
@@ -27,7 +27,7 @@ pub fn expn(x: f64) -> f64 {
     if x == 0.0 {
         return 1.0;
     }
-    if !(x <= 0.0) {
+    if x > 0.0 || x.is_nan() {
         return x.exp();
     }
     // 1.5 · 2^52: adding it rounds `64 x / ln 2` to an integer, held in the low bits.
@@ -349,7 +349,7 @@ mod tests {
         for k in 0..=5540 {
             let x = -(k as f64) * std::f64::consts::LN_2 / 64.0;
             for d in [-1e-12, 0.0, 1e-12] {
-                check((x + d).min(0.0).max(-60.0));
+                check((x + d).clamp(-60.0, 0.0));
             }
             check(x / 2.0 - std::f64::consts::LN_2 / 128.0);
         }
