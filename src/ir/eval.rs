@@ -92,10 +92,15 @@ struct Scratch {
     /// run of its samples each, and their adjoints.
     rows: Vec<f64>,
     radj: Vec<f64>,
+    /// A run of shifted exponents for [`expn_batch`], the samples they are at, the sums of an
+    /// LSE's exponentials.
+    eargs: Vec<f64>,
+    eat: Vec<u32>,
+    esums: Vec<f64>,
 }
 
 impl Scratch {
-    fn new(win: usize, pad: usize, until: usize, rows: usize) -> Scratch {
+    fn new(win: usize, pad: usize, until: usize, rows: usize, longest: usize) -> Scratch {
         Scratch {
             pre: vec![0.0; win],
             suf: vec![0.0; win],
@@ -116,6 +121,9 @@ impl Scratch {
             ubz: vec![Boltz::EMPTY; until],
             rows: vec![0.0; rows],
             radj: vec![0.0; rows],
+            eargs: vec![0.0; longest.max(win)],
+            eat: vec![0; longest.max(win)],
+            esums: vec![0.0; longest],
         }
     }
 }
@@ -183,25 +191,50 @@ fn fold_operands(out: &mut [f64], ops: &[&[f64]], init: f64, f: impl Fn(f64, f64
     }
 }
 
-/// The adjoint of a pointwise operation over the operands whose samples start at `bases`:
-/// `ā[b + i] += ḡ[i] · d(x[b + i], i)` wherever `ḡ[i] ≠ 0`, operand by operand. Each
-/// operand's samples are its own slots (operands are distinct slots or one slot repeated), so
-/// each slot receives its contributions in the operands' order, as sample by sample.
+/// The adjoint of an LSE maximum (`sk = k`) or minimum (`sk = -k`) with smooth values `v`
+/// over the operands whose samples start at `bases`: `ā[b + i] += ḡ[i] · d_i` wherever
+/// `ḡ[i] ≠ 0`, `d_i = e^{sk (x[b + i] - v[i])}` ([`dlse_max`], [`dlse_min`]: 0 where `v` is
+/// infinite or `x` is the operation's neutral ±∞), operand by operand, the exponentials of an
+/// operand's samples in one batch ([`expn_batch`]; `args`, `at` its scratch). Each operand's
+/// samples are its own slots (operands are distinct slots or one slot repeated), so each slot
+/// receives its contributions in the operands' order, as sample by sample.
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn adjoint_operands(
+fn adjoint_lse(
     bases: &[usize],
     val: &[f64],
     abefore: &mut [f64],
     g: &[f64],
-    d: impl Fn(f64, usize) -> f64,
+    v: &[f64],
+    sk: f64,
+    args: &mut [f64],
+    at: &mut [u32],
 ) {
     let n = g.len();
+    let never = if sk > 0.0 {
+        f64::NEG_INFINITY
+    } else {
+        f64::INFINITY
+    };
     for &b in bases {
         let (xs, ax) = (&val[b..b + n], &mut abefore[b..b + n]);
+        let mut c = 0;
         for i in 0..n {
             if g[i] != 0.0 {
-                ax[i] += g[i] * d(xs[i], i);
+                at[c] = i as u32;
+                args[c] = sk * (xs[i] - v[i]);
+                c += 1;
             }
+        }
+        expn_batch(&mut args[..c]);
+        for (&i, &e) in at[..c].iter().zip(args[..c].iter()) {
+            let i = i as usize;
+            let d = if !v[i].is_finite() || xs[i] == never {
+                0.0
+            } else {
+                e
+            };
+            ax[i] += g[i] * d;
         }
     }
 }
@@ -1056,7 +1089,7 @@ impl<'t> Evaluator<'t> {
             offset,
             val: vec![0.0; total],
             adj: vec![0.0; total],
-            sc: Scratch::new(win, pad, until, rows),
+            sc: Scratch::new(win, pad, until, rows, longest),
             smooth_k: None,
             inc: None,
             foreign: None,
@@ -1895,10 +1928,22 @@ impl<'t> Evaluator<'t> {
                                 fold_operands(out, ops, f64::INFINITY, f64::min);
                                 -kk
                             };
-                            for (i, o) in out.iter_mut().enumerate() {
+                            // Each sample's sum in the operands' order, as above, the
+                            // exponentials of a whole operand's run at a time ([`expn_batch`]).
+                            let (args, sums) = (&mut sc.eargs[..n], &mut sc.esums[..n]);
+                            sums.iter_mut().for_each(|s| *s = -0.0);
+                            for x in ops {
+                                for ((a, &x), &m) in args.iter_mut().zip(*x).zip(out.iter()) {
+                                    *a = sk * (x - m);
+                                }
+                                expn_batch(args);
+                                for (s, &e) in sums.iter_mut().zip(args.iter()) {
+                                    *s += e;
+                                }
+                            }
+                            for (o, &s) in out.iter_mut().zip(sums.iter()) {
                                 let m = *o;
                                 if m.is_finite() {
-                                    let s: f64 = ops.iter().map(|x| expn(sk * (x[i] - m))).sum();
                                     *o = m + s.ln() / sk;
                                 }
                             }
@@ -1938,12 +1983,28 @@ impl<'t> Evaluator<'t> {
                     (Mode::Smooth(kk), Soft::Lse) if direct(n, w) => {
                         // Few outputs (a top-level `G[0, T]`): one exp per element beats three
                         // pairwise combines.
+                        // (`lse_max` and `lse_min`, the exponentials in one batch.)
+                        let args = &mut sc.eargs[..w];
                         for (i, o) in out.iter_mut().enumerate() {
-                            let win = xs[i..i + w].iter().copied();
-                            *o = if max {
-                                lse_max(win, kk)
+                            let win = &xs[i..i + w];
+                            let m = if max {
+                                win.iter().copied().fold(f64::NEG_INFINITY, f64::max)
                             } else {
-                                lse_min(win, kk)
+                                win.iter().copied().fold(f64::INFINITY, f64::min)
+                            };
+                            if !m.is_finite() {
+                                *o = m;
+                                continue;
+                            }
+                            for (a, &x) in args.iter_mut().zip(win) {
+                                *a = if max { kk * (x - m) } else { -kk * (x - m) };
+                            }
+                            expn_batch(args);
+                            let s: f64 = args.iter().sum();
+                            *o = if max {
+                                m + s.ln() / kk
+                            } else {
+                                m - s.ln() / kk
                             };
                         }
                     }
@@ -2279,26 +2340,24 @@ impl<'t> Evaluator<'t> {
                 // operand's adjoint as below, a transient one's into its run of `radj`, then
                 // the transient ones taken to their operands, last instruction first (the
                 // order of a whole reverse sweep, see [`Tape::transient`]).
-                let max = matches!(ins.op, Op::Max(..));
-                let d = |x: f64, i: usize| {
-                    if max {
-                        dlse_max(x, v[i], kk)
-                    } else {
-                        dlse_min(x, v[i], kk)
-                    }
+                let sk = if matches!(ins.op, Op::Max(..)) {
+                    kk
+                } else {
+                    -kk
                 };
                 let mut ts = [(0u32, 0usize); INLINE_OPERANDS];
                 let mut nt = 0;
                 for (r, s) in xs.iter().enumerate() {
+                    let (args, at_) = (&mut sc.eargs, &mut sc.eat);
                     if transient[s.index()] {
                         let run = r * n..(r + 1) * n;
                         fill(&mut sc.rows[run.clone()], *s, lo);
                         sc.radj[run].iter_mut().for_each(|x| *x = 0.0);
-                        adjoint_operands(&[r * n], &sc.rows, &mut sc.radj, g, d);
+                        adjoint_lse(&[r * n], &sc.rows, &mut sc.radj, g, v, sk, args, at_);
                         ts[nt] = (s.0, r);
                         nt += 1;
                     } else {
-                        adjoint_operands(&[at(*s, lo)], val, abefore, g, d);
+                        adjoint_lse(&[at(*s, lo)], val, abefore, g, v, sk, args, at_);
                     }
                 }
                 let ts = &mut ts[..nt];
@@ -2323,11 +2382,9 @@ impl<'t> Evaluator<'t> {
                 };
                 match (max, soft) {
                     // Operand by operand over all samples ([`adjoint_operands`]).
-                    (false, Soft::Lse) => {
-                        adjoint_operands(bases, val, abefore, g, |x, i| dlse_min(x, v[i], kk))
-                    }
-                    (true, Soft::Lse) => {
-                        adjoint_operands(bases, val, abefore, g, |x, i| dlse_max(x, v[i], kk))
+                    (max, Soft::Lse) => {
+                        let sk = if max { kk } else { -kk };
+                        adjoint_lse(bases, val, abefore, g, v, sk, &mut sc.eargs, &mut sc.eat)
                     }
                     (_, Soft::Mean) => {
                         for i in 0..n {
@@ -2365,18 +2422,31 @@ impl<'t> Evaluator<'t> {
                 let sgn = if max { 1.0 } else { -1.0 };
                 match soft {
                     Soft::Lse if direct(n, w) => {
+                        // (`dlse_max` and `dlse_min`, the exponentials in one batch.)
+                        let (sk, never) = if max {
+                            (kk, f64::NEG_INFINITY)
+                        } else {
+                            (-kk, f64::INFINITY)
+                        };
+                        let args = &mut sc.eargs[..w];
                         for i in 0..n {
                             if g[i] == 0.0 {
                                 continue;
                             }
-                            for j in i..i + w {
-                                let xj = xs[j];
-                                let d = if max {
-                                    dlse_max(xj, v[i], kk)
+                            let vi = v[i];
+                            for (a, &x) in args.iter_mut().zip(&xs[i..i + w]) {
+                                *a = sk * (x - vi);
+                            }
+                            expn_batch(args);
+                            for ((a, &x), &e) in
+                                ax[i..i + w].iter_mut().zip(&xs[i..i + w]).zip(args.iter())
+                            {
+                                let d = if !vi.is_finite() || x == never {
+                                    0.0
                                 } else {
-                                    dlse_min(xj, v[i], kk)
+                                    e
                                 };
-                                ax[j] += g[i] * d;
+                                *a += g[i] * d;
                             }
                         }
                     }

@@ -8,36 +8,42 @@
 /// rounding, and leaving it out avoids subnormal arithmetic, which is two orders of
 /// magnitude slower than normal arithmetic on this hardware.
 ///
-/// Ours, not the platform's `exp`, for two reasons: it is inlined into the loops that call it
-/// (a quarter of an iteration's instructions went into the C library's `exp`, 48 instructions
-/// a call with its error-handling wrapper), and its bits do not depend on the C library (which
-/// picks an FMA or a plain variant by CPU, and whose results are not specified to the bit;
-/// `ln` is still the C library's: our own took more instructions, docs/performance.md). The method: with `k = round(64 x / ln 2)`, `k = 64 e + j` (`0 ≤ j < 64`) and
-/// `r = x - k ln2/64` (`|r| ≤ ln2/128`, `ln2/64` split in a 32-bit head, so `k × head` is
-/// exact, and a tail), `e^x = 2^e · 2^{j/64} · e^r`: `2^{j/64}` from a table (the nearest
-/// doubles, computed to 60 digits), `e^r - 1` by its Taylor polynomial of degree 6 (the
-/// remainder below 3e-20 relative), `2^e` (`-87 ≤ e ≤ 0`) built from its bits. Within 1 ulp
-/// of the C library's `exp` over `[-60, 0]` (test `own_exp_is_within_an_ulp_of_exp`), and
-/// `e⁰ = 1` exactly. A positive or NaN `x` (never a shifted exponent) goes to `f64::exp`.
+/// Ours, not the platform's `exp`, for three reasons: it is inlined into the loops that call
+/// it (a quarter of an iteration's instructions went into the C library's `exp`, 48
+/// instructions a call with its error-handling wrapper); without a branch, so that the loops
+/// over a run of exponents ([`expn_batch`]) vectorise; and its bits do not depend on the C
+/// library (which picks an FMA or a plain variant by CPU, and whose results are not specified
+/// to the bit; `ln` is still the C library's: our own took more instructions,
+/// docs/performance.md). The method: with `k = round(64 x / ln 2)`, `k = 64 e + j`
+/// (`0 ≤ j < 64`) and `r = x - k ln2/64` (`|r| ≤ ln2/128`, `ln2/64` split in a 32-bit head,
+/// so `k × head` is exact, and a tail), `e^x = 2^e · 2^{j/64} · e^r`: `2^{j/64}` from a table
+/// (the nearest doubles, computed to 60 digits), `e^r - 1` by its Taylor polynomial of degree
+/// 6 (the remainder below 3e-20 relative), `2^e` (`-87 ≤ e ≤ 0`) built from its bits. Within
+/// 1 ulp of the C library's `exp` over `[-60, 0]` (test `own_exp_is_within_an_ulp_of_exp`),
+/// and `e⁰ = 1` exactly. A positive or NaN `x` (never a shifted exponent) goes to `f64::exp`.
 #[inline]
 pub fn expn(x: f64) -> f64 {
-    if x < -60.0 {
-        return 0.0;
-    }
-    if x == 0.0 {
-        return 1.0;
-    }
     if x > 0.0 || x.is_nan() {
         return x.exp();
     }
+    expn_core(x)
+}
+
+/// [`expn`] of an `x ≤ 0`, without a branch (NaN gives NaN; a positive `x` below 709 is
+/// within an ulp too, but only [`expn`] gives `f64::exp`'s bits there).
+#[inline(always)]
+fn expn_core(x: f64) -> f64 {
     // 1.5 · 2^52: adding it rounds `64 x / ln 2` to an integer, held in the low bits.
     const SHIFT: f64 = 6_755_399_441_055_744.0;
     const INV_STEP: f64 = 92.332_482_616_893_66; // 64 / ln 2
     const STEP_HI: f64 = f64::from_bits(0x3f86_2e42_fee0_0000); // ln2/64, 32 bits
     const STEP_LO: f64 = f64::from_bits(0x3d8a_39ef_3579_3c76); // ln2/64 - STEP_HI
+    let below = x < -60.0;
+    let x = if below { -60.0 } else { x };
     let t = x * INV_STEP + SHIFT;
     let kf = t - SHIFT;
-    let k = t.to_bits() as u32 as i32; // kf as an integer: -5540 ≤ k ≤ 0
+    // kf as an integer (two's complement): t and SHIFT have the same exponent.
+    let k = t.to_bits().wrapping_sub(SHIFT.to_bits());
     let r = (x - kf * STEP_HI) - kf * STEP_LO;
     // Estrin's scheme (a shorter chain of dependent operations than Horner's).
     let r2 = r * r;
@@ -45,8 +51,28 @@ pub fn expn(x: f64) -> f64 {
     let b = (1.0 / 24.0 + r * (1.0 / 120.0)) + r2 * (1.0 / 720.0);
     let p = r + (r2 * a + (r2 * r2) * b);
     let tj = f64::from_bits(EXP2_64THS[(k & 63) as usize]);
-    let scale = f64::from_bits((((k >> 6) + 1023) as u64) << 52);
-    (tj + tj * p) * scale
+    // 2^e: e + 1023 = (k + 1023 · 64) / 64, rounded down (k ≥ -5540).
+    let scale = f64::from_bits((k.wrapping_add(1023 * 64) >> 6) << 52);
+    let y = (tj + tj * p) * scale;
+    if below { 0.0 } else { y }
+}
+
+/// Every `x` of `xs` (shifted exponents: `x ≤ 0`) replaced by `expn(x)`, the same bits, in a
+/// loop the compiler vectorises: the LSE passes gather their exponents in runs for it.
+pub fn expn_batch(xs: &mut [f64]) {
+    // The same loop compiled for the CPU's widest vectors (AVX2 on x86-64 when it has it):
+    // only additions, multiplications and bit operations, never fused, so the same bits.
+    arch().dispatch(|| {
+        for x in xs {
+            *x = expn_core(*x);
+        }
+    })
+}
+
+/// The CPU's vector instructions, detected once.
+fn arch() -> pulp::Arch {
+    static ARCH: std::sync::OnceLock<pulp::Arch> = std::sync::OnceLock::new();
+    *ARCH.get_or_init(pulp::Arch::new)
 }
 
 /// `2^{j/64}`, `j = 0..64`, the nearest doubles (their bits).
@@ -369,6 +395,38 @@ mod tests {
         assert!(expn(f64::NAN).is_nan());
         assert_eq!(expn(1.5), 1.5f64.exp());
         assert_eq!(expn(800.0), f64::INFINITY);
+    }
+
+    #[test]
+    fn the_batch_exp_has_the_bits_of_expn() {
+        // Every residue of the table, both sides of the cut, the ends; runs of every length
+        // (the vectorised body and the remainder).
+        let mut xs: Vec<f64> = (0..=200_000).map(|i| -61.0 * i as f64 / 2e5).collect();
+        xs.extend([
+            0.0,
+            -0.0,
+            -60.0,
+            -60.000_000_1,
+            -1e-300,
+            f64::NEG_INFINITY,
+            f64::NAN,
+        ]);
+        let want: Vec<u64> = xs.iter().map(|&x| expn(x).to_bits()).collect();
+        for len in [0, 1, 2, 3, 5, 8, 13, xs.len()] {
+            for start in [0, 1, 3] {
+                let end = (start + len).min(xs.len());
+                let mut got = xs[start..end].to_vec();
+                expn_batch(&mut got);
+                for (i, g) in got.iter().enumerate() {
+                    let (x, w) = (xs[start + i], want[start + i]);
+                    assert!(
+                        g.to_bits() == w || (g.is_nan() && f64::from_bits(w).is_nan()),
+                        "expn_batch({x:e}) = {g:e}, expn = {:e}",
+                        f64::from_bits(w)
+                    );
+                }
+            }
+        }
     }
 
     #[test]
