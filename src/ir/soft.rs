@@ -323,6 +323,15 @@ pub fn sliding<T: Copy>(
         out.copy_from_slice(&x[..out.len()]);
         return;
     }
+    if out.len() == 1 {
+        // One window (a top-level `G[0, T]`): `suf[0]` below, without the prefixes.
+        let mut acc = x[n - 1];
+        for &xi in x[..n - 1].iter().rev() {
+            acc = op(xi, acc);
+        }
+        out[0] = acc;
+        return;
+    }
     for i in 0..n {
         pre[i] = if i % w == 0 {
             x[i]
