@@ -92,10 +92,8 @@ struct Scratch {
     /// run of its samples each, and their adjoints.
     rows: Vec<f64>,
     radj: Vec<f64>,
-    /// A run of shifted exponents for [`expn_batch`], the samples they are at, the sums of an
-    /// LSE's exponentials.
+    /// A run of shifted exponents for [`expn_batch`], the sums of an LSE's exponentials.
     eargs: Vec<f64>,
-    eat: Vec<u32>,
     esums: Vec<f64>,
 }
 
@@ -122,7 +120,6 @@ impl Scratch {
             rows: vec![0.0; rows],
             radj: vec![0.0; rows],
             eargs: vec![0.0; longest.max(win)],
-            eat: vec![0; longest.max(win)],
             esums: vec![0.0; longest],
         }
     }
@@ -195,10 +192,9 @@ fn fold_operands(out: &mut [f64], ops: &[&[f64]], init: f64, f: impl Fn(f64, f64
 /// over the operands whose samples start at `bases`: `ā[b + i] += ḡ[i] · d_i` wherever
 /// `ḡ[i] ≠ 0`, `d_i = e^{sk (x[b + i] - v[i])}` ([`dlse_max`], [`dlse_min`]: 0 where `v` is
 /// infinite or `x` is the operation's neutral ±∞), operand by operand, the exponentials of an
-/// operand's samples in one batch ([`expn_batch`]; `args`, `at` its scratch). Each operand's
+/// operand's samples in one batch ([`expn_batch`]; `args` its scratch). Each operand's
 /// samples are its own slots (operands are distinct slots or one slot repeated), so each slot
 /// receives its contributions in the operands' order, as sample by sample.
-#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn adjoint_lse(
     bases: &[usize],
@@ -208,7 +204,6 @@ fn adjoint_lse(
     v: &[f64],
     sk: f64,
     args: &mut [f64],
-    at: &mut [u32],
 ) {
     let n = g.len();
     let never = if sk > 0.0 {
@@ -216,25 +211,25 @@ fn adjoint_lse(
     } else {
         f64::INFINITY
     };
+    let args = &mut args[..n];
     for &b in bases {
         let (xs, ax) = (&val[b..b + n], &mut abefore[b..b + n]);
-        let mut c = 0;
-        for i in 0..n {
-            if g[i] != 0.0 {
-                at[c] = i as u32;
-                args[c] = sk * (xs[i] - v[i]);
-                c += 1;
-            }
+        // Every sample's exponent (most samples have a gradient: computing them all, in
+        // vectors, is cheaper than gathering those that do), then a select per sample.
+        for ((a, &x), &vi) in args.iter_mut().zip(xs).zip(v) {
+            *a = sk * (x - vi);
         }
-        expn_batch(&mut args[..c]);
-        for (&i, &e) in at[..c].iter().zip(args[..c].iter()) {
-            let i = i as usize;
-            let d = if !v[i].is_finite() || xs[i] == never {
+        expn_batch(args);
+        for (((a, &x), (&vi, &gi)), &e) in
+            ax.iter_mut().zip(xs).zip(v.iter().zip(g)).zip(args.iter())
+        {
+            let d = if !vi.is_finite() || x == never {
                 0.0
             } else {
                 e
             };
-            ax[i] += g[i] * d;
+            let added = *a + gi * d;
+            *a = if gi != 0.0 { added } else { *a };
         }
     }
 }
@@ -2348,16 +2343,16 @@ impl<'t> Evaluator<'t> {
                 let mut ts = [(0u32, 0usize); INLINE_OPERANDS];
                 let mut nt = 0;
                 for (r, s) in xs.iter().enumerate() {
-                    let (args, at_) = (&mut sc.eargs, &mut sc.eat);
+                    let args = &mut sc.eargs;
                     if transient[s.index()] {
                         let run = r * n..(r + 1) * n;
                         fill(&mut sc.rows[run.clone()], *s, lo);
                         sc.radj[run].iter_mut().for_each(|x| *x = 0.0);
-                        adjoint_lse(&[r * n], &sc.rows, &mut sc.radj, g, v, sk, args, at_);
+                        adjoint_lse(&[r * n], &sc.rows, &mut sc.radj, g, v, sk, args);
                         ts[nt] = (s.0, r);
                         nt += 1;
                     } else {
-                        adjoint_lse(&[at(*s, lo)], val, abefore, g, v, sk, args, at_);
+                        adjoint_lse(&[at(*s, lo)], val, abefore, g, v, sk, args);
                     }
                 }
                 let ts = &mut ts[..nt];
@@ -2384,7 +2379,7 @@ impl<'t> Evaluator<'t> {
                     // Operand by operand over all samples ([`adjoint_operands`]).
                     (max, Soft::Lse) => {
                         let sk = if max { kk } else { -kk };
-                        adjoint_lse(bases, val, abefore, g, v, sk, &mut sc.eargs, &mut sc.eat)
+                        adjoint_lse(bases, val, abefore, g, v, sk, &mut sc.eargs)
                     }
                     (_, Soft::Mean) => {
                         for i in 0..n {
