@@ -1978,29 +1978,9 @@ impl<'t> Evaluator<'t> {
                     (Mode::Smooth(kk), Soft::Lse) if direct(n, w) => {
                         // Few outputs (a top-level `G[0, T]`): one exp per element beats three
                         // pairwise combines.
-                        // (`lse_max` and `lse_min`, the exponentials in one batch.)
                         let args = &mut sc.eargs[..w];
                         for (i, o) in out.iter_mut().enumerate() {
-                            let win = &xs[i..i + w];
-                            let m = if max {
-                                win.iter().copied().fold(f64::NEG_INFINITY, f64::max)
-                            } else {
-                                win.iter().copied().fold(f64::INFINITY, f64::min)
-                            };
-                            if !m.is_finite() {
-                                *o = m;
-                                continue;
-                            }
-                            for (a, &x) in args.iter_mut().zip(win) {
-                                *a = if max { kk * (x - m) } else { -kk * (x - m) };
-                            }
-                            expn_batch(args);
-                            let s: f64 = args.iter().sum();
-                            *o = if max {
-                                m + s.ln() / kk
-                            } else {
-                                m - s.ln() / kk
-                            };
+                            *o = lse_run(&xs[i..i + w], kk, max, args);
                         }
                     }
                     (Mode::Smooth(kk), Soft::Lse) => {

@@ -177,6 +177,26 @@ pub fn lse_max(xs: impl Iterator<Item = f64> + Clone, k: f64) -> f64 {
     m + s.ln() / k
 }
 
+/// [`lse_max`] (`max`) or [`lse_min`] of a run, to the bit, its exponentials in one batch
+/// ([`expn_batch`]) in `args` (at least as long as `xs`).
+pub fn lse_run(xs: &[f64], k: f64, max: bool, args: &mut [f64]) -> f64 {
+    let m = if max {
+        xs.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+    } else {
+        xs.iter().copied().fold(f64::INFINITY, f64::min)
+    };
+    if !m.is_finite() {
+        return m;
+    }
+    let args = &mut args[..xs.len()];
+    for (a, &x) in args.iter_mut().zip(xs) {
+        *a = if max { k * (x - m) } else { -k * (x - m) };
+    }
+    expn_batch(args);
+    let s: f64 = args.iter().sum();
+    if max { m + s.ln() / k } else { m - s.ln() / k }
+}
+
 /// Derivative of an LSE soft-min with value `v` with respect to an argument `x`:
 /// `e^{-k (x - v)}` (the softmax weight; the weights sum to 1).
 pub fn dlse_min(x: f64, v: f64, k: f64) -> f64 {
@@ -404,6 +424,26 @@ mod tests {
         assert!(expn(f64::NAN).is_nan());
         assert_eq!(expn(1.5), 1.5f64.exp());
         assert_eq!(expn(800.0), f64::INFINITY);
+    }
+
+    #[test]
+    fn an_lse_run_has_the_bits_of_lse_min_and_lse_max() {
+        let mut args = vec![0.0; 64];
+        for len in 1..=64 {
+            let xs: Vec<f64> = (0..len)
+                .map(|i| match (i * 7919 + len) % 29 {
+                    0 if len % 5 == 0 => f64::INFINITY,
+                    1 if len % 7 == 0 => f64::NEG_INFINITY,
+                    r => (r as f64 - 14.0) * 0.037,
+                })
+                .collect();
+            for k in [1.0, 50.0, 400.0] {
+                let it = xs.iter().copied();
+                let (max, min) = (lse_max(it.clone(), k), lse_min(it, k));
+                assert_eq!(lse_run(&xs, k, true, &mut args).to_bits(), max.to_bits());
+                assert_eq!(lse_run(&xs, k, false, &mut args).to_bits(), min.to_bits());
+            }
+        }
     }
 
     #[test]

@@ -426,7 +426,12 @@ proptest! {
 
 /// `specs/reach_avoid.stl` with `agents` UAVs, checked and lowered (LSE).
 fn reach_avoid(agents: usize) -> (Mission, stlc::ir::Tape) {
-    let src = std::fs::read_to_string(crate::common::root("specs/reach_avoid.stl")).unwrap();
+    bundled("reach_avoid", agents)
+}
+
+/// `specs/NAME.stl` with `agents` UAVs, checked and lowered (LSE).
+fn bundled(name: &str, agents: usize) -> (Mission, stlc::ir::Tape) {
+    let src = std::fs::read_to_string(crate::common::root(&format!("specs/{name}.stl"))).unwrap();
     let m = stlc::compile(
         &src,
         &stlc::sema::Options {
@@ -529,20 +534,14 @@ fn incremental_passes_on_a_fleet_equal_whole_passes() {
     // for the other half; the passes on one thread and (`set_parallel`) on two, the planner's
     // pass and the plain one. swarm is large enough for the bounds of the planner's pass to be
     // computed on two threads too.
-    let swarm = |agents| {
-        let src = std::fs::read_to_string(crate::common::root("specs/swarm.stl")).unwrap();
-        let options = stlc::sema::Options {
-            agents: Some(agents),
-        };
-        let m = stlc::compile(&src, &options).mission.unwrap();
-        let tape = stlc::ir::lower(&m, Smoothing::Lse).unwrap();
-        (m, tape)
-    };
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(2)
         .build()
         .unwrap();
-    for (name, (m, tape)) in [("reach_avoid", reach_avoid(8)), ("swarm", swarm(32))] {
+    for (name, (m, tape)) in [
+        ("reach_avoid", reach_avoid(8)),
+        ("swarm", bundled("swarm", 32)),
+    ] {
         let d = m.agents.len();
         for (parallel, planner) in [(false, false), (true, false), (false, true), (true, true)] {
             let mut inc = Evaluator::incremental(&tape);
