@@ -65,6 +65,9 @@ pub struct Evaluator<'t> {
     /// second one's buffers.
     parallel: bool,
     second: Option<Box<Second>>,
+    /// Whether a gradient pass restricted to some agents leaves the others' parts of the
+    /// gradient as they were instead of zeroing them ([`Evaluator::leave_unwanted`]).
+    leave_unwanted: bool,
 }
 
 /// Scratch of the window, until and release instructions (forward and adjoint).
@@ -596,6 +599,8 @@ struct Incremental {
     skipped: usize,
     /// Root operands culled by the last smooth pass.
     culled: usize,
+    /// The `k` of the culling plans, and each root operand's `[up/k, down/k]` for it.
+    per_k: (f64, Vec<[f64; 2]>),
 }
 
 /// The agents each instruction reads, in one array (instruction `i`'s are
@@ -1090,6 +1095,7 @@ impl<'t> Evaluator<'t> {
             foreign: None,
             parallel: false,
             second: None,
+            leave_unwanted: false,
         }
     }
 
@@ -1125,6 +1131,15 @@ impl<'t> Evaluator<'t> {
             inc.key = None;
             inc.other_key = None;
         }
+    }
+
+    /// With `on`, a gradient pass for some agents only ([`Evaluator::gradient_for`],
+    /// [`Evaluator::exact_and_gradient`]) writes the wanted agents' parts of the gradient and
+    /// leaves the others' as they were, instead of setting them to 0: a caller that reads
+    /// only the wanted agents' gradients (the planner) saves clearing the whole buffer, which
+    /// at D = 256 is 3 MB per iteration. The wanted parts are the same either way.
+    pub fn leave_unwanted(&mut self, on: bool) {
+        self.leave_unwanted = on;
     }
 
     /// Lets an incremental evaluator's passes run on two threads (rayon's, of the pool it is
@@ -1252,6 +1267,7 @@ impl<'t> Evaluator<'t> {
             elive: vec![true; ng],
             skipping: false,
             skipped: 0,
+            per_k: (f64::NAN, Vec::new()),
         });
         ev
     }
@@ -1484,12 +1500,23 @@ impl<'t> Evaluator<'t> {
             // A term the exact pass skipped has no exact value: it counts with its lower
             // bound, and not in U* (a min over fewer terms is still at least m).
             let skipped = |j: usize| inc.skipping && !inc.ekept[j];
-            let (rt, val) = (&inc.rterms, &self.val);
+            // Each term's up/k and down/k, divided once per k (the same quotients).
+            if inc.per_k.0.to_bits() != k.to_bits() {
+                let rt = &inc.rterms;
+                inc.per_k.0 = k;
+                inc.per_k.1 = rt
+                    .up
+                    .iter()
+                    .zip(&rt.down)
+                    .map(|(u, d)| [u / k, d / k])
+                    .collect();
+            }
+            let (rt, val, per_k) = (&inc.rterms, &self.val, &inc.per_k.1);
             for sample in root.lo..root.hi {
                 // U* = min over the terms of (exact + up/k): at least the smooth minimum m.
                 let ustar = (0..xs.len())
                     .filter(|j| !skipped(*j))
-                    .map(|j| rt.value(val, j, sample) + rt.up[j] / k)
+                    .map(|j| rt.value(val, j, sample) + per_k[j][0])
                     .fold(f64::INFINITY, f64::min);
                 for j in 0..xs.len() {
                     let exact = if skipped(j) {
@@ -1497,7 +1524,7 @@ impl<'t> Evaluator<'t> {
                     } else {
                         rt.value(val, j, sample)
                     };
-                    let low = exact - rt.down[j] / k;
+                    let low = exact - per_k[j][1];
                     // (NaN compares false: kept)
                     let negligible = k * (low - ustar) > CULL_EXPONENT;
                     inc.kept[j] |= !negligible;
@@ -1633,8 +1660,10 @@ impl<'t> Evaluator<'t> {
             let mut listed = std::mem::take(&mut inc.listed);
             visit.clear();
             inc.groups.list(whole, &inc.moved, &mut visit, &mut listed);
+            // A stale group this pass leaves out stays stale: not visited.
+            let live = |g: usize| (!culling || inc.live[g]) && (!skipping || inc.elive[g]);
             for &g in &inc.stale.groups {
-                if !listed[g as usize] {
+                if !listed[g as usize] && live(g as usize) {
                     listed[g as usize] = true;
                     visit.push(g);
                 }
@@ -1655,11 +1684,11 @@ impl<'t> Evaluator<'t> {
             let mut work = std::mem::take(&mut inc.work);
             work.clear();
             let mut size = 0;
+            let mut refreshed = false;
             for &g in &visit {
                 listed[g as usize] = false;
                 let gu = g as usize;
-                let live = (!culling || inc.live[gu]) && (!skipping || inc.elive[gu]);
-                if !live {
+                if !live(gu) {
                     // Listed, so it read an agent that moved (or was stale already).
                     if !inc.stale.group[gu] {
                         inc.stale.group[gu] = true;
@@ -1669,6 +1698,7 @@ impl<'t> Evaluator<'t> {
                 }
                 work.push((g, whole || inc.stale.group[gu]));
                 size += inc.groups.instrs(g).len();
+                refreshed |= inc.stale.group[gu];
                 inc.stale.group[gu] = false;
             }
             if self.parallel && work.len() >= 2 && size >= PARALLEL_FORWARD {
@@ -1684,8 +1714,10 @@ impl<'t> Evaluator<'t> {
                 }
             }
             inc.work = work;
-            let flagged = &inc.stale.group;
-            inc.stale.groups.retain(|&g| flagged[g as usize]);
+            if refreshed {
+                let flagged = &inc.stale.group;
+                inc.stale.groups.retain(|&g| flagged[g as usize]);
+            }
             inc.visit = visit;
             inc.listed = listed;
             if conj {
@@ -2126,6 +2158,7 @@ impl<'t> Evaluator<'t> {
                     ..
                 } = &mut **second;
                 let (adj1, sc1, l1) = (&mut self.adj, &mut self.sc, &mut inc.list);
+                let leave = self.leave_unwanted;
                 let per = grad.data.len() / grad.agents.max(1);
                 let samples = grad.samples;
                 let (d1, d2) = grad.data.split_at_mut(split * per);
@@ -2136,7 +2169,7 @@ impl<'t> Evaluator<'t> {
                            order: &mut Vec<u32>,
                            data: &mut [f64],
                            first: usize| {
-                    data.fill(0.0);
+                    clear_wanted(data, per, first, w, leave);
                     adjoint_order(parts, list, Some(w), culling, root, order);
                     let mut g = GradRuns {
                         data,
@@ -2152,7 +2185,12 @@ impl<'t> Evaluator<'t> {
                 *passes += 1;
             }
             _ => {
-                grad.clear();
+                let per = grad.data.len() / grad.agents.max(1);
+                let w = want.filter(|_| self.leave_unwanted);
+                match w {
+                    Some(w) => clear_wanted(&mut grad.data, per, 0, w, true),
+                    None => grad.clear(),
+                }
                 adjoint_order(parts, &mut inc.list, want, culling, root, &mut order);
                 Self::adjoint(
                     &cx,
@@ -2576,6 +2614,21 @@ fn widen(l: f64, h: f64) -> [f64; 2] {
         [f64::NEG_INFINITY, f64::INFINITY]
     } else {
         [l, h]
+    }
+}
+
+/// Zeroes the gradient runs (`per` values each) of the agents `first..` in `data`: those
+/// flagged in `want` when `only_wanted`, else all.
+fn clear_wanted(data: &mut [f64], per: usize, first: usize, want: &[bool], only_wanted: bool) {
+    if !only_wanted {
+        data.fill(0.0);
+        return;
+    }
+    for (run, _) in (data.chunks_exact_mut(per.max(1)))
+        .zip(&want[first..])
+        .filter(|(_, w)| **w)
+    {
+        run.fill(0.0);
     }
 }
 

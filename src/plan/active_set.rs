@@ -53,6 +53,8 @@
 //! The answer satisfies every row to within [`TOL`]; the caller ([`super::qp::AxisQp`]) keeps
 //! its exact pull-back as a guard, so the point it returns satisfies every row exactly.
 
+use std::sync::Arc;
+
 /// A side is violated when `c·x − d` exceeds this (rows have unit norm, so it is a distance:
 /// 1e-14 m for the workspace rows; rounding in a row is about 1e-16 m).
 pub const TOL: f64 = 1e-14;
@@ -60,14 +62,17 @@ pub const TOL: f64 = 1e-14;
 /// `‖s‖²` below this (for a unit `c_p`) means `c_p` depends on the active rows.
 const DEPENDENT: f64 = 1e-20;
 
-/// The fixed polytope `l ≤ R x ≤ u`, rows scaled to unit norm.
+/// The fixed polytope `l ≤ R x ≤ u`, rows scaled to unit norm. The rows are reference
+/// counted: polytopes with the same rows (every agent's and axis's, in a plan) can hold one
+/// copy ([`Polytope::share`]), so that a large fleet's projections read one matrix from the
+/// cache instead of one per agent and axis.
 #[derive(Clone, Debug)]
 pub struct Polytope {
     n: usize,
-    rows: Vec<f64>,
+    rows: Arc<[f64]>,
     /// The rows again, column by column (`cols[c * m + i]` is row `i`'s entry `c`): every
     /// row's product with a point in one pass that the compiler vectorizes across rows.
-    cols: Vec<f64>,
+    cols: Arc<[f64]>,
     lo: Vec<f64>,
     hi: Vec<f64>,
 }
@@ -79,25 +84,38 @@ impl Polytope {
     pub fn new(n: usize, rows: &[f64], lo: &[f64], hi: &[f64]) -> Polytope {
         assert_eq!(rows.len(), lo.len() * n, "rows and bounds disagree");
         assert_eq!(lo.len(), hi.len(), "lower and upper bounds disagree");
-        let mut p = Polytope {
-            n,
-            rows: Vec::with_capacity(rows.len()),
-            cols: Vec::new(),
-            lo: Vec::with_capacity(lo.len()),
-            hi: Vec::with_capacity(hi.len()),
-        };
+        let mut unit = Vec::with_capacity(rows.len());
+        let (mut l, mut h) = (Vec::with_capacity(lo.len()), Vec::with_capacity(hi.len()));
         for (i, r) in rows.chunks_exact(n.max(1)).enumerate().take(lo.len()) {
             let norm = r.iter().map(|x| x * x).sum::<f64>().sqrt();
             if n == 0 || norm == 0.0 || !norm.is_finite() {
                 continue;
             }
-            p.rows.extend(r.iter().map(|x| x / norm));
-            p.lo.push(lo[i] / norm);
-            p.hi.push(hi[i] / norm);
+            unit.extend(r.iter().map(|x| x / norm));
+            l.push(lo[i] / norm);
+            h.push(hi[i] / norm);
         }
-        let m = p.lo.len();
-        p.cols = (0..n * m).map(|j| p.rows[(j % m) * n + j / m]).collect();
-        p
+        let m = l.len();
+        let cols = (0..n * m).map(|j| unit[(j % m) * n + j / m]).collect();
+        Polytope {
+            n,
+            rows: unit.into(),
+            cols,
+            lo: l,
+            hi: h,
+        }
+    }
+
+    /// Makes this polytope hold `other`'s copy of the rows if they are the same, bit for bit
+    /// (then nothing else changes); returns whether they were.
+    pub fn share(&mut self, other: &Polytope) -> bool {
+        let same = self.n == other.n
+            && (Arc::ptr_eq(&self.rows, &other.rows) || same_bits(&self.rows, &other.rows));
+        if same {
+            self.rows = Arc::clone(&other.rows);
+            self.cols = Arc::clone(&other.cols);
+        }
+        same
     }
 
     /// Every row's product with `x` into `out`, each summed left to right from −0, as
@@ -111,6 +129,12 @@ impl Polytope {
                 *o += r * xc;
             }
         }
+    }
+
+    /// The unit rows, row-major (for tests of [`Polytope::share`]).
+    #[doc(hidden)]
+    pub fn row_data(&self) -> &[f64] {
+        &self.rows
     }
 
     /// The number of variables.
@@ -214,6 +238,11 @@ pub struct ActiveSet {
     prods: Vec<f64>,
 }
 
+/// Whether two runs hold the same numbers, bit for bit.
+pub(crate) fn same_bits(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+}
+
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(a, b)| a * b).sum()
 }
@@ -255,6 +284,11 @@ impl ActiveSet {
     /// The polytope.
     pub fn polytope(&self) -> &Polytope {
         &self.poly
+    }
+
+    /// [`Polytope::share`] for its polytope.
+    pub fn share(&mut self, other: &Polytope) -> bool {
+        self.poly.share(other)
     }
 
     /// Caps the steps of a call (`None`: the method's own bound, `4(m + n) + 16`): a call that

@@ -10,8 +10,9 @@
 //! The in-process planner drives every agent through [`Shared`], one flat copy of every
 //! agent's waypoints; one process per vehicle needs only another [`Exchange`].
 
+use super::active_set::Polytope;
 use super::outcome::{Projections, QpFailures};
-use super::qp::{AxisQp, Outcome, Projector};
+use super::qp::{AxisQp, Outcome, Projector, Rows};
 use super::{PlanError, Problem};
 
 /// One vehicle of FBDL.
@@ -59,6 +60,19 @@ impl Agent {
             failures: QpFailures::default(),
             projections: Projections::default(),
         })
+    }
+
+    /// Makes the agents' projections hold one copy of each distinct constraint matrix
+    /// ([`AxisQp::share`]): in a plan every agent and axis has the same rows (they depend on
+    /// the spline map only), so a fleet of `D` reads one matrix instead of `3 D` of them,
+    /// which keeps a large fleet's projections in the cache. The same answers, bit for bit.
+    pub fn share_matrices(agents: &mut [Agent]) {
+        let mut distinct: Vec<(Rows, Option<Polytope>)> = Vec::new();
+        for qp in agents.iter_mut().flat_map(|a| a.qps.iter_mut()) {
+            if !distinct.iter().any(|(r, p)| qp.share_with(r, p.as_ref())) {
+                distinct.push(qp.matrices());
+            }
+        }
     }
 
     /// Its index in the problem.

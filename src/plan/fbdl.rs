@@ -350,9 +350,10 @@ impl<'p, 't> InProcess<'p, 't> {
         let agents = p.agents();
         let n1 = p.n1();
         let hover = p.hover();
-        let fleet: Vec<Agent> = (0..agents)
+        let mut fleet: Vec<Agent> = (0..agents)
             .map(|a| Agent::new(p, a, s.projector))
             .collect::<Result<_, _>>()?;
+        Agent::share_matrices(&mut fleet);
         // Incremental: an iteration recomputes only what reads the group that moved, the
         // adjoint only what reads the next group, and neither for the terms whose weight in
         // the smooth minimum is exactly 0 (all bit-identical to whole passes).
@@ -366,6 +367,8 @@ impl<'p, 't> InProcess<'p, 't> {
             ev: {
                 let mut ev = Evaluator::incremental(p.tape);
                 ev.set_parallel(s.threads > 1);
+                // An iteration reads the gradients of the next group only.
+                ev.leave_unwanted(true);
                 ev
             },
             sig: p.signals(&hover),

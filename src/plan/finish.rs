@@ -195,13 +195,14 @@ pub fn finish(
     });
     // Whether each set steps with the tightened rows (see [`block`]).
     let mut tight = vec![false; sets.len()];
-    let rows: Vec<[Rows; 3]> = (0..agents)
+    let mut rows: Vec<[Rows; 3]> = (0..agents)
         .map(|a| {
             let r = |l: usize| Rows::new(&p.map, p.starts[a][l], &p.limits[a][l]);
             Ok([r(0)?, r(1)?, r(2)?])
         })
         .collect::<Result<_, String>>()
         .map_err(|why| PlanError::Setting(format!("the finishing phase's polytope: {why}")))?;
+    Rows::share_all(rows.iter_mut().flatten());
     let coupling = p.tape.coupling();
     let terms: Vec<(SlotId, Vec<usize>)> = coupling
         .terms

@@ -30,10 +30,11 @@
 //! ([`Rows::pull_back`]): a no-op or a 1e-12-sized shrink for the active-set answer, about
 //! 1e-8 for clarabel's.
 
-use super::active_set::{ActiveSet, Failure, Polytope};
+use super::active_set::{ActiveSet, Failure, Polytope, same_bits};
 use crate::traj::SplineMap;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
+use std::sync::Arc;
 
 /// Per-axis bounds of one agent.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -47,15 +48,17 @@ pub struct Limits {
 }
 
 /// The dense rows `A x ≤ b` of one agent's polytope on one axis, over its waypoints
-/// `x = [p¹ .. p^N]`: what every answer is checked and pulled back against.
+/// `x = [p¹ .. p^N]`: what every answer is checked and pulled back against. `A` depends on
+/// the spline map only (and on whether the axis has a workspace), so every agent and axis of
+/// a plan can hold one reference-counted copy of it ([`AxisQp::share`]).
 #[derive(Clone, Debug)]
 pub struct Rows {
     n: usize,
     /// `A` (`m × n`, row-major): each two-sided row as its upper side, then its negation.
-    a: Vec<f64>,
+    a: Arc<[f64]>,
     /// The upper sides again, column by column (`cols[c * m/2 + i]` is pair `i`'s entry `c`):
     /// every pair's product with a point in one pass vectorized across rows.
-    cols: Vec<f64>,
+    cols: Arc<[f64]>,
     b: Vec<f64>,
     /// The start: the hover point is `x = p⁰` everywhere.
     p0: f64,
@@ -186,12 +189,35 @@ impl Rows {
             .collect();
         Ok(Rows {
             n,
-            a,
+            a: a.into(),
             cols,
             b,
             p0,
             a_hover,
         })
+    }
+
+    /// Makes these rows hold `other`'s copy of `A` if it is the same, bit for bit (then
+    /// nothing else changes); returns whether it was.
+    pub fn share(&mut self, other: &Rows) -> bool {
+        let same =
+            self.n == other.n && (Arc::ptr_eq(&self.a, &other.a) || same_bits(&self.a, &other.a));
+        if same {
+            self.a = Arc::clone(&other.a);
+            self.cols = Arc::clone(&other.cols);
+        }
+        same
+    }
+
+    /// Makes every one of `rows` hold one copy of each distinct `A` among them
+    /// ([`Rows::share`]).
+    pub fn share_all<'r>(rows: impl IntoIterator<Item = &'r mut Rows>) {
+        let mut distinct: Vec<Rows> = Vec::new();
+        for r in rows {
+            if !distinct.iter().any(|d| r.share(d)) {
+                distinct.push(r.clone());
+            }
+        }
     }
 
     /// The number of waypoints per axis (the variables).
@@ -441,6 +467,32 @@ impl AxisQp {
         &self.rows
     }
 
+    /// Makes this projection hold `other`'s copies of the constraint matrices where they
+    /// are the same, bit for bit ([`Rows::share`], [`Polytope::share`]): the same answers
+    /// from less memory. Returns whether every matrix was shared.
+    pub fn share(&mut self, other: &AxisQp) -> bool {
+        self.share_with(&other.rows, other.active.as_ref().map(|a| a.polytope()))
+    }
+
+    /// [`AxisQp::share`] with the rows and the active-set polytope (if any) given apart.
+    pub fn share_with(&mut self, rows: &Rows, poly: Option<&Polytope>) -> bool {
+        let shared = self.rows.share(rows);
+        let poly = match (self.active.as_mut(), poly) {
+            (Some(a), Some(p)) => a.share(p),
+            (None, None) => true,
+            _ => false,
+        };
+        shared && poly
+    }
+
+    /// What [`AxisQp::share_with`] takes: its rows and polytope (reference-counted copies).
+    pub fn matrices(&self) -> (Rows, Option<Polytope>) {
+        (
+            self.rows.clone(),
+            self.active.as_ref().map(|a| a.polytope().clone()),
+        )
+    }
+
     /// Projects `z` onto the polytope, writing the answer to `out`; `current` (a feasible
     /// point) is the answer when every solver fails.
     pub fn project(&mut self, z: &[f64], current: &[f64], out: &mut [f64]) -> Outcome {
@@ -657,6 +709,52 @@ mod tests {
             workspace: Some((-2.0, 2.0)),
         };
         (AxisQp::new(&map, 0.5, &lim, projector).unwrap(), 8)
+    }
+
+    #[test]
+    fn shared_matrices_give_the_same_answers_and_other_rows_are_not_shared() {
+        let map = SplineMap::new(8, 1.0, 0.05);
+        let lim = |ws: Option<(f64, f64)>| Limits {
+            vel: (-0.75, 0.75),
+            acc: (-1.0, 1.0),
+            workspace: ws,
+        };
+        let ws = Some((-2.0, 2.0));
+        let a = AxisQp::new(&map, 0.5, &lim(ws), Projector::ActiveSet).unwrap();
+        let mut b = AxisQp::new(&map, -1.2, &lim(Some((-3.0, 1.0))), Projector::ActiveSet).unwrap();
+        let mut own =
+            AxisQp::new(&map, -1.2, &lim(Some((-3.0, 1.0))), Projector::ActiveSet).unwrap();
+        assert!(!Arc::ptr_eq(&a.rows.a, &b.rows.a));
+        assert!(b.share(&a), "the same map: the same rows");
+        assert!(Arc::ptr_eq(&a.rows.a, &b.rows.a) && Arc::ptr_eq(&a.rows.cols, &b.rows.cols));
+        let (pa, pb) = (a.active.as_ref().unwrap(), b.active.as_ref().unwrap());
+        assert!(std::ptr::eq(
+            pa.polytope().row_data(),
+            pb.polytope().row_data()
+        ));
+        // Rows without a workspace, or of another map, are other matrices.
+        let mut c = AxisQp::new(&map, 0.5, &lim(None), Projector::ActiveSet).unwrap();
+        assert!(!c.share(&a));
+        let other = SplineMap::new(8, 1.5, 0.05);
+        let mut d = AxisQp::new(&other, 0.5, &lim(ws), Projector::ActiveSet).unwrap();
+        assert!(!d.share(&a));
+        assert!(!Arc::ptr_eq(&a.rows.a, &d.rows.a));
+        // The shared projection answers what its own matrices answer, bit for bit, warm
+        // starts included.
+        let n = map.segments;
+        let current = b.rows().hover();
+        for t in 0..50 {
+            let z: Vec<f64> = (0..n)
+                .map(|j| -1.2 + (0.37 * (t * n + j) as f64).sin() * 0.4 * (j + 1) as f64)
+                .collect();
+            let (mut x, mut y) = (vec![0.0; n], vec![0.0; n]);
+            assert_eq!(
+                b.project(&z, &current, &mut x),
+                own.project(&z, &current, &mut y)
+            );
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&x), bits(&y), "point {t}");
+        }
     }
 
     #[test]

@@ -297,6 +297,7 @@ pub fn plan_from(
             );
         }
     }
+    Rows::share_all(&mut exact_rows);
     // As for FBDL's subproblems: the workspace at the waypoints only first, every sample
     // when that answer leaves it.
     let relaxed = blocks(p, false);

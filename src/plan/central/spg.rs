@@ -63,6 +63,7 @@ pub(super) fn spg_from(
     let mut fleet = (0..agents)
         .map(|a| Agent::new(p, a, Projector::ActiveSet))
         .collect::<Result<Vec<_>, _>>()?;
+    Agent::share_matrices(&mut fleet);
     let mut rec = Recorder::start(s.max_iter, progress);
     rec.set_time_budget(s.time_budget);
     let mut ev = Evaluator::new(p.tape);
