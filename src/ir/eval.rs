@@ -1518,13 +1518,13 @@ impl<'t> Evaluator<'t> {
                     .filter(|j| !skipped(*j))
                     .map(|j| rt.value(val, j, sample) + per_k[j][0])
                     .fold(f64::INFINITY, f64::min);
-                for j in 0..xs.len() {
+                for (j, pk) in per_k.iter().enumerate() {
                     let exact = if skipped(j) {
                         inc.bnd[inc.rpos[j]][0]
                     } else {
                         rt.value(val, j, sample)
                     };
-                    let low = exact - per_k[j][1];
+                    let low = exact - pk[1];
                     // (NaN compares false: kept)
                     let negligible = k * (low - ustar) > CULL_EXPONENT;
                     inc.kept[j] |= !negligible;

@@ -444,63 +444,77 @@ impl Fleet for InProcess<'_, '_> {
         for &a in group {
             self.in_group[a] = true;
         }
-        let tq = Instant::now();
-        let grad = &self.grad;
-        let in_group = &self.in_group;
-        let step = |(agent, g): (&mut Agent, &mut Vec<f64>)| {
-            p.pull_gradient(agent.index(), grad, g);
-            agent.step(g, alpha, gamma);
-        };
-        if self.threads == 1 || group.len() == 1 {
-            // (no hand-over to the pool: one agent's step is tens of microseconds)
-            self.fleet
-                .iter_mut()
-                .zip(self.grads.iter_mut())
-                .filter(|(agent, _)| in_group[agent.index()])
-                .for_each(step);
-        } else {
-            let (fleet, grads) = (&mut self.fleet, &mut self.grads);
-            self.pool.install(|| {
-                fleet
-                    .par_iter_mut()
-                    .zip(grads.par_iter_mut())
-                    .filter(|(agent, _)| in_group[agent.index()])
-                    .for_each(step);
-            });
-        }
-        for &a in group {
-            self.ex.publish(a, self.fleet[a].waypoints());
-        }
-        self.qp_s += tq.elapsed().as_secs_f64();
-        let tt = Instant::now();
-        // Each agent's signals are its own run of the buffer; only those the tape reads are
-        // updated (the buffer is the evaluator's alone).
-        let per = self.sig.data.len() / self.sig.agents.max(1);
-        let (ex, data, loaded) = (&self.ex, &mut self.sig.data, self.loaded);
-        if self.threads == 1 || group.len() == 1 {
-            for &a in group {
-                p.fill_agent_only(ex.waypoints(a), &mut data[a * per..(a + 1) * per], loaded);
-            }
-        } else {
-            self.pool.install(|| {
-                data.par_chunks_mut(per)
-                    .enumerate()
-                    .filter(|(a, _)| in_group[*a])
-                    .for_each(|(a, run)| p.fill_agent_only(ex.waypoints(a), run, loaded));
-            });
-        }
         // The gradient is used next by the next group only.
         self.want.iter_mut().for_each(|x| *x = false);
         for &a in next {
             self.want[a] = true;
         }
-        let (ev, sig, grad, want) = (&mut self.ev, &self.sig, &mut self.grad, &self.want);
-        // Only the group's signals changed since the last iteration's passes.
-        let moved = Some(&in_group[..]);
-        let r = on(&self.pool, self.threads, || {
-            ev.exact_and_gradient_moved(sig, k, grad, want, moved)
+        let threads = self.threads;
+        let InProcess {
+            pool,
+            fleet,
+            grads,
+            ex,
+            sig,
+            loaded,
+            grad,
+            want,
+            in_group,
+            ev,
+            ..
+        } = self;
+        let (in_group, want, loaded) = (&in_group[..], &want[..], *loaded);
+        let serial = threads == 1 || group.len() == 1;
+        // The whole iteration in the pool (one hand-over from this thread per iteration,
+        // not one per parallel phase), or here with one thread.
+        let (r, qp_s, tape_s) = on(pool, threads, || {
+            let tq = Instant::now();
+            let g = &*grad;
+            let step = |(agent, gs): (&mut Agent, &mut Vec<f64>)| {
+                p.pull_gradient(agent.index(), g, gs);
+                agent.step(gs, alpha, gamma);
+            };
+            let stepping = fleet.iter_mut().zip(grads.iter_mut());
+            if serial {
+                // (no hand-over to the other thread: one agent's step is tens of
+                // microseconds)
+                stepping
+                    .filter(|(agent, _)| in_group[agent.index()])
+                    .for_each(step);
+            } else {
+                // The group's members only, shared out evenly (a filter over the whole fleet
+                // would leave a thread the half that does not move).
+                let members: Vec<_> = stepping
+                    .filter(|(agent, _)| in_group[agent.index()])
+                    .collect();
+                members.into_par_iter().for_each(step);
+            }
+            for &a in group {
+                ex.publish(a, fleet[a].waypoints());
+            }
+            let qp_s = tq.elapsed().as_secs_f64();
+            let tt = Instant::now();
+            // Each agent's signals are its own run of the buffer; only those the tape reads
+            // are updated (the buffer is the evaluator's alone).
+            let per = sig.data.len() / sig.agents.max(1);
+            let (ex, data) = (&*ex, &mut sig.data);
+            if serial {
+                for &a in group {
+                    p.fill_agent_only(ex.waypoints(a), &mut data[a * per..(a + 1) * per], loaded);
+                }
+            } else {
+                let runs: Vec<_> = (data.chunks_mut(per).enumerate())
+                    .filter(|(a, _)| in_group[*a])
+                    .collect();
+                runs.into_par_iter()
+                    .for_each(|(a, run)| p.fill_agent_only(ex.waypoints(a), run, loaded));
+            }
+            // Only the group's signals changed since the last iteration's passes.
+            let r = ev.exact_and_gradient_moved(sig, k, grad, want, Some(in_group));
+            (r, qp_s, tt.elapsed().as_secs_f64())
         });
-        self.tape_s += tt.elapsed().as_secs_f64();
+        self.qp_s += qp_s;
+        self.tape_s += tape_s;
         Ok(r)
     }
 

@@ -543,9 +543,17 @@ fn incremental_passes_on_a_fleet_equal_whole_passes() {
         ("swarm", bundled("swarm", 32)),
     ] {
         let d = m.agents.len();
-        for (parallel, planner) in [(false, false), (true, false), (false, true), (true, true)] {
+        for (parallel, planner, leave) in [
+            (false, false, false),
+            (true, false, false),
+            (false, true, false),
+            (true, true, false),
+            (false, true, true),
+            (true, true, true),
+        ] {
             let mut inc = Evaluator::incremental(&tape);
             inc.set_parallel(parallel);
+            inc.leave_unwanted(leave);
             let mut s = random_signals(&m, 1, 1.0);
             let per = s.data.len() / s.agents;
             let (mut g, mut gw) = (s.clone(), s.clone());
@@ -559,6 +567,8 @@ fn incremental_passes_on_a_fleet_equal_whole_passes() {
                 }
                 let want: Vec<bool> = (0..d).map(|a| !moved.contains(&a)).collect();
                 let mut whole = Evaluator::new(&tape);
+                // What the unwanted agents' parts hold before: kept with `leave`.
+                gw.data.fill(7.0);
                 let v = pool.install(|| {
                     if planner {
                         let (e, v) = inc.exact_and_gradient(&s, 50.0, &mut gw, &want);
@@ -570,10 +580,13 @@ fn incremental_passes_on_a_fleet_equal_whole_passes() {
                 });
                 assert_eq!(v.to_bits(), whole.gradient(&s, 50.0, &mut g).to_bits());
                 assert_eq!(inc.exact(&s).to_bits(), whole.exact(&s).to_bits());
-                assert_wanted_gradients(&want, &gw, &g, true);
+                assert_wanted_gradients(&want, &gw, &g, !leave);
+                let unwanted = (0..d).filter(|a| !want[*a]);
+                let kept = |a: usize| gw.data[a * per..(a + 1) * per].iter().all(|x| *x == 7.0);
+                assert!(unwanted.clone().all(|a| kept(a) == leave), "leave {leave}");
             }
             let (adjoints, forwards, bounds) = inc.parallel_passes();
-            let case = format!("{name}, parallel {parallel}, planner {planner}");
+            let case = format!("{name}, parallel {parallel}, planner {planner}, leave {leave}");
             assert_eq!(adjoints > 0, parallel, "{case}");
             assert_eq!(forwards > 0, parallel, "{case}");
             assert_eq!(bounds > 0, parallel && planner && name == "swarm", "{case}");
