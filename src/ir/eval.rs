@@ -2678,6 +2678,29 @@ fn adjoint_order(
     }
 }
 
+/// The least and the largest of `xs` (NaNs ignored, as `f64::min` and `f64::max` ignore them;
+/// `(∞, -∞)` when there is no other value): four independent runs of comparisons, then their results, instead of
+/// one chain (the order does not change the answer, up to the sign of a zero, which no bound
+/// comparison sees).
+fn range(xs: &[f64]) -> (f64, f64) {
+    let (mut l, mut h) = ([f64::INFINITY; 4], [f64::NEG_INFINITY; 4]);
+    let mut chunks = xs.chunks_exact(4);
+    for c in &mut chunks {
+        for i in 0..4 {
+            l[i] = l[i].min(c[i]);
+            h[i] = h[i].max(c[i]);
+        }
+    }
+    for &x in chunks.remainder() {
+        l[0] = l[0].min(x);
+        h[0] = h[0].max(x);
+    }
+    (
+        l[0].min(l[1]).min(l[2].min(l[3])),
+        h[0].max(h[1]).max(h[2].max(h[3])),
+    )
+}
+
 /// Bounds on instruction `ins`'s exact values over its samples, from the ranges of the
 /// signals and the bounds `lo`, `hi` of its operands (see [`Evaluator::plan_skipping`]).
 fn bound_one(ins: &Instr, sig: &Signals, bound: impl Fn(SlotId) -> [f64; 2]) -> [f64; 2] {
@@ -2688,11 +2711,7 @@ fn bound_one(ins: &Instr, sig: &Signals, bound: impl Fn(SlotId) -> [f64; 2]) -> 
             agent,
             signal,
             axis,
-        } => sig.component(*agent, *signal, *axis)[ins.lo..ins.hi]
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| {
-                (l.min(x), h.max(x))
-            }),
+        } => range(&sig.component(*agent, *signal, *axis)[ins.lo..ins.hi]),
         Op::Const(c) => (*c, *c),
         Op::Affine { c, terms } => {
             let (mut l, mut h) = (*c, *c);
@@ -3045,4 +3064,45 @@ pub fn signals_from_positions(p: &[Vec<[f64; 3]>], samples: usize) -> Signals {
         }
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::range;
+
+    #[test]
+    fn a_range_in_four_runs_is_the_one_chain_fold() {
+        let fold = |xs: &[f64]| {
+            xs.iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| {
+                    (l.min(x), h.max(x))
+                })
+        };
+        let mut state = 0x2545_f491_4f6c_dd1d_u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        for n in 0..40 {
+            for _ in 0..200 {
+                let xs: Vec<f64> = (0..n)
+                    .map(|_| match next() % 16 {
+                        0 => f64::NAN,
+                        1 => f64::INFINITY,
+                        2 => f64::NEG_INFINITY,
+                        _ => (next() % 2001) as f64 / 100.0 - 10.0,
+                    })
+                    .collect();
+                let (a, b) = (range(&xs), fold(&xs));
+                // (equal as numbers, NaN when every value is; the sign of a zero may differ)
+                let same = |x: f64, y: f64| x == y || (x.is_nan() && y.is_nan());
+                assert!(same(a.0, b.0) && same(a.1, b.1), "{xs:?}: {a:?} vs {b:?}");
+            }
+        }
+        assert_eq!(range(&[]), (f64::INFINITY, f64::NEG_INFINITY));
+        // (NaNs alone: nothing to take, as the fold)
+        assert_eq!(range(&[f64::NAN; 7]), fold(&[f64::NAN; 7]));
+    }
 }
