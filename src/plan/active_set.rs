@@ -132,8 +132,8 @@ impl Polytope {
     }
 
     /// The unit rows, row-major (for tests of [`Polytope::share`]).
-    #[doc(hidden)]
-    pub fn row_data(&self) -> &[f64] {
+    #[cfg(test)]
+    pub(crate) fn row_data(&self) -> &[f64] {
         &self.rows
     }
 
