@@ -567,9 +567,13 @@ struct Incremental {
     /// What of `val` (`other`) was left out of a pass while its inputs changed (culled).
     stale: Stale,
     other_stale: Stale,
-    /// Of the last culled pass: which root operands it kept, and which groups it needed.
+    /// Of the last culled pass: which root operands it kept, and which groups it needed
+    /// (flags, and a list of them).
     kept: Vec<bool>,
     live: Vec<bool>,
+    live_list: Vec<u32>,
+    /// Per group: the agents it reads (`gagents.1[gagents.0[g]..gagents.0[g + 1]]`).
+    gagents: (Vec<usize>, Vec<u32>),
     /// Whether the last smooth pass culled (then `kept` and `live` apply to it and its adjoint).
     culling: bool,
     /// Bounds on each instruction's exact values over its samples (low, high), from the
@@ -593,6 +597,7 @@ struct Incremental {
     /// minimum), and the groups it needs.
     ekept: Vec<bool>,
     elive: Vec<bool>,
+    elive_list: Vec<u32>,
     /// Whether the next (or last) exact pass skips (then `skip` and `elive` apply to it).
     skipping: bool,
     /// Root operands the last planned exact pass skipped.
@@ -953,19 +958,32 @@ impl Groups {
         }
     }
 
-    /// Per group: whether any root operand position of it is flagged in `kept`.
-    fn live_from(&self, kept: &[bool], live: &mut Vec<bool>) {
+    /// Per group: whether any root operand position of it is flagged in `kept`; and those
+    /// groups in `list`.
+    fn live_from(&self, kept: &[bool], live: &mut Vec<bool>, list: &mut Vec<u32>) {
         live.clear();
         live.resize(self.count(), false);
+        list.clear();
         for (&g, &k) in self.pos.iter().zip(kept) {
-            live[g as usize] |= k;
+            if k && !live[g as usize] {
+                live[g as usize] = true;
+                list.push(g);
+            }
         }
     }
 }
 
-/// What a pass left out while its inputs changed (by culling or skipping, or a foreign term
-/// given a new value), to be recomputed when next needed: whole groups, and shared
-/// instructions (or the root) one by one.
+/// What of one value buffer is out of date. Groups by epochs: the buffer's passes are
+/// numbered (`epoch`), each agent records the last pass its signals changed in
+/// (`moved_at`), and each group the pass it was last brought up to date in
+/// (`done_at`); a group is up to date if none of its agents moved since, and only needs what
+/// reads this pass's movers recomputed if every agent of it that moved since is one of them
+/// (see [`Stale::class`]).
+/// So a culled or skipped pass never visits the groups it leaves out, however many of them
+/// read an agent that moved (`lagging` says that some may be behind, for the next pass that
+/// does not cull). Flagged by hand, to be recomputed whole when next needed: groups whose
+/// inputs changed otherwise (a foreign term given a new value), and shared instructions (or
+/// the root) one by one.
 struct Stale {
     instr: Vec<bool>,
     group: Vec<bool>,
@@ -973,16 +991,69 @@ struct Stale {
     groups: Vec<u32>,
     /// Whether a shared instruction (or the root) is stale.
     shared: bool,
+    epoch: u64,
+    moved_at: Vec<u64>,
+    done_at: Vec<u64>,
+    lagging: bool,
+}
+
+/// What a group needs in a pass ([`Stale::class`]).
+#[derive(Clone, Copy, PartialEq)]
+enum Need {
+    Nothing,
+    /// The instructions that read an agent that moved in this pass.
+    Moved,
+    All,
 }
 
 impl Stale {
-    fn new(instrs: usize, groups: usize) -> Stale {
+    fn new(instrs: usize, groups: usize, agents: usize) -> Stale {
         Stale {
             instr: vec![false; instrs],
             group: vec![false; groups],
             groups: Vec::new(),
             shared: false,
+            epoch: 0,
+            moved_at: vec![0; agents],
+            done_at: vec![0; groups],
+            lagging: false,
         }
+    }
+
+    /// A new pass in which the agents `moved` changed.
+    fn next_pass(&mut self, moved: &[bool]) {
+        self.epoch += 1;
+        for (a, _) in moved.iter().enumerate().filter(|(_, m)| **m) {
+            self.moved_at[a] = self.epoch;
+        }
+    }
+
+    /// What group `g` (reading `agents`) needs in this pass: nothing if none of its agents
+    /// moved since it was last brought up to date; what reads this pass's movers if every one
+    /// of them that moved since is among those (an instruction reading one is recomputed, one
+    /// reading none of them read only agents that did not move); else all (and all when
+    /// flagged, or never computed since the buffer was last filled whole: `done_at` 0, passes
+    /// count from 1).
+    fn class(&self, g: usize, agents: &[u32]) -> Need {
+        let done = self.done_at[g];
+        // (0: never computed since the buffer was last filled whole)
+        if self.group[g] || done == 0 {
+            return Need::All;
+        }
+        let mut need = Need::Nothing;
+        for &a in agents {
+            let m = self.moved_at[a as usize];
+            if m <= done {
+                continue;
+            }
+            if m < self.epoch {
+                // (moved since, but not now: what reads it is not in this pass's movers)
+                return Need::All;
+            }
+            // (moved now, perhaps before too: all that reads it is recomputed anyway)
+            need = Need::Moved;
+        }
+        need
     }
 
     fn mark(&mut self, idx: usize, of: u32) {
@@ -1222,6 +1293,23 @@ impl<'t> Evaluator<'t> {
                     .sum()
             })
             .collect();
+        // Per group, the agents it reads.
+        let gagents = {
+            let mut per: Vec<Vec<u32>> = vec![Vec::new(); ng];
+            for a in 0..tape.agents {
+                for &g in groups.reading(a) {
+                    per[g as usize].push(a as u32);
+                }
+            }
+            let mut start = Vec::with_capacity(ng + 1);
+            start.push(0);
+            let mut flat = Vec::new();
+            for p in per {
+                flat.extend(p);
+                start.push(flat.len());
+            }
+            (start, flat)
+        };
         ev.inc = Some(Incremental {
             deps,
             rterms,
@@ -1246,10 +1334,12 @@ impl<'t> Evaluator<'t> {
             },
             ainstrs,
             work: Vec::new(),
-            stale: Stale::new(n, ng),
-            other_stale: Stale::new(n, ng),
+            stale: Stale::new(n, ng, tape.agents),
+            other_stale: Stale::new(n, ng, tape.agents),
             kept: Vec::new(),
             live: vec![true; ng],
+            live_list: Vec::new(),
+            gagents,
             culling: false,
             culled: 0,
             bnd: vec![[0.0; 2]; n],
@@ -1265,6 +1355,7 @@ impl<'t> Evaluator<'t> {
             widened: vec![false; tape.agents],
             ekept: Vec::new(),
             elive: vec![true; ng],
+            elive_list: Vec::new(),
             skipping: false,
             skipped: 0,
             per_k: (f64::NAN, Vec::new()),
@@ -1466,7 +1557,8 @@ impl<'t> Evaluator<'t> {
         }));
         inc.skipped = inc.ekept.iter().filter(|x| !**x).count();
         if inc.skipped > 0 {
-            inc.groups.live_from(&inc.ekept, &mut inc.elive);
+            inc.groups
+                .live_from(&inc.ekept, &mut inc.elive, &mut inc.elive_list);
             inc.skipping = true;
         }
         self.inc = Some(inc);
@@ -1532,7 +1624,8 @@ impl<'t> Evaluator<'t> {
             }
             inc.culled = inc.kept.iter().filter(|x| !**x).count();
             if inc.culled > 0 {
-                inc.groups.live_from(&inc.kept, &mut inc.live);
+                inc.groups
+                    .live_from(&inc.kept, &mut inc.live, &mut inc.live_list);
                 inc.culling = true;
             }
         }
@@ -1652,20 +1745,37 @@ impl<'t> Evaluator<'t> {
             compare_agents(&sig.data, &inc.sig, &mut inc.moved, &inc.read, hint)
         };
         let root = self.tape.root.index();
-        if any || culling || skipping || inc.stale.any() {
+        if any || culling || skipping || inc.stale.any() || inc.stale.lagging {
             let conj = inc.groups.conj;
-            // The shared instructions, then the groups that read an agent that moved or hold
-            // stale instructions, then the root (see [`Groups`]).
+            // The shared instructions, then the groups (see [`Groups`]): a culled or skipped
+            // pass looks at the groups it keeps only, another at those that read an agent that
+            // moved or are flagged (or at all of them when some may be behind, see [`Stale`]);
+            // then the root.
+            let filtered = culling || skipping;
+            inc.stale.next_pass(if whole { &[] } else { &inc.moved });
             let mut visit = std::mem::take(&mut inc.visit);
             let mut listed = std::mem::take(&mut inc.listed);
             visit.clear();
-            inc.groups.list(whole, &inc.moved, &mut visit, &mut listed);
-            // A stale group this pass leaves out stays stale: not visited.
-            let live = |g: usize| (!culling || inc.live[g]) && (!skipping || inc.elive[g]);
-            for &g in &inc.stale.groups {
-                if !listed[g as usize] && live(g as usize) {
-                    listed[g as usize] = true;
-                    visit.push(g);
+            if whole {
+                // (nothing in this buffer holds: a group is up to date once computed)
+                inc.stale.done_at.fill(0);
+            }
+            if culling {
+                visit.extend_from_slice(&inc.live_list);
+            } else if skipping {
+                visit.extend_from_slice(&inc.elive_list);
+            } else if whole || inc.stale.lagging {
+                visit.extend(0..inc.groups.count() as u32);
+            } else {
+                inc.groups.list(false, &inc.moved, &mut visit, &mut listed);
+                for &g in &inc.stale.groups {
+                    if !listed[g as usize] {
+                        listed[g as usize] = true;
+                        visit.push(g);
+                    }
+                }
+                for &g in &visit {
+                    listed[g as usize] = false;
                 }
             }
             let shared = std::mem::take(&mut inc.groups.shared);
@@ -1679,27 +1789,35 @@ impl<'t> Evaluator<'t> {
             }
             inc.groups.shared = shared;
             inc.stale.shared = false;
-            // The live groups to compute (and whether all of their instructions), the others
-            // stale as a whole.
+            // The groups to compute, and whether all of their instructions or what reads an
+            // agent that moved.
             let mut work = std::mem::take(&mut inc.work);
             work.clear();
             let mut size = 0;
             let mut refreshed = false;
             for &g in &visit {
-                listed[g as usize] = false;
                 let gu = g as usize;
-                if !live(gu) {
-                    // Listed, so it read an agent that moved (or was stale already).
-                    if !inc.stale.group[gu] {
-                        inc.stale.group[gu] = true;
-                        inc.stale.groups.push(g);
-                    }
+                let ga = &inc.gagents;
+                let need = if whole {
+                    Need::All
+                } else {
+                    inc.stale.class(gu, &ga.1[ga.0[gu]..ga.0[gu + 1]])
+                };
+                if need == Need::Nothing {
                     continue;
                 }
-                work.push((g, whole || inc.stale.group[gu]));
+                work.push((g, need == Need::All));
                 size += inc.groups.instrs(g).len();
                 refreshed |= inc.stale.group[gu];
                 inc.stale.group[gu] = false;
+                inc.stale.done_at[gu] = inc.stale.epoch;
+            }
+            // A culled or skipped pass leaves behind the groups it does not keep that read an
+            // agent that moved; any other pass brings every group up to date.
+            if filtered {
+                inc.stale.lagging |= whole || inc.moved.iter().any(|m| *m);
+            } else {
+                inc.stale.lagging = false;
             }
             if self.parallel && work.len() >= 2 && size >= PARALLEL_FORWARD {
                 self.forward_groups_parallel(&inc, &mut work, size, sig, mode);

@@ -580,6 +580,12 @@ fn incremental_passes_on_a_fleet_equal_whole_passes() {
                 });
                 assert_eq!(v.to_bits(), whole.gradient(&s, 50.0, &mut g).to_bits());
                 assert_eq!(inc.exact(&s).to_bits(), whole.exact(&s).to_bits());
+                if step % 3 == 2 {
+                    // A pass that does not cull, on the buffer of passes that did: the groups
+                    // they left behind are brought up to date.
+                    let sm = inc.smooth(&s, 50.0);
+                    assert_eq!(sm.to_bits(), whole.smooth(&s, 50.0).to_bits());
+                }
                 assert_wanted_gradients(&want, &gw, &g, !leave);
                 let unwanted = (0..d).filter(|a| !want[*a]);
                 let kept = |a: usize| gw.data[a * per..(a + 1) * per].iter().all(|x| *x == 7.0);
@@ -777,4 +783,43 @@ fn instructions_the_root_does_not_read_come_after_it() {
                 .all(|(x, y)| x.to_bits() == y.to_bits())
         );
     }
+}
+
+#[test]
+fn a_pass_that_does_not_cull_brings_up_what_culled_passes_left_behind() {
+    // Five UAVs of a swarm hovering at their goals, the fifth first passing close to the
+    // first: their separation term is the minimum. Then the fifth stays at its goal, 2.4 m
+    // off: the planner's pass culls that term (and never looks at it), leaving its old value,
+    // the minimum, in the buffer. A plain smooth pass at the same signals (no agent moved
+    // since) must not use that value: it is the whole pass's, bit for bit.
+    let (m, tape) = bundled("swarm", 5);
+    let place = |close: bool| {
+        let mut s = Signals::zeros(m.agents.len(), m.samples);
+        for a in 0..5 {
+            let x = s.component_mut(AgentId(a), Signal::Pos, Axis::X);
+            x.fill(0.6 * a as f64);
+            if a == 4 && close {
+                x[..40].fill(0.1);
+            }
+            s.component_mut(AgentId(a), Signal::Pos, Axis::Y).fill(3.0);
+            s.component_mut(AgentId(a), Signal::Pos, Axis::Z).fill(1.0);
+        }
+        s
+    };
+    let (near, far) = (place(true), place(false));
+    let mut whole = Evaluator::new(&tape);
+    assert_ne!(
+        whole.smooth(&near, 50.0).to_bits(),
+        whole.smooth(&far, 50.0).to_bits()
+    );
+    let mut inc = Evaluator::incremental(&tape);
+    let mut g = near.clone();
+    let want = vec![true; 5];
+    // (whole passes first, which cull nothing: every group is up to date at `near`)
+    inc.exact(&near);
+    inc.gradient(&near, 50.0, &mut g);
+    inc.exact_and_gradient(&far, 50.0, &mut g, &want);
+    assert!(inc.culled() > 0, "the far pair is culled");
+    let got = inc.smooth(&far, 50.0);
+    assert_eq!(got.to_bits(), whole.smooth(&far, 50.0).to_bits());
 }
