@@ -20,8 +20,9 @@
 //! the instructions are grouped by the term of the mission's top-level conjunction whose
 //! subtree alone holds them ([`Groups`]; what several terms read is *shared*). A pass visits
 //! the shared instructions and the groups that read an agent that moved, never the others; a
-//! group that a culled or skipped pass leaves out is stale as a whole and recomputed when next
-//! needed. The values are laid out shared first, then group by group (the terms themselves
+//! culled or skipped pass visits only the groups it keeps, and knows a group it leaves out to
+//! be behind by epochs (each agent's last move against the group's last update, `Stale`), so
+//! that group is recomputed when next needed without being visited in between. The values are laid out shared first, then group by group (the terms themselves
 //! together), so that two threads can compute runs of groups, each writing its own part
 //! ([`Evaluator::set_parallel`]: eight runs of about equal size, each thread taking the next
 //! until none is left); the interval bounds of the exact pass's skipping are laid out the
