@@ -22,8 +22,9 @@
 //! the shared instructions and the groups that read an agent that moved, never the others; a
 //! culled or skipped pass visits only the groups it keeps, and knows a group it leaves out to
 //! be behind by epochs (each agent's last move against the group's last update, `Stale`), so
-//! that group is recomputed when next needed without being visited in between. The values are laid out shared first, then group by group (the terms themselves
-//! together), so that two threads can compute runs of groups, each writing its own part
+//! that group is recomputed when next needed without being visited in between. The values
+//! are laid out shared first, then group by group (the terms themselves together), so that
+//! two threads can compute runs of groups, each writing its own part
 //! ([`Evaluator::set_parallel`]: eight runs of about equal size, each thread taking the next
 //! until none is left); the interval bounds of the exact pass's skipping are laid out the
 //! same way and computed the same way. The adjoint of two threads splits the wanted agents in
@@ -210,11 +211,7 @@ fn adjoint_lse(
     args: &mut [f64],
 ) {
     let n = g.len();
-    let never = if sk > 0.0 {
-        f64::NEG_INFINITY
-    } else {
-        f64::INFINITY
-    };
+    let never = lse_neutral(sk);
     let args = &mut args[..n];
     for &b in bases {
         let (xs, ax) = (&val[b..b + n], &mut abefore[b..b + n]);
@@ -227,15 +224,28 @@ fn adjoint_lse(
         for (((a, &x), (&vi, &gi)), &e) in
             ax.iter_mut().zip(xs).zip(v.iter().zip(g)).zip(args.iter())
         {
-            let d = if !vi.is_finite() || x == never {
-                0.0
-            } else {
-                e
-            };
-            let added = *a + gi * d;
+            let added = *a + gi * lse_weight(e, x, vi, never);
             *a = if gi != 0.0 { added } else { *a };
         }
     }
+}
+
+/// The neutral operand of an LSE maximum (`sk > 0`: −∞) or minimum (+∞).
+#[inline(always)]
+fn lse_neutral(sk: f64) -> f64 {
+    if sk > 0.0 {
+        f64::NEG_INFINITY
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// An LSE operand's softmax weight from its exponential `e = e^{sk (x - v)}`: as
+/// [`dlse_max`] and [`dlse_min`], 0 where the value `v` is infinite or `x` is the neutral
+/// operand `never`.
+#[inline(always)]
+fn lse_weight(e: f64, x: f64, v: f64, never: f64) -> f64 {
+    if !v.is_finite() || x == never { 0.0 } else { e }
 }
 
 /// Transient `affine` `t` over samples `[from, from + buf.len())`, its operands read through
@@ -573,8 +583,6 @@ struct Incremental {
     kept: Vec<bool>,
     live: Vec<bool>,
     live_list: Vec<u32>,
-    /// Per group: the agents it reads (`gagents.1[gagents.0[g]..gagents.0[g + 1]]`).
-    gagents: (Vec<usize>, Vec<u32>),
     /// Whether the last smooth pass culled (then `kept` and `live` apply to it and its adjoint).
     culling: bool,
     /// Bounds on each instruction's exact values over its samples (low, high), from the
@@ -1294,23 +1302,6 @@ impl<'t> Evaluator<'t> {
                     .sum()
             })
             .collect();
-        // Per group, the agents it reads.
-        let gagents = {
-            let mut per: Vec<Vec<u32>> = vec![Vec::new(); ng];
-            for a in 0..tape.agents {
-                for &g in groups.reading(a) {
-                    per[g as usize].push(a as u32);
-                }
-            }
-            let mut start = Vec::with_capacity(ng + 1);
-            start.push(0);
-            let mut flat = Vec::new();
-            for p in per {
-                flat.extend(p);
-                start.push(flat.len());
-            }
-            (start, flat)
-        };
         ev.inc = Some(Incremental {
             deps,
             rterms,
@@ -1340,7 +1331,6 @@ impl<'t> Evaluator<'t> {
             kept: Vec::new(),
             live: vec![true; ng],
             live_list: Vec::new(),
-            gagents,
             culling: false,
             culled: 0,
             bnd: vec![[0.0; 2]; n],
@@ -1798,11 +1788,12 @@ impl<'t> Evaluator<'t> {
             let mut refreshed = false;
             for &g in &visit {
                 let gu = g as usize;
-                let ga = &inc.gagents;
+                // (a group reads what its term reads)
+                let reads = inc.deps.get(inc.groups.top[gu] as usize);
                 let need = if whole {
                     Need::All
                 } else {
-                    inc.stale.class(gu, &ga.1[ga.0[gu]..ga.0[gu + 1]])
+                    inc.stale.class(gu, reads)
                 };
                 if need == Need::Nothing {
                     continue;
@@ -2288,7 +2279,7 @@ impl<'t> Evaluator<'t> {
                            order: &mut Vec<u32>,
                            data: &mut [f64],
                            first: usize| {
-                    clear_wanted(data, per, first, w, leave);
+                    clear_wanted(data, per, first, leave.then_some(w));
                     adjoint_order(parts, list, Some(w), culling, root, order);
                     let mut g = GradRuns {
                         data,
@@ -2305,11 +2296,8 @@ impl<'t> Evaluator<'t> {
             }
             _ => {
                 let per = grad.data.len() / grad.agents.max(1);
-                let w = want.filter(|_| self.leave_unwanted);
-                match w {
-                    Some(w) => clear_wanted(&mut grad.data, per, 0, w, true),
-                    None => grad.clear(),
-                }
+                let only = want.filter(|_| self.leave_unwanted);
+                clear_wanted(&mut grad.data, per, 0, only);
                 adjoint_order(parts, &mut inc.list, want, culling, root, &mut order);
                 Self::adjoint(
                     &cx,
@@ -2555,11 +2543,8 @@ impl<'t> Evaluator<'t> {
                 match soft {
                     Soft::Lse if direct(n, w) => {
                         // (`dlse_max` and `dlse_min`, the exponentials in one batch.)
-                        let (sk, never) = if max {
-                            (kk, f64::NEG_INFINITY)
-                        } else {
-                            (-kk, f64::INFINITY)
-                        };
+                        let sk = if max { kk } else { -kk };
+                        let never = lse_neutral(sk);
                         let args = &mut sc.eargs[..w];
                         for i in 0..n {
                             if g[i] == 0.0 {
@@ -2573,12 +2558,7 @@ impl<'t> Evaluator<'t> {
                             for ((a, &x), &e) in
                                 ax[i..i + w].iter_mut().zip(&xs[i..i + w]).zip(args.iter())
                             {
-                                let d = if !vi.is_finite() || x == never {
-                                    0.0
-                                } else {
-                                    e
-                                };
-                                *a += g[i] * d;
+                                *a += g[i] * lse_weight(e, x, vi, never);
                             }
                         }
                     }
@@ -2737,12 +2717,12 @@ fn widen(l: f64, h: f64) -> [f64; 2] {
 }
 
 /// Zeroes the gradient runs (`per` values each) of the agents `first..` in `data`: those
-/// flagged in `want` when `only_wanted`, else all.
-fn clear_wanted(data: &mut [f64], per: usize, first: usize, want: &[bool], only_wanted: bool) {
-    if !only_wanted {
+/// flagged in `only`, or all.
+fn clear_wanted(data: &mut [f64], per: usize, first: usize, only: Option<&[bool]>) {
+    let Some(want) = only else {
         data.fill(0.0);
         return;
-    }
+    };
     for (run, _) in (data.chunks_exact_mut(per.max(1)))
         .zip(&want[first..])
         .filter(|(_, w)| **w)
@@ -2798,9 +2778,9 @@ fn adjoint_order(
 }
 
 /// The least and the largest of `xs` (NaNs ignored, as `f64::min` and `f64::max` ignore them;
-/// `(∞, -∞)` when there is no other value): four independent runs of comparisons, then their results, instead of
-/// one chain (the order does not change the answer, up to the sign of a zero, which no bound
-/// comparison sees).
+/// `(∞, -∞)` when there is no other value): four independent runs of comparisons, then their
+/// results, instead of one chain (the order does not change the answer, up to the sign of a
+/// zero, which no bound comparison sees).
 fn range(xs: &[f64]) -> (f64, f64) {
     let (mut l, mut h) = ([f64::INFINITY; 4], [f64::NEG_INFINITY; 4]);
     let mut chunks = xs.chunks_exact(4);

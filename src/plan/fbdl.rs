@@ -474,20 +474,20 @@ impl Fleet for InProcess<'_, '_> {
                 p.pull_gradient(agent.index(), g, gs);
                 agent.step(gs, alpha, gamma);
             };
-            let stepping = fleet.iter_mut().zip(grads.iter_mut());
             if serial {
                 // (no hand-over to the other thread: one agent's step is tens of
                 // microseconds)
-                stepping
+                fleet
+                    .iter_mut()
+                    .zip(grads.iter_mut())
                     .filter(|(agent, _)| in_group[agent.index()])
                     .for_each(step);
             } else {
-                // The group's members only, shared out evenly (a filter over the whole fleet
-                // would leave a thread the half that does not move).
-                let members: Vec<_> = stepping
+                fleet
+                    .par_iter_mut()
+                    .zip(grads.par_iter_mut())
                     .filter(|(agent, _)| in_group[agent.index()])
-                    .collect();
-                members.into_par_iter().for_each(step);
+                    .for_each(step);
             }
             for &a in group {
                 ex.publish(a, fleet[a].waypoints());
@@ -503,10 +503,9 @@ impl Fleet for InProcess<'_, '_> {
                     p.fill_agent_only(ex.waypoints(a), &mut data[a * per..(a + 1) * per], loaded);
                 }
             } else {
-                let runs: Vec<_> = (data.chunks_mut(per).enumerate())
+                data.par_chunks_mut(per)
+                    .enumerate()
                     .filter(|(a, _)| in_group[*a])
-                    .collect();
-                runs.into_par_iter()
                     .for_each(|(a, run)| p.fill_agent_only(ex.waypoints(a), run, loaded));
             }
             // Only the group's signals changed since the last iteration's passes.
