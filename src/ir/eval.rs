@@ -592,6 +592,8 @@ struct Incremental {
     /// can write the groups' bounds, and the scans over the terms read one run); the root's
     /// operands' at `rpos`.
     bnd: Vec<[f64; 2]>,
+    /// Each instruction's bound as a compact record over `bnd` (see [`Bounds`]).
+    bprog: Bounds,
     bpos: Vec<usize>,
     bbody: Vec<usize>,
     bterm: Vec<usize>,
@@ -1293,6 +1295,7 @@ impl<'t> Evaluator<'t> {
         let rpos = (tape.get(tape.root).op.operands().iter())
             .map(|s| bpos[s.index()])
             .collect();
+        let bprog = Bounds::of(tape, &bpos);
         let ainstrs = (0..tape.agents)
             .map(|a| {
                 groups
@@ -1334,6 +1337,7 @@ impl<'t> Evaluator<'t> {
             culling: false,
             culled: 0,
             bnd: vec![[0.0; 2]; n],
+            bprog,
             bpos,
             bbody,
             bterm,
@@ -1438,6 +1442,7 @@ impl<'t> Evaluator<'t> {
                 listed,
                 work,
                 bnd,
+                bprog,
                 bpos,
                 bbody,
                 bterm,
@@ -1446,6 +1451,7 @@ impl<'t> Evaluator<'t> {
                 parallel_bounds,
                 ..
             } = &mut inc;
+            let bprog = &*bprog;
             // A load's bound is its signal's range widened (`widen`); it changes only when the
             // range leaves it, and then so do the bounds of what reads that agent.
             widened.iter_mut().for_each(|x| *x = whole);
@@ -1463,17 +1469,13 @@ impl<'t> Evaluator<'t> {
                     }
                 }
             }
-            let bound = |bnd: &mut [[f64; 2]], idx: usize| {
-                if !matches!(tape.instrs[idx].op, Op::Load { .. }) {
-                    bnd[bpos[idx]] = bound_one(&tape.instrs[idx], sig, |s| bnd[bpos[s.index()]]);
-                }
-            };
+            // (the loads' bounds are set above; every other bound from its record)
+            let bound = |bnd: &mut [[f64; 2]], idx: usize| bprog.write(idx, bnd);
             if whole {
                 (0..tape.instrs.len()).for_each(|i| bound(bnd, i));
             } else {
-                let dirty = |i: u32| deps.any(i as usize, widened);
                 for &i in &groups.shared {
-                    if dirty(i) {
+                    if deps.any(i as usize, widened) {
                         bound(bnd, i as usize);
                     }
                 }
@@ -1486,12 +1488,13 @@ impl<'t> Evaluator<'t> {
                     work.push((g, false));
                     size += groups.instrs(g).len();
                 }
+                // A listed group's instructions are all recomputed: those that read no widened
+                // agent get the bounds they had (their operands' are unchanged), and the check
+                // of each instruction's agents would cost more memory traffic than it saves.
                 let serial = |bnd: &mut [[f64; 2]]| {
                     for &(g, _) in work.iter() {
                         for &i in groups.instrs(g) {
-                            if dirty(i) {
-                                bound(bnd, i as usize);
-                            }
+                            bound(bnd, i as usize);
                         }
                     }
                 };
@@ -1507,16 +1510,15 @@ impl<'t> Evaluator<'t> {
                     let (b0, bn) = (bbody[0], bbody[ng]);
                     let (shared, chunks) = chunks(groups, work, size, (bbody, bterm), bnd);
                     let run = |_: &mut (), ch: Chunk<[f64; 2]>| {
-                        for (i, _) in ch.instrs(groups).filter(|(i, _)| dirty(*i)) {
-                            let b = bound_one(&tape.instrs[i as usize], sig, |s| {
-                                let q = bpos[s.index()];
-                                match q {
-                                    _ if q < b0 => shared[q],
-                                    _ if q < bn => ch.body[q - ch.bbase],
-                                    _ => ch.tops[q - ch.tbase],
-                                }
-                            });
-                            match bpos[i as usize] {
+                        for (i, _) in ch.instrs(groups) {
+                            let Some((p, b)) = bprog.bound(i as usize, |q| match q {
+                                _ if q < b0 => shared[q],
+                                _ if q < bn => ch.body[q - ch.bbase],
+                                _ => ch.tops[q - ch.tbase],
+                            }) else {
+                                continue;
+                            };
+                            match p {
                                 p if p < bn => ch.body[p - ch.bbase] = b,
                                 p => ch.tops[p - ch.tbase] = b,
                             }
@@ -1532,6 +1534,20 @@ impl<'t> Evaluator<'t> {
                     }
                 } else {
                     serial(bnd);
+                }
+            }
+            // (debug builds check every bound the root reads against the instruction's own
+            // formula; what the root does not read is not bounded after the first plan)
+            if cfg!(debug_assertions) {
+                let all = (0..groups.count()).flat_map(|g| groups.instrs(g as u32));
+                for &i in groups.shared.iter().chain(all) {
+                    let (i, ins) = (i as usize, &tape.instrs[i as usize]);
+                    if !matches!(ins.op, Op::Load { .. }) {
+                        let b = bound_one(ins, sig, |s| bnd[bpos[s.index()]]);
+                        let same = b[0].to_bits() == bnd[bpos[i]][0].to_bits()
+                            && b[1].to_bits() == bnd[bpos[i]][1].to_bits();
+                        debug_assert!(same, "the bounds program differs at {i}");
+                    }
                 }
             }
         }
@@ -2798,6 +2814,160 @@ fn range(xs: &[f64]) -> (f64, f64) {
         l[0].min(l[1]).min(l[2].min(l[3])),
         h[0].max(h[1]).max(h[2].max(h[3])),
     )
+}
+
+/// The bounds of [`bound_one`] as a compact program over the bounds' layout: each
+/// instruction one record of 16-byte entries, in instruction order — its kind, where its own
+/// bound goes and its constant, then each operand's place in the bounds and its weight. A
+/// group's instructions are one run of records, so re-bounding the groups that read a UAV
+/// that left its range reads a few contiguous cache lines per group instead of each
+/// instruction, its operand list on the heap, the agents it reads and the operands' places
+/// (at D = 256 that scattered reading was most of the evaluator's misses beyond the 32 MB
+/// cache). Each kind computes what `bound_one` computes, with the same operations in the same
+/// order (checked in debug builds, every instruction, every plan).
+struct Bounds {
+    /// Instruction `i`'s record: `code[start[i]..start[i + 1]]`.
+    start: Vec<usize>,
+    code: Vec<BoundOp>,
+}
+
+#[derive(Clone, Copy)]
+struct BoundOp {
+    /// The record's first entry: its bound's place; an operand: the operand's.
+    pos: u32,
+    /// The record's first entry: the kind (`B_*`); an operand: 0.
+    kind: u32,
+    /// The record's first entry: the constant; an operand: its weight (affine).
+    x: f64,
+}
+
+const B_LOAD: u32 = 0;
+const B_CONST: u32 = 1;
+const B_AFFINE: u32 = 2;
+const B_NORM: u32 = 3;
+const B_MIN: u32 = 4;
+const B_MAX: u32 = 5;
+/// A window's bound is its operand's.
+const B_PASS: u32 = 6;
+/// Until and release: between the least low and the largest high of the two.
+const B_EITHER: u32 = 7;
+
+impl Bounds {
+    fn of(tape: &Tape, bpos: &[usize]) -> Bounds {
+        let mut start = Vec::with_capacity(tape.instrs.len() + 1);
+        let mut code = Vec::new();
+        let at = |s: &SlotId| u32::try_from(bpos[s.index()]).expect("the tape's size is limited");
+        for (i, ins) in tape.instrs.iter().enumerate() {
+            start.push(code.len());
+            let (kind, x) = match &ins.op {
+                Op::Load { .. } => (B_LOAD, 0.0),
+                Op::Const(c) => (B_CONST, *c),
+                Op::Affine { c, .. } => (B_AFFINE, *c),
+                Op::Norm(_) => (B_NORM, 0.0),
+                Op::Min(..) => (B_MIN, 0.0),
+                Op::Max(..) => (B_MAX, 0.0),
+                Op::WinMin { .. } | Op::WinMax { .. } => (B_PASS, 0.0),
+                Op::Until { .. } | Op::Release { .. } => (B_EITHER, 0.0),
+            };
+            let pos = u32::try_from(bpos[i]).expect("the tape's size is limited");
+            code.push(BoundOp { pos, kind, x });
+            let operand = |s: &SlotId, w: f64| BoundOp {
+                pos: at(s),
+                kind: 0,
+                x: w,
+            };
+            match &ins.op {
+                Op::Affine { terms, .. } => code.extend(terms.iter().map(|(s, w)| operand(s, *w))),
+                Op::Until { l, r, .. } | Op::Release { l, r, .. } => {
+                    code.extend([operand(l, 0.0), operand(r, 0.0)]);
+                }
+                op @ (Op::Load { .. }
+                | Op::Const(_)
+                | Op::Norm(_)
+                | Op::Min(..)
+                | Op::Max(..)
+                | Op::WinMin { .. }
+                | Op::WinMax { .. }) => {
+                    code.extend(op.operands().iter().map(|s| operand(s, 0.0)));
+                }
+            }
+        }
+        start.push(code.len());
+        Bounds { start, code }
+    }
+
+    /// Instruction `i`'s bound and its place, from its operands' bounds (`get` by place);
+    /// `None` for a load (its bound is its signal's widened range, set apart).
+    fn bound(&self, i: usize, get: impl Fn(usize) -> [f64; 2]) -> Option<(usize, [f64; 2])> {
+        let rec = &self.code[self.start[i]..self.start[i + 1]];
+        let (head, ops) = (rec[0], &rec[1..]);
+        let get = |e: &BoundOp| get(e.pos as usize);
+        let b = match head.kind {
+            B_LOAD => return None,
+            B_CONST => (head.x, head.x),
+            B_AFFINE => {
+                let (mut l, mut h) = (head.x, head.x);
+                for e in ops {
+                    let ([sl, sh], w) = (get(e), e.x);
+                    if w >= 0.0 {
+                        l += w * sl;
+                        h += w * sh;
+                    } else {
+                        l += w * sh;
+                        h += w * sl;
+                    }
+                }
+                (l, h)
+            }
+            B_NORM => {
+                let sq = |e: &BoundOp| {
+                    let [l, h] = get(e);
+                    let (a, b) = (l.abs(), h.abs());
+                    let least = if l <= 0.0 && h >= 0.0 { 0.0 } else { a.min(b) };
+                    (least, a.max(b))
+                };
+                let (a, b, c) = (sq(&ops[0]), sq(&ops[1]), sq(&ops[2]));
+                (
+                    (a.0 * a.0 + b.0 * b.0 + c.0 * c.0).sqrt(),
+                    (a.1 * a.1 + b.1 * b.1 + c.1 * c.1).sqrt(),
+                )
+            }
+            B_MIN => ops
+                .iter()
+                .fold((f64::INFINITY, f64::INFINITY), |(l, h), e| {
+                    let [sl, sh] = get(e);
+                    (l.min(sl), h.min(sh))
+                }),
+            B_MAX => ops
+                .iter()
+                .fold((f64::NEG_INFINITY, f64::NEG_INFINITY), |(l, h), e| {
+                    let [sl, sh] = get(e);
+                    (l.max(sl), h.max(sh))
+                }),
+            B_PASS => {
+                let [l, h] = get(&ops[0]);
+                (l, h)
+            }
+            _ => {
+                let ([ll, lh], [rl, rh]) = (get(&ops[0]), get(&ops[1]));
+                (ll.min(rl), lh.max(rh))
+            }
+        };
+        // (NaN, from 0 × inf: no bound at all)
+        let b = if b.0.is_nan() || b.1.is_nan() {
+            [f64::NEG_INFINITY, f64::INFINITY]
+        } else {
+            [b.0, b.1]
+        };
+        Some((head.pos as usize, b))
+    }
+
+    /// Instruction `i`'s bound into `bnd` (a load's is left as it is).
+    fn write(&self, i: usize, bnd: &mut [[f64; 2]]) {
+        if let Some((p, b)) = self.bound(i, |q| bnd[q]) {
+            bnd[p] = b;
+        }
+    }
 }
 
 /// Bounds on instruction `ins`'s exact values over its samples, from the ranges of the
