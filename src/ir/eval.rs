@@ -556,6 +556,10 @@ struct Incremental {
     /// Whether the last passes were an `exact_and_gradient` (so that every signal copy is the
     /// signals of that call, and a hint relative to it holds for all of them).
     hint_ok: bool,
+    /// Within [`Evaluator::exact_and_gradient_moved`] told who moved: `moved` already holds
+    /// the agents whose signals differ from its last call's, which every signal copy holds,
+    /// so the exact and smooth passes do not compare them again.
+    moved_known: bool,
     key: Option<Key>,
     sig: Vec<f64>,
     other: Vec<f64>,
@@ -1312,6 +1316,7 @@ impl<'t> Evaluator<'t> {
             hint: Vec::new(),
             hinting: false,
             hint_ok: false,
+            moved_known: false,
             groups,
             key: None,
             sig: Vec::new(),
@@ -1405,6 +1410,7 @@ impl<'t> Evaluator<'t> {
             inc.culling = false;
             inc.skipping = false;
             inc.hinting = false;
+            inc.moved_known = false;
             inc.hint_ok = true;
         }
         (exact, smooth)
@@ -1423,6 +1429,7 @@ impl<'t> Evaluator<'t> {
             return;
         };
         inc.skipping = false;
+        inc.moved_known = false;
         if !matches!(tape.get(tape.root).op, Op::Min(..)) {
             self.inc = Some(inc);
             return;
@@ -1433,6 +1440,7 @@ impl<'t> Evaluator<'t> {
             let hint = inc.hinting.then_some(&inc.hint[..]);
             compare_agents(&sig.data, &inc.bsig, &mut inc.moved, &inc.read, hint);
         }
+        inc.moved_known = inc.hinting && !whole;
         {
             let Incremental {
                 deps,
@@ -1747,10 +1755,19 @@ impl<'t> Evaluator<'t> {
             // Not within `exact_and_gradient`: its next call compares every agent.
             inc.hint_ok = false;
         }
-        let any = whole || {
-            let hint = inc.hinting.then_some(&inc.hint[..]);
-            compare_agents(&sig.data, &inc.sig, &mut inc.moved, &inc.read, hint)
-        };
+        let any = whole
+            || if inc.moved_known {
+                // (the skipping plan compared them with the same signals as this buffer's)
+                if cfg!(debug_assertions) {
+                    let mut again = vec![false; inc.moved.len()];
+                    compare_agents(&sig.data, &inc.sig, &mut again, &inc.read, None);
+                    debug_assert!(again == inc.moved, "the agents that moved differ");
+                }
+                inc.moved.iter().any(|m| *m)
+            } else {
+                let hint = inc.hinting.then_some(&inc.hint[..]);
+                compare_agents(&sig.data, &inc.sig, &mut inc.moved, &inc.read, hint)
+            };
         let root = self.tape.root.index();
         if any || culling || skipping || inc.stale.any() || inc.stale.lagging {
             let conj = inc.groups.conj;
