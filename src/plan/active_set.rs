@@ -53,6 +53,7 @@
 //! The answer satisfies every row to within [`TOL`]; the caller ([`super::qp::AxisQp`]) keeps
 //! its exact pull-back as a guard, so the point it returns satisfies every row exactly.
 
+use std::cell::RefCell;
 use std::sync::Arc;
 
 /// A side is violated when `c·x − d` exceeds this (rows have unit norm, so it is a distance:
@@ -234,8 +235,14 @@ pub struct ActiveSet {
     dir: Vec<f64>,
     dl: Vec<f64>,
     x: Vec<f64>,
-    /// Every row's product with the point [`ActiveSet::most_violated`] scans.
-    prods: Vec<f64>,
+}
+
+thread_local! {
+    /// Every row's product with the point [`ActiveSet::most_violated`] scans: scratch of the
+    /// thread rather than of each set, so that a fleet's projections reuse one buffer in
+    /// cache instead of each agent and axis writing its own (at D = 256, a fifth of the
+    /// projections' misses beyond the last-level cache in callgrind's model).
+    static PRODS: RefCell<Vec<f64>> = const { RefCell::new(Vec::new()) };
 }
 
 /// Whether two runs hold the same numbers, bit for bit.
@@ -274,7 +281,6 @@ impl ActiveSet {
             dir: vec![0.0; n],
             dl: vec![0.0; n],
             x: vec![0.0; n],
-            prods: Vec::new(),
             poly,
         };
         s.reset();
@@ -397,14 +403,20 @@ impl ActiveSet {
     /// The most violated side at `x` outside the working set, with its violation, if any
     /// exceeds [`TOL`].
     fn most_violated(&mut self, x: &[f64]) -> Option<(Side, f64)> {
+        PRODS.with_borrow_mut(|prods| {
+            self.poly.products(x, prods);
+            self.scan(prods)
+        })
+    }
+
+    /// The most violated side not in the working set, from every row's product `prods`.
+    fn scan(&self, prods: &[f64]) -> Option<(Side, f64)> {
         let mut best: Option<(Side, f64)> = None;
         let mut worst = TOL;
-        self.poly.products(x, &mut self.prods);
-        for i in 0..self.poly.rows() {
+        for (i, &v) in prods.iter().enumerate().take(self.poly.rows()) {
             if self.in_work[i] != 0 {
                 continue;
             }
-            let v = self.prods[i];
             let up = v - self.poly.hi[i];
             let down = self.poly.lo[i] - v;
             // (NaN compares false: a non-finite value is caught by the caller's check.)

@@ -34,6 +34,7 @@ use super::active_set::{ActiveSet, Failure, Polytope, same_bits};
 use crate::traj::SplineMap;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
+use std::cell::RefCell;
 use std::sync::Arc;
 
 /// Per-axis bounds of one agent.
@@ -420,8 +421,11 @@ pub struct AxisQp {
     /// The dense clarabel QP the active-set method falls back to, built on first use.
     fallback: Option<DefaultSolver<f64>>,
     q: Vec<f64>,
-    /// Scratch of the pull-back.
-    prods: Vec<f64>,
+}
+
+thread_local! {
+    /// Scratch of the pull-back: the thread's, not each projection's (see the active set's).
+    static PULL_PRODS: RefCell<Vec<f64>> = const { RefCell::new(Vec::new()) };
 }
 
 impl AxisQp {
@@ -458,7 +462,6 @@ impl AxisQp {
             lifted,
             fallback: None,
             q,
-            prods: Vec::new(),
         })
     }
 
@@ -515,7 +518,7 @@ impl AxisQp {
             }
             Solved::Clarabel
         };
-        self.rows.pull_back_with(out, &mut self.prods);
+        PULL_PRODS.with_borrow_mut(|prods| self.rows.pull_back_with(out, prods));
         Outcome::Solved(how)
     }
 
