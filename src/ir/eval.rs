@@ -1228,7 +1228,10 @@ impl<'t> Evaluator<'t> {
     /// [`Evaluator::exact_and_gradient`]) writes the wanted agents' parts of the gradient and
     /// leaves the others' as they were, instead of setting them to 0: a caller that reads
     /// only the wanted agents' gradients (the planner) saves clearing the whole buffer, which
-    /// at D = 256 is 3 MB per iteration. The wanted parts are the same either way.
+    /// at D = 256 is 3 MB per iteration. Of a wanted agent's part, only the signal components
+    /// the tape loads are written (the others' gradient is 0, and is left as it was: a buffer
+    /// that starts at 0, as the planner's does, keeps them at 0). The wanted parts are the
+    /// same either way for a buffer that starts at 0.
     pub fn leave_unwanted(&mut self, on: bool) {
         self.leave_unwanted = on;
     }
@@ -2311,6 +2314,7 @@ impl<'t> Evaluator<'t> {
                 } = &mut **second;
                 let (adj1, sc1, l1) = (&mut self.adj, &mut self.sc, &mut inc.list);
                 let leave = self.leave_unwanted;
+                let read = &inc.read;
                 let per = grad.data.len() / grad.agents.max(1);
                 let samples = grad.samples;
                 let (d1, d2) = grad.data.split_at_mut(split * per);
@@ -2321,7 +2325,7 @@ impl<'t> Evaluator<'t> {
                            order: &mut Vec<u32>,
                            data: &mut [f64],
                            first: usize| {
-                    clear_wanted(data, per, first, leave.then_some(w));
+                    clear_wanted(data, per, first, leave.then_some((w, read)));
                     adjoint_order(parts, list, Some(w), culling, root, order);
                     let mut g = GradRuns {
                         data,
@@ -2339,7 +2343,7 @@ impl<'t> Evaluator<'t> {
             _ => {
                 let per = grad.data.len() / grad.agents.max(1);
                 let only = want.filter(|_| self.leave_unwanted);
-                clear_wanted(&mut grad.data, per, 0, only);
+                clear_wanted(&mut grad.data, per, 0, only.map(|w| (w, &inc.read)));
                 adjoint_order(parts, &mut inc.list, want, culling, root, &mut order);
                 Self::adjoint(
                     &cx,
@@ -2760,18 +2764,19 @@ fn widen(l: f64, h: f64, events: u32) -> [f64; 2] {
     }
 }
 
-/// Zeroes the gradient runs (`per` values each) of the agents `first..` in `data`: those
-/// flagged in `only`, or all.
-fn clear_wanted(data: &mut [f64], per: usize, first: usize, only: Option<&[bool]>) {
-    let Some(want) = only else {
+/// Zeroes the gradient runs (`per` values each) of the agents `first..` in `data`: all of
+/// them, or with `only` the part the tape reads ([`Read`]: the rest no adjoint writes) of
+/// those it flags.
+fn clear_wanted(data: &mut [f64], per: usize, first: usize, only: Option<(&[bool], &Read)>) {
+    let Some((want, read)) = only else {
         data.fill(0.0);
         return;
     };
-    for (run, _) in (data.chunks_exact_mut(per.max(1)))
-        .zip(&want[first..])
-        .filter(|(_, w)| **w)
-    {
-        run.fill(0.0);
+    let base = first * per;
+    for (a, _) in want.iter().enumerate().skip(first).filter(|(_, w)| **w) {
+        for r in read.ranges(a, per) {
+            data[r.start - base..r.end - base].fill(0.0);
+        }
     }
 }
 

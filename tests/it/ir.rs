@@ -543,6 +543,18 @@ fn incremental_passes_on_a_fleet_equal_whole_passes() {
         ("swarm", bundled("swarm", 32)),
     ] {
         let d = m.agents.len();
+        // The signal components the tape loads (position only, in both missions).
+        let mut loaded: Vec<usize> = (tape.instrs().iter())
+            .filter_map(|i| match i.op {
+                stlc::ir::Op::Load { signal, axis, .. } => {
+                    Some(signal as usize * 3 + axis as usize)
+                }
+                _ => None,
+            })
+            .collect();
+        loaded.sort_unstable();
+        loaded.dedup();
+        assert!(loaded.len() < 9, "{name} loads every component");
         for (parallel, planner, leave) in [
             (false, false, false),
             (true, false, false),
@@ -586,7 +598,18 @@ fn incremental_passes_on_a_fleet_equal_whole_passes() {
                     let sm = inc.smooth(&s, 50.0);
                     assert_eq!(sm.to_bits(), whole.smooth(&s, 50.0).to_bits());
                 }
-                assert_wanted_gradients(&want, &gw, &g, !leave);
+                // With `leave`, a wanted agent's components that the tape does not load keep
+                // what they held (their gradient is 0), the loaded ones are the whole pass's.
+                let mut expect = g.clone();
+                if leave {
+                    let stride = per / 9;
+                    for a in 0..d {
+                        for c in (0..9).filter(|c| !loaded.contains(c)) {
+                            expect.data[a * per + c * stride..a * per + (c + 1) * stride].fill(7.0);
+                        }
+                    }
+                }
+                assert_wanted_gradients(&want, &gw, &expect, !leave);
                 let unwanted = (0..d).filter(|a| !want[*a]);
                 let kept = |a: usize| gw.data[a * per..(a + 1) * per].iter().all(|x| *x == 7.0);
                 assert!(unwanted.clone().all(|a| kept(a) == leave), "leave {leave}");
