@@ -471,7 +471,7 @@ impl Fleet for InProcess<'_, '_> {
             let tq = Instant::now();
             let g = &*grad;
             let step = |(agent, gs): (&mut Agent, &mut Vec<f64>)| {
-                p.pull_gradient(agent.index(), g, gs);
+                p.pull_gradient_only(agent.index(), g, gs, loaded);
                 agent.step(gs, alpha, gamma);
             };
             if serial {

@@ -655,9 +655,20 @@ impl<'t> Problem<'t> {
     /// The gradient with respect to agent `a`'s waypoints (`(N+1) × 3`, column-major) of a
     /// function whose gradient with respect to the samples is `grad`: `Lᵀ ∇`.
     pub fn pull_gradient(&self, a: usize, grad: &Signals, out: &mut [f64]) {
+        self.pull_gradient_only(a, grad, out, [true; 3]);
+    }
+
+    /// As [`Problem::pull_gradient`], from the signals marked in `which` only: the same
+    /// numbers when the others' gradient is 0 (zeros add nothing, see
+    /// [`SplineMap::apply_transpose`]), as it is for the signals the tape does not read
+    /// ([`Problem::loaded_signals`]), without reading them.
+    pub fn pull_gradient_only(&self, a: usize, grad: &Signals, out: &mut [f64], which: [bool; 3]) {
         let (n1, s) = (self.n1(), self.map.samples);
         out.fill(0.0);
         for (i, signal) in Signal::ALL.into_iter().enumerate() {
+            if !which[i] {
+                continue;
+            }
             let start = sig_base(a, signal, s);
             for l in 0..3 {
                 let g = &grad.data[start + l * s..start + (l + 1) * s];

@@ -150,8 +150,26 @@ fn waypoint_gradient_is_l_transpose_times_the_adjoint() {
     let mut grad = Signals::zeros(2, p.map.samples);
     ev.gradient(&p.signals(&y), k, &mut grad);
     let mut g = vec![0.0; 3 * n1];
+    let mut only = vec![0.0; 3 * n1];
+    let loaded = p.loaded_signals();
+    assert_eq!(
+        loaded,
+        [true, false, false],
+        "reach_avoid reads positions only"
+    );
     for a in 0..2 {
         p.pull_gradient(a, &grad, &mut g);
+        // From the signals the tape reads only: the same bits (the others' gradient is 0) ...
+        p.pull_gradient_only(a, &grad, &mut only, loaded);
+        assert!(g.iter().zip(&only).all(|(x, y)| x.to_bits() == y.to_bits()));
+        // ... and they are not read: a velocity gradient there would change the whole pull.
+        let mut vel = grad.clone();
+        vel.data[a * 9 * p.map.samples + 3 * p.map.samples + 5] = 1.0;
+        p.pull_gradient_only(a, &vel, &mut only, loaded);
+        assert!(g.iter().zip(&only).all(|(x, y)| x.to_bits() == y.to_bits()));
+        let mut all = vec![0.0; 3 * n1];
+        p.pull_gradient(a, &vel, &mut all);
+        assert!(all != g, "the velocity gradient counts in the whole pull");
         for c in (0..3 * n1).filter(|c| c % n1 != 0) {
             let i = a * 3 * n1 + c;
             let h = 1e-6;
