@@ -1088,12 +1088,12 @@ impl Stale {
     }
 }
 
-/// A term of the root's soft-min is left out when the bounds of the exact pass show that its
-/// shifted exponent `-k (ρ̃_t - m)` is below this: `expn` takes it as 0 then (with 1e-6 to spare
-/// for the rounding of the smooth values).
 /// The most times a load's widening doubles (see [`widen`]).
 const WIDEN_EVENTS: u32 = 4;
 
+/// A term of the root's soft-min is left out when the bounds of the exact pass show that its
+/// shifted exponent `-k (ρ̃_t - m)` is below this: `expn` takes it as 0 then (with 1e-6 to spare
+/// for the rounding of the smooth values).
 const CULL_EXPONENT: f64 = 60.0 + 1e-6;
 
 /// Whether `n` windows of `w` samples are cheaper computed one by one than by the O(n + w)
