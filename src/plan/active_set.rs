@@ -240,8 +240,7 @@ pub struct ActiveSet {
 thread_local! {
     /// Every row's product with the point [`ActiveSet::most_violated`] scans: scratch of the
     /// thread rather than of each set, so that a fleet's projections reuse one buffer in
-    /// cache instead of each agent and axis writing its own (at D = 256, a fifth of the
-    /// projections' misses beyond the last-level cache in callgrind's model).
+    /// cache instead of each agent and axis writing its own.
     static PRODS: RefCell<Vec<f64>> = const { RefCell::new(Vec::new()) };
 }
 
@@ -403,20 +402,16 @@ impl ActiveSet {
     /// The most violated side at `x` outside the working set, with its violation, if any
     /// exceeds [`TOL`].
     fn most_violated(&mut self, x: &[f64]) -> Option<(Side, f64)> {
-        PRODS.with_borrow_mut(|prods| {
-            self.poly.products(x, prods);
-            self.scan(prods)
-        })
-    }
-
-    /// The most violated side not in the working set, from every row's product `prods`.
-    fn scan(&self, prods: &[f64]) -> Option<(Side, f64)> {
         let mut best: Option<(Side, f64)> = None;
         let mut worst = TOL;
-        for (i, &v) in prods.iter().enumerate().take(self.poly.rows()) {
+        let mut prods = PRODS.take();
+        self.poly.products(x, &mut prods);
+        #[allow(clippy::needless_range_loop)]
+        for i in 0..self.poly.rows() {
             if self.in_work[i] != 0 {
                 continue;
             }
+            let v = prods[i];
             let up = v - self.poly.hi[i];
             let down = self.poly.lo[i] - v;
             // (NaN compares false: a non-finite value is caught by the caller's check.)
@@ -440,6 +435,7 @@ impl ActiveSet {
                 ));
             }
         }
+        PRODS.set(prods);
         best
     }
 

@@ -518,7 +518,9 @@ impl AxisQp {
             }
             Solved::Clarabel
         };
-        PULL_PRODS.with_borrow_mut(|prods| self.rows.pull_back_with(out, prods));
+        let mut prods = PULL_PRODS.take();
+        self.rows.pull_back_with(out, &mut prods);
+        PULL_PRODS.set(prods);
         Outcome::Solved(how)
     }
 
