@@ -2937,62 +2937,15 @@ impl Bounds {
         let get = |e: &BoundOp| get(e.pos as usize);
         let b = match head.kind {
             B_LOAD => return None,
-            B_CONST => (head.x, head.x),
-            B_AFFINE => {
-                let (mut l, mut h) = (head.x, head.x);
-                for e in ops {
-                    let ([sl, sh], w) = (get(e), e.x);
-                    if w >= 0.0 {
-                        l += w * sl;
-                        h += w * sh;
-                    } else {
-                        l += w * sh;
-                        h += w * sl;
-                    }
-                }
-                (l, h)
-            }
-            B_NORM => {
-                let sq = |e: &BoundOp| {
-                    let [l, h] = get(e);
-                    let (a, b) = (l.abs(), h.abs());
-                    let least = if l <= 0.0 && h >= 0.0 { 0.0 } else { a.min(b) };
-                    (least, a.max(b))
-                };
-                let (a, b, c) = (sq(&ops[0]), sq(&ops[1]), sq(&ops[2]));
-                (
-                    (a.0 * a.0 + b.0 * b.0 + c.0 * c.0).sqrt(),
-                    (a.1 * a.1 + b.1 * b.1 + c.1 * c.1).sqrt(),
-                )
-            }
-            B_MIN => ops
-                .iter()
-                .fold((f64::INFINITY, f64::INFINITY), |(l, h), e| {
-                    let [sl, sh] = get(e);
-                    (l.min(sl), h.min(sh))
-                }),
-            B_MAX => ops
-                .iter()
-                .fold((f64::NEG_INFINITY, f64::NEG_INFINITY), |(l, h), e| {
-                    let [sl, sh] = get(e);
-                    (l.max(sl), h.max(sh))
-                }),
-            B_PASS => {
-                let [l, h] = get(&ops[0]);
-                (l, h)
-            }
-            _ => {
-                let ([ll, lh], [rl, rh]) = (get(&ops[0]), get(&ops[1]));
-                (ll.min(rl), lh.max(rh))
-            }
+            B_CONST => [head.x, head.x],
+            B_AFFINE => affine_bound(head.x, ops.iter().map(|e| (get(e), e.x))),
+            B_NORM => norm_bound([get(&ops[0]), get(&ops[1]), get(&ops[2])]),
+            B_MIN => min_bound(ops.iter().map(get)),
+            B_MAX => max_bound(ops.iter().map(get)),
+            B_PASS => get(&ops[0]),
+            _ => either_bound(get(&ops[0]), get(&ops[1])),
         };
-        // (NaN, from 0 × inf: no bound at all)
-        let b = if b.0.is_nan() || b.1.is_nan() {
-            [f64::NEG_INFINITY, f64::INFINITY]
-        } else {
-            [b.0, b.1]
-        };
-        Some((head.pos as usize, b))
+        Some((head.pos as usize, no_nan(b)))
     }
 
     /// Instruction `i`'s bound into `bnd` (a load's is left as it is).
@@ -3006,61 +2959,79 @@ impl Bounds {
 /// Bounds on instruction `ins`'s exact values over its samples, from the ranges of the
 /// signals and the bounds `lo`, `hi` of its operands (see [`Evaluator::plan_skipping`]).
 fn bound_one(ins: &Instr, sig: &Signals, bound: impl Fn(SlotId) -> [f64; 2]) -> [f64; 2] {
-    let lo = |s: &SlotId| bound(*s)[0];
-    let hi = |s: &SlotId| bound(*s)[1];
     let b = match &ins.op {
         Op::Load {
             agent,
             signal,
             axis,
-        } => range(&sig.component(*agent, *signal, *axis)[ins.lo..ins.hi]),
-        Op::Const(c) => (*c, *c),
-        Op::Affine { c, terms } => {
-            let (mut l, mut h) = (*c, *c);
-            for (s, w) in terms {
-                let (sl, sh) = (lo(s), hi(s));
-                if *w >= 0.0 {
-                    l += w * sl;
-                    h += w * sh;
-                } else {
-                    l += w * sh;
-                    h += w * sl;
-                }
-            }
-            (l, h)
+        } => {
+            let (l, h) = range(&sig.component(*agent, *signal, *axis)[ins.lo..ins.hi]);
+            [l, h]
         }
-        Op::Norm(v) => {
-            let sq = |s: &SlotId| {
-                let [l, h] = bound(*s);
-                let (a, b) = (l.abs(), h.abs());
-                let least = if l <= 0.0 && h >= 0.0 { 0.0 } else { a.min(b) };
-                (least, a.max(b))
-            };
-            let (a, b, c) = (sq(&v[0]), sq(&v[1]), sq(&v[2]));
-            (
-                (a.0 * a.0 + b.0 * b.0 + c.0 * c.0).sqrt(),
-                (a.1 * a.1 + b.1 * b.1 + c.1 * c.1).sqrt(),
-            )
-        }
-        Op::Min(ops, _) => ops
-            .iter()
-            .fold((f64::INFINITY, f64::INFINITY), |(l, h), s| {
-                (l.min(lo(s)), h.min(hi(s)))
-            }),
-        Op::Max(ops, _) => ops
-            .iter()
-            .fold((f64::NEG_INFINITY, f64::NEG_INFINITY), |(l, h), s| {
-                (l.max(lo(s)), h.max(hi(s)))
-            }),
-        Op::WinMin { x, .. } | Op::WinMax { x, .. } => (lo(x), hi(x)),
-        // The value is one of the operands' (a min of maxes, or a max of mins).
-        Op::Until { l, r, .. } | Op::Release { l, r, .. } => (lo(l).min(lo(r)), hi(l).max(hi(r))),
+        Op::Const(c) => [*c, *c],
+        Op::Affine { c, terms } => affine_bound(*c, terms.iter().map(|(s, w)| (bound(*s), *w))),
+        Op::Norm(v) => norm_bound(v.map(&bound)),
+        Op::Min(ops, _) => min_bound(ops.iter().map(|s| bound(*s))),
+        Op::Max(ops, _) => max_bound(ops.iter().map(|s| bound(*s))),
+        Op::WinMin { x, .. } | Op::WinMax { x, .. } => bound(*x),
+        Op::Until { l, r, .. } | Op::Release { l, r, .. } => either_bound(bound(*l), bound(*r)),
     };
-    // (NaN, from 0 × inf: no bound at all)
-    if b.0.is_nan() || b.1.is_nan() {
+    no_nan(b)
+}
+
+/// The bound of `c + Σ w·x` from the operands' bounds and weights, summed in their order.
+fn affine_bound(c: f64, terms: impl Iterator<Item = ([f64; 2], f64)>) -> [f64; 2] {
+    let (mut l, mut h) = (c, c);
+    for ([sl, sh], w) in terms {
+        if w >= 0.0 {
+            l += w * sl;
+            h += w * sh;
+        } else {
+            l += w * sh;
+            h += w * sl;
+        }
+    }
+    [l, h]
+}
+
+/// The bound of the Euclidean norm of three operands.
+fn norm_bound(v: [[f64; 2]; 3]) -> [f64; 2] {
+    let sq = |[l, h]: [f64; 2]| {
+        let (a, b) = (l.abs(), h.abs());
+        let least = if l <= 0.0 && h >= 0.0 { 0.0 } else { a.min(b) };
+        (least, a.max(b))
+    };
+    let (a, b, c) = (sq(v[0]), sq(v[1]), sq(v[2]));
+    [
+        (a.0 * a.0 + b.0 * b.0 + c.0 * c.0).sqrt(),
+        (a.1 * a.1 + b.1 * b.1 + c.1 * c.1).sqrt(),
+    ]
+}
+
+fn min_bound(ops: impl Iterator<Item = [f64; 2]>) -> [f64; 2] {
+    ops.fold([f64::INFINITY, f64::INFINITY], |[l, h], [sl, sh]| {
+        [l.min(sl), h.min(sh)]
+    })
+}
+
+fn max_bound(ops: impl Iterator<Item = [f64; 2]>) -> [f64; 2] {
+    ops.fold(
+        [f64::NEG_INFINITY, f64::NEG_INFINITY],
+        |[l, h], [sl, sh]| [l.max(sl), h.max(sh)],
+    )
+}
+
+/// Until and release: the value is one of the operands' (a min of maxes, or a max of mins).
+fn either_bound([ll, lh]: [f64; 2], [rl, rh]: [f64; 2]) -> [f64; 2] {
+    [ll.min(rl), lh.max(rh)]
+}
+
+/// No bound at all where one is NaN (from 0 × inf).
+fn no_nan(b: [f64; 2]) -> [f64; 2] {
+    if b[0].is_nan() || b[1].is_nan() {
         [f64::NEG_INFINITY, f64::INFINITY]
     } else {
-        [b.0, b.1]
+        b
     }
 }
 
