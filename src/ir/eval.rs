@@ -607,8 +607,6 @@ struct Incremental {
     parallel_bounds: usize,
     /// The loads, ascending; scratch: the agents some load's bound of changed.
     loads: Vec<u32>,
-    /// Per load: how many times its signal left its widened range (each widens it more).
-    wevents: Vec<u32>,
     widened: Vec<bool>,
     /// Of the next exact pass: the root operands it keeps (the others are certainly above the
     /// minimum), and the groups it needs.
@@ -1088,9 +1086,6 @@ impl Stale {
     }
 }
 
-/// The most times a load's widening doubles (see [`widen`]).
-const WIDEN_EVENTS: u32 = 4;
-
 /// A term of the root's soft-min is left out when the bounds of the exact pass show that its
 /// shifted exponent `-k (ρ̃_t - m)` is below this: `expn` takes it as 0 then (with 1e-6 to spare
 /// for the rounding of the smooth values).
@@ -1360,7 +1355,6 @@ impl<'t> Evaluator<'t> {
             loads: (0..n as u32)
                 .filter(|&i| matches!(tape.instrs[i as usize].op, Op::Load { .. }))
                 .collect(),
-            wevents: Vec::new(),
             widened: vec![false; tape.agents],
             ekept: Vec::new(),
             elive: vec![true; ng],
@@ -1464,7 +1458,6 @@ impl<'t> Evaluator<'t> {
                 bbody,
                 bterm,
                 loads,
-                wevents,
                 widened,
                 parallel_bounds,
                 ..
@@ -1473,8 +1466,7 @@ impl<'t> Evaluator<'t> {
             // A load's bound is its signal's range widened (`widen`); it changes only when the
             // range leaves it, and then so do the bounds of what reads that agent.
             widened.iter_mut().for_each(|x| *x = whole);
-            wevents.resize(loads.len(), 0);
-            for (&i, ev) in loads.iter().zip(wevents.iter_mut()) {
+            for &i in loads.iter() {
                 let ins = &tape.instrs[i as usize];
                 let Op::Load { agent, .. } = ins.op else {
                     unreachable!("a load")
@@ -1483,8 +1475,7 @@ impl<'t> Evaluator<'t> {
                     let [l, h] = bound_one(ins, sig, |_| unreachable!("a load has no operand"));
                     let b = &mut bnd[bpos[i as usize]];
                     if whole || !(l >= b[0] && h <= b[1]) {
-                        *b = widen(l, h, *ev);
-                        *ev = (*ev + 1).min(WIDEN_EVENTS);
+                        *b = widen(l, h);
                         widened[agent.0] = true;
                     }
                 }
@@ -2744,18 +2735,17 @@ impl<'t> Evaluator<'t> {
     }
 }
 
-/// A signal's range `[l, h]` widened on each side by its width times `2^events` (`events`:
-/// how often this load's signal left its widened range before, at most [`WIDEN_EVENTS`]) and
-/// a thousandth of its size, so that the steps of a planner rarely leave it: the bound of a
-/// load, which holds as long as the signal stays in it. (An eighth of the width made 19 of a
-/// D = 256 swarm's 128 moving UAVs leave it per iteration, the whole width 8; doubling at each
-/// exit re-bounds 27% fewer groups over a D = 256 run, mostly while the UAVs set off from
-/// hovering, whose ranges start at width 0; docs/performance.md.) Every other bound is
-/// monotone under inclusion (narrower operand bounds give narrower bounds, in floating point
-/// too: each operation is monotone in each operand and rounding is monotone), so the bounds
-/// computed from a widened range still hold for the signals inside it.
-fn widen(l: f64, h: f64, events: u32) -> [f64; 2] {
-    let d = (h - l) * f64::from(1u32 << events) + 1e-3 * (1.0 + l.abs().max(h.abs()));
+/// A signal's range `[l, h]` widened by its width on each side and a thousandth of its size,
+/// so that the steps of a planner rarely leave it (an eighth of the width made 19 of a
+/// D = 256 swarm's 128 moving UAVs leave it per iteration, the whole width 8, for the same
+/// skipping; docs/performance.md; doubling the width at each exit, tried, made the bounds of a
+/// long run with restarts so loose that an iteration took 25% longer): the bound of a load,
+/// which holds as long as the signal stays in it. Every other bound is monotone under
+/// inclusion (narrower operand bounds give narrower bounds, in floating point too: each
+/// operation is monotone in each operand and rounding is monotone), so the bounds computed
+/// from a widened range still hold for the signals inside it.
+fn widen(l: f64, h: f64) -> [f64; 2] {
+    let d = (h - l) + 1e-3 * (1.0 + l.abs().max(h.abs()));
     let (l, h) = (l - d, h + d);
     if l.is_nan() || h.is_nan() {
         [f64::NEG_INFINITY, f64::INFINITY]
