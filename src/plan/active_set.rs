@@ -238,10 +238,12 @@ pub struct ActiveSet {
 }
 
 thread_local! {
-    /// Every row's product with the point [`ActiveSet::most_violated`] scans: scratch of the
-    /// thread rather than of each set, so that a fleet's projections reuse one buffer in
-    /// cache instead of each agent and axis writing its own.
-    static PRODS: RefCell<Vec<f64>> = const { RefCell::new(Vec::new()) };
+    /// Rows' products with a point — those [`ActiveSet::most_violated`] scans, and the
+    /// pull-back's ([`super::qp::Rows::pull_back_with`]): scratch of the thread rather than of
+    /// each set and projection, so that a fleet's projections reuse one buffer in cache
+    /// instead of each agent and axis writing its own. Taken out for a use and put back (an
+    /// empty one meanwhile), so no use can find it borrowed.
+    pub(crate) static PRODS: RefCell<Vec<f64>> = const { RefCell::new(Vec::new()) };
 }
 
 /// Whether two runs hold the same numbers, bit for bit.

@@ -30,11 +30,10 @@
 //! ([`Rows::pull_back`]): a no-op or a 1e-12-sized shrink for the active-set answer, about
 //! 1e-8 for clarabel's.
 
-use super::active_set::{ActiveSet, Failure, Polytope, same_bits};
+use super::active_set::{ActiveSet, Failure, PRODS, Polytope, same_bits};
 use crate::traj::SplineMap;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
-use std::cell::RefCell;
 use std::sync::Arc;
 
 /// Per-axis bounds of one agent.
@@ -423,11 +422,6 @@ pub struct AxisQp {
     q: Vec<f64>,
 }
 
-thread_local! {
-    /// Scratch of the pull-back: the thread's, not each projection's (see the active set's).
-    static PULL_PRODS: RefCell<Vec<f64>> = const { RefCell::new(Vec::new()) };
-}
-
 impl AxisQp {
     /// The projection for start coordinate `p0` on one axis, solved by `projector`.
     pub fn new(
@@ -518,9 +512,9 @@ impl AxisQp {
             }
             Solved::Clarabel
         };
-        let mut prods = PULL_PRODS.take();
+        let mut prods = PRODS.take();
         self.rows.pull_back_with(out, &mut prods);
-        PULL_PRODS.set(prods);
+        PRODS.set(prods);
         Outcome::Solved(how)
     }
 
