@@ -1089,7 +1089,7 @@ impl Stale {
 /// A term of the root's soft-min is left out when the bounds of the exact pass show that its
 /// shifted exponent `-k (ρ̃_t - m)` is below this: `expn` takes it as 0 then (with 1e-6 to spare
 /// for the rounding of the smooth values).
-const CULL_EXPONENT: f64 = 60.0 + 1e-6;
+const CULL_EXPONENT: f64 = super::soft::CUT + 1e-6;
 
 /// Whether `n` windows of `w` samples are cheaper computed one by one than by the O(n + w)
 /// sliding algorithm (whose pairwise LSE combines cost about three times a direct term).

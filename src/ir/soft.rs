@@ -3,10 +3,12 @@
 //! Every exponent is shifted by the extreme value so it is ≤ 0: nothing overflows for any `k`
 //! and any finite input; ±∞ inputs (from `true`/`false`) are handled explicitly.
 
-/// `e^x` for the shifted exponents (`x ≤ 0`) of the sums below, with `x < -60` taken as 0:
-/// such a term is below 1e-26 next to the sum's largest term (which is 1), far under its
-/// rounding, and leaving it out avoids subnormal arithmetic, which is two orders of
-/// magnitude slower than normal arithmetic on this hardware.
+/// `e^x` for the shifted exponents (`x ≤ 0`) of the sums below, with `x < -CUT` (−37) taken
+/// as 0: such a term is below 8.6e-17 next to the sum's largest term (which is 1), less than
+/// half an ulp of it (alone it would not change the sum's rounding); leaving it out lets the
+/// planner skip the far terms of a large fleet exactly (`ir::eval`'s culling) and avoids
+/// subnormal arithmetic, which is two orders of magnitude slower than normal arithmetic on
+/// this hardware.
 ///
 /// Ours, not the platform's `exp`, for three reasons: it is inlined into the loops that call
 /// it (a quarter of an iteration's instructions went into the C library's `exp`, 48
@@ -18,8 +20,8 @@
 /// (`0 ≤ j < 64`) and `r = x - k ln2/64` (`|r| ≤ ln2/128`, `ln2/64` split in a 32-bit head,
 /// so `k × head` is exact, and a tail), `e^x = 2^e · 2^{j/64} · e^r`: `2^{j/64}` from a table
 /// (the nearest doubles, computed to 60 digits), `e^r - 1` by its Taylor polynomial of degree
-/// 6 (the remainder below 3e-20 relative), `2^e` (`-87 ≤ e ≤ 0`) built from its bits. Within
-/// 1 ulp of the C library's `exp` over `[-60, 0]` (test `own_exp_is_within_an_ulp_of_exp`),
+/// 6 (the remainder below 3e-20 relative), `2^e` (`-54 ≤ e ≤ 0`) built from its bits. Within
+/// 1 ulp of the C library's `exp` over `[-37, 0]` (test `own_exp_is_within_an_ulp_of_exp`),
 /// and `e⁰ = 1` exactly. A positive or NaN `x` (never a shifted exponent) goes to `f64::exp`.
 #[inline]
 pub fn expn(x: f64) -> f64 {
@@ -38,8 +40,8 @@ fn expn_core(x: f64) -> f64 {
     const INV_STEP: f64 = 92.332_482_616_893_66; // 64 / ln 2
     const STEP_HI: f64 = f64::from_bits(0x3f86_2e42_fee0_0000); // ln2/64, 32 bits
     const STEP_LO: f64 = f64::from_bits(0x3d8a_39ef_3579_3c76); // ln2/64 - STEP_HI
-    let below = x < -60.0;
-    let x = if below { -60.0 } else { x };
+    let below = x < -CUT;
+    let x = if below { -CUT } else { x };
     let t = x * INV_STEP + SHIFT;
     let kf = t - SHIFT;
     // kf as an integer (two's complement): t and SHIFT have the same exponent.
@@ -51,7 +53,7 @@ fn expn_core(x: f64) -> f64 {
     let b = (1.0 / 24.0 + r * (1.0 / 120.0)) + r2 * (1.0 / 720.0);
     let p = r + (r2 * a + (r2 * r2) * b);
     let tj = f64::from_bits(EXP2_64THS[(k & 63) as usize]);
-    // 2^e: e + 1023 = (k + 1023 · 64) / 64, rounded down (k ≥ -5540).
+    // 2^e: e + 1023 = (k + 1023 · 64) / 64, rounded down (k ≥ -3416).
     let scale = f64::from_bits((k.wrapping_add(1023 * 64) >> 6) << 52);
     let y = (tj + tj * p) * scale;
     if below { 0.0 } else { y }
@@ -68,6 +70,10 @@ pub fn expn_batch(xs: &mut [f64]) {
         }
     })
 }
+
+/// The cut of [`expn`]: shifted exponents below `-CUT` count as 0. `e^{-37} ≈ 8.5e-17` is
+/// below `2^{-53}`, half an ulp of 1 (the cut was 60 until 2026-12-24; docs/performance.md).
+pub(crate) const CUT: f64 = 37.0;
 
 /// The CPU's vector instructions, detected once.
 fn arch() -> pulp::Arch {
@@ -391,7 +397,7 @@ mod tests {
             let t = f64::from_bits(b);
             assert!(ulps(t, (j as f64 / 64.0).exp2()) <= 1, "2^({j}/64)");
         }
-        // 2 million points over [-60, 0], the ends, the table's steps, tiny arguments.
+        // 2 million points over [-CUT, 0], the ends, the table's steps, tiny arguments.
         let mut worst = 0;
         let mut check = |x: f64| {
             let u = ulps(expn(x), x.exp());
@@ -399,16 +405,16 @@ mod tests {
             worst = worst.max(u);
         };
         for i in 0..=2_000_000 {
-            check(-60.0 * i as f64 / 2e6);
+            check(-CUT * i as f64 / 2e6);
         }
-        for k in 0..=5540 {
+        for k in 0..=3417 {
             let x = -(k as f64) * std::f64::consts::LN_2 / 64.0;
             for d in [-1e-12, 0.0, 1e-12] {
-                check((x + d).clamp(-60.0, 0.0));
+                check((x + d).clamp(-CUT, 0.0));
             }
             check(x / 2.0 - std::f64::consts::LN_2 / 128.0);
         }
-        for x in [-1e-300, -5e-324, -1e-17, -1e-9, -0.5, -1.0, -59.999_999_999] {
+        for x in [-1e-300, -5e-324, -1e-17, -1e-9, -0.5, -1.0, -36.999_999_999] {
             check(x);
         }
         assert_eq!(
@@ -418,8 +424,10 @@ mod tests {
         // Exact where it must be; the cut; what is not a shifted exponent.
         assert_eq!(expn(0.0), 1.0);
         assert_eq!(expn(-0.0), 1.0);
-        assert_eq!(expn(-60.0), (-60f64).exp());
-        assert_eq!(expn(-60.000_000_1), 0.0);
+        assert_eq!(expn(-37.0), (-37f64).exp());
+        assert_eq!(expn(-37.000_000_1), 0.0);
+        assert_eq!(expn(-60.0), 0.0);
+        assert!((-CUT).exp() < f64::EPSILON / 2.0, "below half an ulp of 1");
         assert_eq!(expn(f64::NEG_INFINITY), 0.0);
         assert!(expn(f64::NAN).is_nan());
         assert_eq!(expn(1.5), 1.5f64.exp());
@@ -454,8 +462,8 @@ mod tests {
         xs.extend([
             0.0,
             -0.0,
-            -60.0,
-            -60.000_000_1,
+            -37.0,
+            -37.000_000_1,
             -1e-300,
             f64::NEG_INFINITY,
             f64::NAN,
