@@ -1564,16 +1564,16 @@ impl<'t> Evaluator<'t> {
         }
         copy_agents(&mut inc.bsig, &sig.data, &inc.moved, whole, Some(&inc.read));
         let (bnd, rpos) = (&inc.bnd, &inc.rpos);
-        let m = (rpos.iter())
-            .map(|&p| bnd[p][1])
-            .fold(f64::INFINITY, f64::min);
+        let m = least(rpos.len(), |j| bnd[rpos[j]][1]);
         inc.ekept.clear();
+        let mut skipped = 0;
         inc.ekept.extend(rpos.iter().map(|&p| {
             // Skipped when certainly above (a NaN bound never is).
             let skip = bnd[p][0] > m;
+            skipped += usize::from(skip);
             !skip
         }));
-        inc.skipped = inc.ekept.iter().filter(|x| !**x).count();
+        inc.skipped = skipped;
         if inc.skipped > 0 {
             inc.groups
                 .live_from(&inc.ekept, &mut inc.elive, &mut inc.elive_list);
@@ -1624,10 +1624,14 @@ impl<'t> Evaluator<'t> {
             let (rt, val, per_k) = (&inc.rterms, &self.val, &inc.per_k.1);
             for sample in root.lo..root.hi {
                 // U* = min over the terms of (exact + up/k): at least the smooth minimum m.
-                let ustar = (0..xs.len())
-                    .filter(|j| !skipped(*j))
-                    .map(|j| rt.value(val, j, sample) + per_k[j][0])
-                    .fold(f64::INFINITY, f64::min);
+                // (a skipped term as +∞, which the min passes over)
+                let ustar = least(xs.len(), |j| {
+                    if skipped(j) {
+                        f64::INFINITY
+                    } else {
+                        rt.value(val, j, sample) + per_k[j][0]
+                    }
+                });
                 for (j, pk) in per_k.iter().enumerate() {
                     let exact = if skipped(j) {
                         inc.bnd[inc.rpos[j]][0]
@@ -2839,6 +2843,23 @@ fn range(xs: &[f64]) -> (f64, f64) {
     )
 }
 
+/// `(0..n).map(f).fold(f64::INFINITY, f64::min)` in four independent runs of comparisons,
+/// then their results, instead of one chain (as [`range`]: NaNs ignored, the same answer up to
+/// the sign of a zero, which no comparison of the skipping and culling plans sees).
+fn least(n: usize, f: impl Fn(usize) -> f64) -> f64 {
+    let mut l = [f64::INFINITY; 4];
+    let full = n - n % 4;
+    for j in (0..full).step_by(4) {
+        for (i, li) in l.iter_mut().enumerate() {
+            *li = li.min(f(j + i));
+        }
+    }
+    for j in full..n {
+        l[0] = l[0].min(f(j));
+    }
+    l[0].min(l[1]).min(l[2].min(l[3]))
+}
+
 /// The bounds of [`bound_one`] as a compact program over the bounds' layout: each
 /// instruction one record of 16-byte entries, in instruction order — its kind, where its own
 /// bound goes and its constant, then each operand's place in the bounds and its weight. A
@@ -3331,10 +3352,10 @@ pub fn signals_from_positions(p: &[Vec<[f64; 3]>], samples: usize) -> Signals {
 
 #[cfg(test)]
 mod tests {
-    use super::range;
+    use super::{least, range};
 
     #[test]
-    fn a_range_in_four_runs_is_the_one_chain_fold() {
+    fn a_range_and_a_least_in_four_runs_are_the_one_chain_fold() {
         let fold = |xs: &[f64]| {
             xs.iter()
                 .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| {
@@ -3359,6 +3380,12 @@ mod tests {
                     })
                     .collect();
                 let (a, b) = (range(&xs), fold(&xs));
+                let c = least(xs.len(), |j| xs[j]);
+                assert!(
+                    c == b.0 || (c.is_nan() && b.0.is_nan()),
+                    "{xs:?}: {c} vs {}",
+                    b.0
+                );
                 // (equal as numbers, NaN when every value is; the sign of a zero may differ)
                 let same = |x: f64, y: f64| x == y || (x.is_nan() && y.is_nan());
                 assert!(same(a.0, b.0) && same(a.1, b.1), "{xs:?}: {a:?} vs {b:?}");
