@@ -2250,7 +2250,7 @@ impl<'t> Evaluator<'t> {
         let mut inc = self.inc.take().expect("restricted passes are incremental");
         let mut order = std::mem::take(&mut inc.order);
         let kept = culling.then_some(&inc.kept[..]);
-        let parts = (&inc.deps, &inc.groups, &inc.live[..]);
+        let parts = (&inc.deps, &inc.groups, &inc.live_list[..]);
         // With threads, the wanted agents in two halves (the first half's indices all below
         // the second's), each adjoint on a thread of its own with its own buffers and writing
         // its own agents' runs of the gradient: each half's gradient is what the whole pass
@@ -2270,17 +2270,39 @@ impl<'t> Evaluator<'t> {
                     .get_or_insert_with(|| Second::new(self.adj.len(), &self.sc, &inc.list));
                 // Halves of about equal work: each wanted agent weighs the instructions of
                 // the groups reading it that the pass visits (the live ones, when culling).
+                // (when culling, from the live groups: a few per moved UAV)
                 let gr = &inc.groups;
-                let weight = |a: usize| -> usize {
-                    (gr.reading(a).iter())
-                        .filter(|&&g| !culling || inc.live[g as usize])
-                        .map(|&g| gr.instrs(g).len())
-                        .sum()
-                };
                 second.weights.clear();
-                second
-                    .weights
-                    .extend((w.iter().enumerate()).map(|(a, &x)| if x { weight(a) } else { 0 }));
+                if culling {
+                    second.weights.resize(w.len(), 0);
+                    for &g in &inc.live_list {
+                        let n = gr.instrs(g).len();
+                        for &a in inc.deps.get(gr.top[g as usize] as usize) {
+                            if w[a as usize] {
+                                second.weights[a as usize] += n;
+                            }
+                        }
+                    }
+                    if cfg!(debug_assertions) {
+                        // (each agent's live groups' instructions, the same sums)
+                        let weight = |a: usize| -> usize {
+                            (gr.reading(a).iter())
+                                .filter(|&&g| inc.live[g as usize])
+                                .map(|&g| gr.instrs(g).len())
+                                .sum()
+                        };
+                        let ok = (w.iter().enumerate())
+                            .all(|(a, &x)| second.weights[a] == if x { weight(a) } else { 0 });
+                        debug_assert!(ok, "the adjoint's halves weighed otherwise");
+                    }
+                } else {
+                    let weight = |a: usize| -> usize {
+                        gr.reading(a).iter().map(|&g| gr.instrs(g).len()).sum()
+                    };
+                    (second.weights).extend(
+                        (w.iter().enumerate()).map(|(a, &x)| if x { weight(a) } else { 0 }),
+                    );
+                }
                 let total: usize = second.weights.iter().sum();
                 let (mut acc, mut split, mut any) = (0, w.len(), false);
                 second.first.clear();
@@ -2778,7 +2800,7 @@ fn clear_wanted(data: &mut [f64], per: usize, first: usize, only: Option<(&[bool
 /// reads a wanted agent, of the shared instructions, of the groups reading one (those the
 /// smooth pass computed, when it culled) and the root.
 fn adjoint_order(
-    (deps, groups, live): (&Deps, &Groups, &[bool]),
+    (deps, groups, live_list): (&Deps, &Groups, &[u32]),
     list: &mut Listing,
     want: Option<&[bool]>,
     culling: bool,
@@ -2798,14 +2820,22 @@ fn adjoint_order(
     for &i in groups.shared.iter().filter(|&&i| reads(i as usize)) {
         mark(i);
     }
+    // The groups reading a wanted agent (a group reads what its term reads), of those the
+    // smooth pass computed when it culled: then from its list of them, a few per moved UAV,
+    // rather than from every group of each wanted one (all its pairs).
     visit.clear();
-    groups.list(want.is_none(), want.unwrap_or(&[]), visit, listed);
+    if culling {
+        let wanted = |g: &&u32| reads(groups.top[**g as usize] as usize);
+        visit.extend(live_list.iter().filter(wanted));
+    } else {
+        groups.list(want.is_none(), want.unwrap_or(&[]), visit, listed);
+        for &g in visit.iter() {
+            listed[g as usize] = false;
+        }
+    }
     for &g in visit.iter() {
-        listed[g as usize] = false;
-        if !culling || live[g as usize] {
-            for &i in groups.instrs(g).iter().filter(|&&i| reads(i as usize)) {
-                mark(i);
-            }
+        for &i in groups.instrs(g).iter().filter(|&&i| reads(i as usize)) {
+            mark(i);
         }
     }
     if groups.conj && reads(root) {
