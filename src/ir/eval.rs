@@ -582,9 +582,10 @@ struct Incremental {
     /// What of `val` (`other`) was left out of a pass while its inputs changed (culled).
     stale: Stale,
     other_stale: Stale,
-    /// Of the last culled pass: which root operands it kept, and which groups it needed
-    /// (flags, and a list of them).
+    /// Of the last culled pass: which root operands it kept (flags, and their positions
+    /// ascending), and which groups it needed (flags, and a list of them).
     kept: Vec<bool>,
+    kept_list: Vec<u32>,
     live: Vec<bool>,
     live_list: Vec<u32>,
     /// Whether the last smooth pass culled (then `kept` and `live` apply to it and its adjoint).
@@ -609,8 +610,9 @@ struct Incremental {
     loads: Vec<u32>,
     widened: Vec<bool>,
     /// Of the next exact pass: the root operands it keeps (the others are certainly above the
-    /// minimum), and the groups it needs.
+    /// minimum; flags, and their positions ascending), and the groups it needs.
     ekept: Vec<bool>,
+    ekept_list: Vec<u32>,
     elive: Vec<bool>,
     elive_list: Vec<u32>,
     /// Whether the next (or last) exact pass skips (then `skip` and `elive` apply to it).
@@ -973,14 +975,15 @@ impl Groups {
         }
     }
 
-    /// Per group: whether any root operand position of it is flagged in `kept`; and those
-    /// groups in `list`.
-    fn live_from(&self, kept: &[bool], live: &mut Vec<bool>, list: &mut Vec<u32>) {
+    /// Per group: whether any of the root operand positions `kept` (ascending) is of it; and
+    /// those groups in `list`, in the order of their first position.
+    fn live_from(&self, kept: &[u32], live: &mut Vec<bool>, list: &mut Vec<u32>) {
         live.clear();
         live.resize(self.count(), false);
         list.clear();
-        for (&g, &k) in self.pos.iter().zip(kept) {
-            if k && !live[g as usize] {
+        for &j in kept {
+            let g = self.pos[j as usize];
+            if !live[g as usize] {
                 live[g as usize] = true;
                 list.push(g);
             }
@@ -1340,6 +1343,7 @@ impl<'t> Evaluator<'t> {
             stale: Stale::new(n, ng, tape.agents),
             other_stale: Stale::new(n, ng, tape.agents),
             kept: Vec::new(),
+            kept_list: Vec::new(),
             live: vec![true; ng],
             live_list: Vec::new(),
             culling: false,
@@ -1357,6 +1361,7 @@ impl<'t> Evaluator<'t> {
                 .collect(),
             widened: vec![false; tape.agents],
             ekept: Vec::new(),
+            ekept_list: Vec::new(),
             elive: vec![true; ng],
             elive_list: Vec::new(),
             skipping: false,
@@ -1566,17 +1571,20 @@ impl<'t> Evaluator<'t> {
         let (bnd, rpos) = (&inc.bnd, &inc.rpos);
         let m = least(rpos.len(), |j| bnd[rpos[j]][1]);
         inc.ekept.clear();
-        let mut skipped = 0;
-        inc.ekept.extend(rpos.iter().map(|&p| {
+        inc.ekept_list.clear();
+        let list = &mut inc.ekept_list;
+        inc.ekept.extend(rpos.iter().enumerate().map(|(j, &p)| {
             // Skipped when certainly above (a NaN bound never is).
             let skip = bnd[p][0] > m;
-            skipped += usize::from(skip);
+            if !skip {
+                list.push(j as u32);
+            }
             !skip
         }));
-        inc.skipped = skipped;
+        inc.skipped = rpos.len() - inc.ekept_list.len();
         if inc.skipped > 0 {
             inc.groups
-                .live_from(&inc.ekept, &mut inc.elive, &mut inc.elive_list);
+                .live_from(&inc.ekept_list, &mut inc.elive, &mut inc.elive_list);
             inc.skipping = true;
         }
         self.inc = Some(inc);
@@ -1644,10 +1652,13 @@ impl<'t> Evaluator<'t> {
                     inc.kept[j] |= !negligible;
                 }
             }
-            inc.culled = inc.kept.iter().filter(|x| !**x).count();
+            inc.kept_list.clear();
+            let list = &mut inc.kept_list;
+            list.extend((inc.kept.iter().enumerate()).filter_map(|(j, &k)| k.then_some(j as u32)));
+            inc.culled = xs.len() - inc.kept_list.len();
             if inc.culled > 0 {
                 inc.groups
-                    .live_from(&inc.kept, &mut inc.live, &mut inc.live_list);
+                    .live_from(&inc.kept_list, &mut inc.live, &mut inc.live_list);
                 inc.culling = true;
             }
         }
@@ -1873,9 +1884,9 @@ impl<'t> Evaluator<'t> {
             if conj {
                 let dirty = whole || inc.deps.any(root, &inc.moved);
                 if culling {
-                    self.root_culled(&inc.rterms, &inc.kept, mode);
+                    self.root_culled(&inc.rterms, &inc.kept_list, mode);
                 } else if skipping {
-                    self.root_culled(&inc.rterms, &inc.ekept, mode);
+                    self.root_culled(&inc.rterms, &inc.ekept_list, mode);
                 } else if dirty || inc.stale.instr[root] {
                     self.forward_one(root, sig, mode);
                 }
@@ -1902,24 +1913,21 @@ impl<'t> Evaluator<'t> {
         self.inc = Some(inc);
     }
 
-    /// The root (a soft-min) over the `kept` operands only: the same sum as [`Evaluator::forward_one`]
-    /// less terms that are exactly 0 in it.
-    fn root_culled(&mut self, rt: &RootTerms, kept: &[bool], mode: Mode) {
+    /// The root (a soft-min) over the `kept` operands only (their positions, ascending): the
+    /// same sum as [`Evaluator::forward_one`] less terms that are exactly 0 in it.
+    fn root_culled(&mut self, rt: &RootTerms, kept: &[u32], mode: Mode) {
         let tape = self.tape;
         let idx = tape.root.index();
         let ins = &tape.instrs[idx];
         let o = self.offset[idx];
-        let xs = match (&ins.op, mode) {
-            (Op::Min(xs, Soft::Lse), Mode::Smooth(_)) | (Op::Min(xs, _), Mode::Exact) => xs,
+        match (&ins.op, mode) {
+            (Op::Min(_, Soft::Lse), Mode::Smooth(_)) | (Op::Min(..), Mode::Exact) => {}
             _ => unreachable!("culling is planned for an LSE soft-min root only"),
-        };
+        }
         for i in 0..ins.hi - ins.lo {
             let k = ins.lo + i;
             let val = &self.val;
-            let it = (0..xs.len())
-                .zip(kept)
-                .filter(|(_, kept)| **kept)
-                .map(|(j, _)| rt.value(val, j, k));
+            let it = kept.iter().map(|&j| rt.value(val, j as usize, k));
             self.val[o + i] = match mode {
                 Mode::Smooth(kk) => lse_min(it, kk),
                 Mode::Exact => it.fold(f64::INFINITY, f64::min),
@@ -2249,7 +2257,7 @@ impl<'t> Evaluator<'t> {
         }
         let mut inc = self.inc.take().expect("restricted passes are incremental");
         let mut order = std::mem::take(&mut inc.order);
-        let kept = culling.then_some(&inc.kept[..]);
+        let kept = culling.then_some(&inc.kept_list[..]);
         let parts = (&inc.deps, &inc.groups, &inc.live_list[..]);
         // With threads, the wanted agents in two halves (the first half's indices all below
         // the second's), each adjoint on a thread of its own with its own buffers and writing
@@ -2384,7 +2392,7 @@ impl<'t> Evaluator<'t> {
         adj: &mut [f64],
         sc: &mut Scratch,
         order: &[u32],
-        kept: Option<&[bool]>,
+        kept: Option<&[u32]>,
         k: f64,
         grad: &mut GradRuns,
     ) {
@@ -2408,9 +2416,10 @@ impl<'t> Evaluator<'t> {
         }
     }
 
-    /// The root's adjoint to its `kept` operands only (the culled ones get exactly 0 from a
-    /// whole pass): as [`Evaluator::backward_one`] for an LSE soft-min.
-    fn root_culled_backward(cx: &Ctx, adj: &mut [f64], kept: &[bool], kk: f64) {
+    /// The root's adjoint to its `kept` operands only (their positions, ascending; the culled
+    /// ones get exactly 0 from a whole pass): as [`Evaluator::backward_one`] for an LSE
+    /// soft-min.
+    fn root_culled_backward(cx: &Ctx, adj: &mut [f64], kept: &[u32], kk: f64) {
         let tape = cx.tape;
         let idx = tape.root.index();
         let ins = &tape.instrs[idx];
@@ -2429,8 +2438,8 @@ impl<'t> Evaluator<'t> {
             }
             let k = lo + i;
             let v = cx.val[o + i];
-            for (s, _) in xs.iter().zip(kept).filter(|(_, kept)| **kept) {
-                let p = at(*s, k);
+            for &j in kept {
+                let p = at(xs[j as usize], k);
                 abefore[p] += gi * dlse_min(cx.val[p], v, kk);
             }
         }
