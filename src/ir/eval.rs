@@ -2277,8 +2277,8 @@ impl<'t> Evaluator<'t> {
                     .second
                     .get_or_insert_with(|| Second::new(self.adj.len(), &self.sc, &inc.list));
                 // Halves of about equal work: each wanted agent weighs the instructions of
-                // the groups reading it that the pass visits (the live ones, when culling).
-                // (when culling, from the live groups: a few per moved UAV)
+                // the groups reading it that the pass visits (the live ones, when culling:
+                // summed from their list, a few per moved UAV, not from every pair of each).
                 let gr = &inc.groups;
                 second.weights.clear();
                 if culling {
