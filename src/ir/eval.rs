@@ -621,9 +621,18 @@ struct Incremental {
     skipped: usize,
     /// Root operands culled by the last smooth pass.
     culled: usize,
-    /// The `k` of the culling plans, and each root operand's `[up/k, down/k]` for it.
+    /// The `k` of the culling plans, and each root operand's `[up/k, down/k]` for it; per
+    /// block of [`BLOCK`] root operands, the largest `down/k` (+∞ if one is NaN).
     per_k: (f64, Vec<[f64; 2]>),
+    block_down: Vec<f64>,
+    /// Per block of [`BLOCK`] root operands, the least lower bound of the ones the exact pass
+    /// skips (+∞ when it skips none of them), from the skipping plan.
+    block_low: Vec<f64>,
 }
+
+/// Root operands per block of the culling plan: a block whose skipped terms are all certainly
+/// negligible (by their least lower bound and largest `down/k`) is not looked at term by term.
+const BLOCK: usize = 64;
 
 /// The agents each instruction reads, in one array (instruction `i`'s are
 /// `agents[start[i]..start[i + 1]]`): the incremental passes scan them for every instruction,
@@ -1367,6 +1376,8 @@ impl<'t> Evaluator<'t> {
             skipping: false,
             skipped: 0,
             per_k: (f64::NAN, Vec::new()),
+            block_down: Vec::new(),
+            block_low: Vec::new(),
         });
         ev
     }
@@ -1572,15 +1583,27 @@ impl<'t> Evaluator<'t> {
         let m = least(rpos.len(), |j| bnd[rpos[j]][1]);
         inc.ekept.clear();
         inc.ekept_list.clear();
-        let list = &mut inc.ekept_list;
-        inc.ekept.extend(rpos.iter().enumerate().map(|(j, &p)| {
-            // Skipped when certainly above (a NaN bound never is).
-            let skip = bnd[p][0] > m;
-            if !skip {
-                list.push(j as u32);
+        inc.block_low.clear();
+        let (ekept, list) = (&mut inc.ekept, &mut inc.ekept_list);
+        for (b, block) in rpos.chunks(BLOCK).enumerate() {
+            // (the block's least skipped bound in four runs, in registers)
+            let mut low = [f64::INFINITY; 4];
+            for (q, quad) in block.chunks(4).enumerate() {
+                for (i, &p) in quad.iter().enumerate() {
+                    // Skipped when certainly above (a NaN bound never is).
+                    let l = bnd[p][0];
+                    let skip = l > m;
+                    if skip {
+                        low[i] = low[i].min(l);
+                    } else {
+                        list.push((b * BLOCK + q * 4 + i) as u32);
+                    }
+                    ekept.push(!skip);
+                }
             }
-            !skip
-        }));
+            inc.block_low
+                .push(low[0].min(low[1]).min(low[2].min(low[3])));
+        }
         inc.skipped = rpos.len() - inc.ekept_list.len();
         if inc.skipped > 0 {
             inc.groups
@@ -1628,33 +1651,98 @@ impl<'t> Evaluator<'t> {
                     .zip(&rt.down)
                     .map(|(u, d)| [u / k, d / k])
                     .collect();
+                inc.block_down = (inc.per_k.1.chunks(BLOCK))
+                    .map(|c| {
+                        let nan = c.iter().any(|pk| pk[1].is_nan());
+                        let most = c.iter().map(|pk| pk[1]).fold(f64::NEG_INFINITY, f64::max);
+                        if nan { f64::INFINITY } else { most }
+                    })
+                    .collect();
             }
             let (rt, val, per_k) = (&inc.rterms, &self.val, &inc.per_k.1);
+            let (elist, kept) = (&inc.ekept_list, &mut inc.kept);
+            let one = root.hi - root.lo == 1;
+            inc.kept_list.clear();
             for sample in root.lo..root.hi {
-                // U* = min over the terms of (exact + up/k): at least the smooth minimum m.
-                // (a skipped term as +∞, which the min passes over)
-                let ustar = least(xs.len(), |j| {
-                    if skipped(j) {
-                        f64::INFINITY
-                    } else {
+                // U* = min over the terms of (exact + up/k): at least the smooth minimum m
+                // (a skipped term is not in the min).
+                let ustar = if inc.skipping {
+                    least(elist.len(), |i| {
+                        let j = elist[i] as usize;
                         rt.value(val, j, sample) + per_k[j][0]
-                    }
-                });
-                for (j, pk) in per_k.iter().enumerate() {
+                    })
+                } else {
+                    least(xs.len(), |j| rt.value(val, j, sample) + per_k[j][0])
+                };
+                let term = |j: usize, kept: &mut [bool], list: &mut Vec<u32>| {
                     let exact = if skipped(j) {
                         inc.bnd[inc.rpos[j]][0]
                     } else {
                         rt.value(val, j, sample)
                     };
-                    let low = exact - pk[1];
+                    let low = exact - per_k[j][1];
                     // (NaN compares false: kept)
                     let negligible = k * (low - ustar) > CULL_EXPONENT;
-                    inc.kept[j] |= !negligible;
+                    kept[j] |= !negligible;
+                    if one && !negligible {
+                        list.push(j as u32);
+                    }
+                };
+                let list = &mut inc.kept_list;
+                if !inc.skipping {
+                    (0..xs.len()).for_each(|j| term(j, kept, list));
+                    continue;
+                }
+                // Block by block: one whose skipped terms are all certainly negligible (each
+                // one's `low` is at least the block's least bound less its largest down/k,
+                // and the test is monotone in `low`, in floating point too) is looked at in
+                // its kept terms only.
+                let mut e = 0;
+                for (b, (&bl, &bd)) in inc.block_low.iter().zip(&inc.block_down).enumerate() {
+                    let end = ((b + 1) * BLOCK).min(xs.len());
+                    let all_negligible = k * ((bl - bd) - ustar) > CULL_EXPONENT;
+                    if all_negligible {
+                        while e < elist.len() && (elist[e] as usize) < end {
+                            term(elist[e] as usize, kept, list);
+                            e += 1;
+                        }
+                    } else {
+                        (b * BLOCK..end).for_each(|j| term(j, kept, list));
+                        while e < elist.len() && (elist[e] as usize) < end {
+                            e += 1;
+                        }
+                    }
                 }
             }
-            inc.kept_list.clear();
-            let list = &mut inc.kept_list;
-            list.extend((inc.kept.iter().enumerate()).filter_map(|(j, &k)| k.then_some(j as u32)));
+            if cfg!(debug_assertions) {
+                // (every term, one by one: the same flags)
+                let mut all = vec![false; xs.len()];
+                for sample in root.lo..root.hi {
+                    let ustar = least(xs.len(), |j| {
+                        if skipped(j) {
+                            f64::INFINITY
+                        } else {
+                            rt.value(val, j, sample) + per_k[j][0]
+                        }
+                    });
+                    for (j, pk) in per_k.iter().enumerate() {
+                        let exact = if skipped(j) {
+                            inc.bnd[inc.rpos[j]][0]
+                        } else {
+                            rt.value(val, j, sample)
+                        };
+                        let negligible = k * ((exact - pk[1]) - ustar) > CULL_EXPONENT;
+                        all[j] |= !negligible;
+                    }
+                }
+                debug_assert!(all == *inc.kept, "the culling plan's blocks kept otherwise");
+            }
+            if !one {
+                let list = &mut inc.kept_list;
+                list.extend(
+                    (inc.kept.iter().enumerate()).filter_map(|(j, &k)| k.then_some(j as u32)),
+                );
+            }
             inc.culled = xs.len() - inc.kept_list.len();
             if inc.culled > 0 {
                 inc.groups
