@@ -1662,6 +1662,16 @@ impl<'t> Evaluator<'t> {
             let (rt, val, per_k) = (&inc.rterms, &self.val, &inc.per_k.1);
             let (elist, kept) = (&inc.ekept_list, &mut inc.kept);
             let one = root.hi - root.lo == 1;
+            // A term's least smooth value at `sample`: from its exact value, or its lower
+            // bound when the exact pass skipped it.
+            let low = |j: usize, sample: usize| {
+                let exact = if skipped(j) {
+                    inc.bnd[inc.rpos[j]][0]
+                } else {
+                    rt.value(val, j, sample)
+                };
+                exact - per_k[j][1]
+            };
             inc.kept_list.clear();
             for sample in root.lo..root.hi {
                 // U* = min over the terms of (exact + up/k): at least the smooth minimum m
@@ -1675,14 +1685,8 @@ impl<'t> Evaluator<'t> {
                     least(xs.len(), |j| rt.value(val, j, sample) + per_k[j][0])
                 };
                 let term = |j: usize, kept: &mut [bool], list: &mut Vec<u32>| {
-                    let exact = if skipped(j) {
-                        inc.bnd[inc.rpos[j]][0]
-                    } else {
-                        rt.value(val, j, sample)
-                    };
-                    let low = exact - per_k[j][1];
                     // (NaN compares false: kept)
-                    let negligible = k * (low - ustar) > CULL_EXPONENT;
+                    let negligible = k * (low(j, sample) - ustar) > CULL_EXPONENT;
                     kept[j] |= !negligible;
                     if one && !negligible {
                         list.push(j as u32);
@@ -1725,14 +1729,9 @@ impl<'t> Evaluator<'t> {
                             rt.value(val, j, sample) + per_k[j][0]
                         }
                     });
-                    for (j, pk) in per_k.iter().enumerate() {
-                        let exact = if skipped(j) {
-                            inc.bnd[inc.rpos[j]][0]
-                        } else {
-                            rt.value(val, j, sample)
-                        };
-                        let negligible = k * ((exact - pk[1]) - ustar) > CULL_EXPONENT;
-                        all[j] |= !negligible;
+                    for (j, a) in all.iter_mut().enumerate() {
+                        let negligible = k * (low(j, sample) - ustar) > CULL_EXPONENT;
+                        *a |= !negligible;
                     }
                 }
                 debug_assert!(all == *inc.kept, "the culling plan's blocks kept otherwise");
@@ -2368,6 +2367,12 @@ impl<'t> Evaluator<'t> {
                 // the groups reading it that the pass visits (the live ones, when culling:
                 // summed from their list, a few per moved UAV, not from every pair of each).
                 let gr = &inc.groups;
+                let weight = |a: usize, live_only: bool| -> usize {
+                    (gr.reading(a).iter())
+                        .filter(|&&g| !live_only || inc.live[g as usize])
+                        .map(|&g| gr.instrs(g).len())
+                        .sum()
+                };
                 second.weights.clear();
                 if culling {
                     second.weights.resize(w.len(), 0);
@@ -2381,22 +2386,14 @@ impl<'t> Evaluator<'t> {
                     }
                     if cfg!(debug_assertions) {
                         // (each agent's live groups' instructions, the same sums)
-                        let weight = |a: usize| -> usize {
-                            (gr.reading(a).iter())
-                                .filter(|&&g| inc.live[g as usize])
-                                .map(|&g| gr.instrs(g).len())
-                                .sum()
-                        };
-                        let ok = (w.iter().enumerate())
-                            .all(|(a, &x)| second.weights[a] == if x { weight(a) } else { 0 });
+                        let ok = (w.iter().enumerate()).all(|(a, &x)| {
+                            second.weights[a] == if x { weight(a, true) } else { 0 }
+                        });
                         debug_assert!(ok, "the adjoint's halves weighed otherwise");
                     }
                 } else {
-                    let weight = |a: usize| -> usize {
-                        gr.reading(a).iter().map(|&g| gr.instrs(g).len()).sum()
-                    };
                     (second.weights).extend(
-                        (w.iter().enumerate()).map(|(a, &x)| if x { weight(a) } else { 0 }),
+                        (w.iter().enumerate()).map(|(a, &x)| if x { weight(a, false) } else { 0 }),
                     );
                 }
                 let total: usize = second.weights.iter().sum();
