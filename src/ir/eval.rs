@@ -549,22 +549,24 @@ struct Incremental {
     /// The part of the signals the tape reads.
     read: Read,
     /// During [`Evaluator::exact_and_gradient_moved`], when `hinting`: the only agents whose
-    /// signals may differ from the last passes' (the others are not compared). Kept between
-    /// calls so that no iteration allocates it.
+    /// signals may differ from the last passes', taken as moved (none is compared, and their
+    /// signal copies are left behind, see [`SigCopy`]). Kept between calls so that no
+    /// iteration allocates it.
     hint: Vec<bool>,
     hinting: bool,
     /// Whether the last passes were an `exact_and_gradient` (so that every signal copy is the
-    /// signals of that call, and a hint relative to it holds for all of them).
+    /// signals of that call where it is not behind, and a hint relative to it holds for all
+    /// of them).
     hint_ok: bool,
     /// Within [`Evaluator::exact_and_gradient_moved`] told who moved: `moved` already holds
-    /// the agents whose signals differ from its last call's, which every signal copy holds,
-    /// so the exact and smooth passes do not compare them again.
+    /// the hint (every agent whose signals differ from its last call's, which every buffer's
+    /// passes were of), so the exact and smooth passes take it as it is.
     moved_known: bool,
     key: Option<Key>,
-    sig: Vec<f64>,
+    sig: SigCopy,
     other: Vec<f64>,
     other_key: Option<Key>,
-    other_sig: Vec<f64>,
+    other_sig: SigCopy,
     /// The instructions by the term of the top-level conjunction that alone reads them.
     groups: Groups,
     /// Scratch: agents whose signals changed.
@@ -603,7 +605,9 @@ struct Incremental {
     bbody: Vec<usize>,
     bterm: Vec<usize>,
     rpos: Vec<usize>,
-    bsig: Vec<f64>,
+    /// Where the root operands' bounds start when they are one run (`rpos[j] = r + j`).
+    rrun: Option<usize>,
+    bsig: SigCopy,
     /// Bounds computed on two threads (times).
     parallel_bounds: usize,
     /// The loads, ascending; scratch: the agents some load's bound of changed.
@@ -703,59 +707,75 @@ impl Read {
     }
 }
 
-/// Flags in `moved` the agents whose signals in `new` differ from those in `old` (bit for bit,
-/// in the part the tape reads, [`Read`]); whether any does.
-/// With `hint`, only the agents it flags are compared: the caller vouches that the others
-/// are unchanged (checked in debug builds).
-fn compare_agents(
-    new: &[f64],
-    old: &[f64],
-    moved: &mut [bool],
-    read: &Read,
-    hint: Option<&[bool]>,
-) -> bool {
-    let per = new.len() / moved.len().max(1);
-    let differs = |a: usize| {
-        read.ranges(a, per).any(|r| {
-            new[r.clone()]
-                .iter()
-                .zip(&old[r])
-                .any(|(x, y)| x.to_bits() != y.to_bits())
-        })
-    };
-    let mut any = false;
-    for (a, m) in moved.iter_mut().enumerate() {
-        if hint.is_some_and(|h| !h[a]) {
-            debug_assert!(
-                !differs(a),
-                "agent {a}'s signals changed, but it was not said to have moved"
-            );
-            *m = false;
-            continue;
-        }
-        *m = differs(a);
-        any |= *m;
-    }
-    any
+/// A copy of the signals a pass (or the bounds) was computed from, in the part the tape
+/// reads ([`Read`]), to tell which agents' signals changed since. An agent is *behind* when
+/// its run was not copied: a pass told who moved ([`Evaluator::exact_and_gradient_moved`])
+/// takes that for the comparison and skips the copy (at D = 256, three copies and a
+/// comparison of 128 moving UAVs' signals per iteration); the next comparison without that
+/// word counts a behind agent as moved.
+#[derive(Default)]
+struct SigCopy {
+    data: Vec<f64>,
+    behind: Vec<bool>,
 }
 
-/// Copies into `dst` the buffer `src` (one run per agent): all of it when `whole`, else the
-/// runs of the agents flagged in `agents` (only the part the tape reads, with `read`).
-fn copy_agents(dst: &mut Vec<f64>, src: &[f64], agents: &[bool], whole: bool, read: Option<&Read>) {
-    if whole {
-        dst.clear();
-        dst.extend_from_slice(src);
-        return;
+impl SigCopy {
+    /// Whether the copy is of other signals' size (then nothing of it holds).
+    fn stale(&self, new: &[f64]) -> bool {
+        self.data.len() != new.len()
     }
-    let per = src.len() / agents.len().max(1);
-    for (a, _) in agents.iter().enumerate().filter(|(_, m)| **m) {
-        match read {
-            Some(read) => {
+
+    /// Flags in `moved` the agents whose signals in `new` differ from the copy (bit for bit,
+    /// in the part the tape reads) or are behind in it; whether any does. With `hint`, the
+    /// agents it flags are taken as moved and the others as unchanged without a comparison:
+    /// the caller vouches for them (checked in debug builds where the copy is not behind).
+    fn compare(&self, new: &[f64], moved: &mut [bool], read: &Read, hint: Option<&[bool]>) -> bool {
+        let per = new.len() / moved.len().max(1);
+        let old = &self.data;
+        let differs = |a: usize| {
+            read.ranges(a, per).any(|r| {
+                new[r.clone()]
+                    .iter()
+                    .zip(&old[r])
+                    .any(|(x, y)| x.to_bits() != y.to_bits())
+            })
+        };
+        let mut any = false;
+        for (a, m) in moved.iter_mut().enumerate() {
+            *m = match hint {
+                Some(h) => {
+                    debug_assert!(
+                        h[a] || self.behind[a] || !differs(a),
+                        "agent {a}'s signals changed, but it was not said to have moved"
+                    );
+                    h[a]
+                }
+                None => self.behind[a] || differs(a),
+            };
+            any |= *m;
+        }
+        any
+    }
+
+    /// Brings the copy to `new`: all of it when `whole`, else the runs of the agents flagged
+    /// in `moved` (the part the tape reads); with `told` (they were taken from a hint) those
+    /// runs are left behind instead.
+    fn update(&mut self, new: &[f64], moved: &[bool], whole: bool, read: &Read, told: bool) {
+        if whole {
+            self.data.clear();
+            self.data.extend_from_slice(new);
+            self.behind.clear();
+            self.behind.resize(moved.len(), false);
+            return;
+        }
+        let per = new.len() / moved.len().max(1);
+        for (a, _) in moved.iter().enumerate().filter(|(_, m)| **m) {
+            self.behind[a] = told;
+            if !told {
                 for r in read.ranges(a, per) {
-                    dst[r.clone()].copy_from_slice(&src[r]);
+                    self.data[r.clone()].copy_from_slice(&new[r]);
                 }
             }
-            None => dst[a * per..(a + 1) * per].copy_from_slice(&src[a * per..(a + 1) * per]),
         }
     }
 }
@@ -1311,10 +1331,10 @@ impl<'t> Evaluator<'t> {
         ev.offset = groups.layout(tape, &ev.transient);
         let rterms = RootTerms::of(tape, &ev.offset);
         let (bpos, bbody, bterm) = groups.place(tape, |_| 1);
-        let rpos = (tape.get(tape.root).op.operands().iter())
+        let rpos: Vec<usize> = (tape.get(tape.root).op.operands().iter())
             .map(|s| bpos[s.index()])
             .collect();
-        let bprog = Bounds::of(tape, &bpos);
+        let bprog = Bounds::of(tape, &bpos, &groups, (&bbody, &bterm));
         let ainstrs = (0..tape.agents)
             .map(|a| {
                 groups
@@ -1334,10 +1354,10 @@ impl<'t> Evaluator<'t> {
             moved_known: false,
             groups,
             key: None,
-            sig: Vec::new(),
+            sig: SigCopy::default(),
             other: Vec::new(),
             other_key: None,
-            other_sig: Vec::new(),
+            other_sig: SigCopy::default(),
             moved: vec![false; tape.agents],
             visit: Vec::new(),
             listed: vec![false; ng],
@@ -1362,8 +1382,12 @@ impl<'t> Evaluator<'t> {
             bpos,
             bbody,
             bterm,
+            rrun: (rpos.iter().enumerate())
+                .all(|(j, &p)| p == rpos[0] + j)
+                .then(|| rpos.first().copied())
+                .flatten(),
             rpos,
-            bsig: Vec::new(),
+            bsig: SigCopy::default(),
             parallel_bounds: 0,
             loads: (0..n as u32)
                 .filter(|&i| matches!(tape.instrs[i as usize].op, Op::Load { .. }))
@@ -1386,7 +1410,7 @@ impl<'t> Evaluator<'t> {
     /// `want` (as [`Evaluator::gradient_for`]): the planner's pass. An incremental evaluator
     /// also culls: a term of the mission's top-level conjunction whose weight in the smooth
     /// minimum is certainly below what [`expn`] takes as 0 (its exact value minus its
-    /// smoothing bound exceeds the smallest exact value plus its bound by more than 60/k) is
+    /// smoothing bound exceeds the smallest exact value plus its bound by more than 37/k) is
     /// not evaluated at all, smooth or adjoint. Such a term contributes exactly 0 to the sum
     /// and to the gradient in a whole pass, so the result is bit-identical (docs/performance.md).
     /// Before that, its exact pass skips the terms whose interval bound is certainly above
@@ -1403,10 +1427,12 @@ impl<'t> Evaluator<'t> {
     }
 
     /// [`Evaluator::exact_and_gradient`], told that since its last call (with no other pass
-    /// in between) only the signals of the agents flagged in `moved` changed: the others are
-    /// not compared with their copies, three scans of every agent's signals saved. The same
-    /// results, bit for bit, when that holds (checked in debug builds); when the last passes
-    /// were others, or `moved` is `None`, every agent is compared.
+    /// in between) only the signals of the agents flagged in `moved` changed: those are taken
+    /// as moved and the others as unchanged, so no agent's signals are compared with their
+    /// copies, nor copied (the next call that is not told compares them all, counting those
+    /// not copied as moved). The same results, bit for bit, when that holds (checked in debug
+    /// builds), and when a flagged agent did not move; when the last passes were others, or
+    /// `moved` is `None`, every agent is compared.
     pub fn exact_and_gradient_moved(
         &mut self,
         sig: &Signals,
@@ -1454,10 +1480,10 @@ impl<'t> Evaluator<'t> {
             return;
         }
         // Only what reads an agent whose signals changed since the last bounds.
-        let whole = inc.bsig.len() != sig.data.len();
+        let whole = inc.bsig.stale(&sig.data);
         if !whole {
             let hint = inc.hinting.then_some(&inc.hint[..]);
-            compare_agents(&sig.data, &inc.bsig, &mut inc.moved, &inc.read, hint);
+            inc.bsig.compare(&sig.data, &mut inc.moved, &inc.read, hint);
         }
         inc.moved_known = inc.hinting && !whole;
         {
@@ -1518,11 +1544,13 @@ impl<'t> Evaluator<'t> {
                 // A listed group's instructions are all recomputed: those that read no widened
                 // agent get the bounds they had (their operands' are unchanged), and the check
                 // of each instruction's agents would cost more memory traffic than it saves.
+                let ng = groups.count();
+                let (b0, bn) = (bbody[0], bbody[ng]);
                 let serial = |bnd: &mut [[f64; 2]]| {
+                    let (shared, rest) = bnd.split_at_mut(b0);
+                    let (body, tops) = rest.split_at_mut(bn - b0);
                     for &(g, _) in work.iter() {
-                        for &i in groups.instrs(g) {
-                            bound(bnd, i as usize);
-                        }
+                        bprog.write_group(g as usize, shared, (body, b0), (tops, bn));
                     }
                 };
                 if self.parallel && work.len() >= 2 && size >= PARALLEL_BOUNDS {
@@ -1533,22 +1561,12 @@ impl<'t> Evaluator<'t> {
                         b
                     });
                     // The groups' bounds on two threads, each writing its runs of the layout.
-                    let ng = groups.count();
-                    let (b0, bn) = (bbody[0], bbody[ng]);
                     let (shared, chunks) = chunks(groups, work, size, (bbody, bterm), bnd);
                     let run = |_: &mut (), ch: Chunk<[f64; 2]>| {
-                        for (i, _) in ch.instrs(groups) {
-                            let Some((p, b)) = bprog.bound(i as usize, |q| match q {
-                                _ if q < b0 => shared[q],
-                                _ if q < bn => ch.body[q - ch.bbase],
-                                _ => ch.tops[q - ch.tbase],
-                            }) else {
-                                continue;
-                            };
-                            match p {
-                                p if p < bn => ch.body[p - ch.bbase] = b,
-                                p => ch.tops[p - ch.tbase] = b,
-                            }
+                        for &(g, _) in ch.work {
+                            let (body, tops) =
+                                ((&mut *ch.body, ch.bbase), (&mut *ch.tops, ch.tbase));
+                            bprog.write_group(g as usize, shared, body, tops);
                         }
                     };
                     share_out(chunks, (&mut (), &mut ()), run);
@@ -1578,31 +1596,17 @@ impl<'t> Evaluator<'t> {
                 }
             }
         }
-        copy_agents(&mut inc.bsig, &sig.data, &inc.moved, whole, Some(&inc.read));
+        let told = inc.hinting;
+        (inc.bsig).update(&sig.data, &inc.moved, whole, &inc.read, told);
         let (bnd, rpos) = (&inc.bnd, &inc.rpos);
-        let m = least(rpos.len(), |j| bnd[rpos[j]][1]);
-        inc.ekept.clear();
-        inc.ekept_list.clear();
-        inc.block_low.clear();
-        let (ekept, list) = (&mut inc.ekept, &mut inc.ekept_list);
-        for (b, block) in rpos.chunks(BLOCK).enumerate() {
-            // (the block's least skipped bound in four runs, in registers)
-            let mut low = [f64::INFINITY; 4];
-            for (q, quad) in block.chunks(4).enumerate() {
-                for (i, &p) in quad.iter().enumerate() {
-                    // Skipped when certainly above (a NaN bound never is).
-                    let l = bnd[p][0];
-                    let skip = l > m;
-                    if skip {
-                        low[i] = low[i].min(l);
-                    } else {
-                        list.push((b * BLOCK + q * 4 + i) as u32);
-                    }
-                    ekept.push(!skip);
-                }
+        let out = (&mut inc.ekept, &mut inc.ekept_list, &mut inc.block_low);
+        match inc.rrun {
+            // (the terms' bounds one run: read as it is, not through their places)
+            Some(r0) => {
+                let run = &bnd[r0..r0 + rpos.len()];
+                skip_scan(rpos.len(), |j| run[j], out);
             }
-            inc.block_low
-                .push(low[0].min(low[1]).min(low[2].min(low[3])));
+            None => skip_scan(rpos.len(), |j| bnd[rpos[j]], out),
         }
         inc.skipped = rpos.len() - inc.ekept_list.len();
         if inc.skipped > 0 {
@@ -1855,7 +1859,7 @@ impl<'t> Evaluator<'t> {
         // Culling applies to the smooth pass it was planned for, skipping to the exact one.
         let culling = inc.culling && matches!(mode, Mode::Smooth(_));
         let skipping = inc.skipping && mode == Mode::Exact;
-        let whole = inc.key.is_none() || inc.sig.len() != sig.data.len();
+        let whole = inc.key.is_none() || inc.sig.stale(&sig.data);
         if !inc.hinting {
             // Not within `exact_and_gradient`: its next call compares every agent.
             inc.hint_ok = false;
@@ -1863,15 +1867,17 @@ impl<'t> Evaluator<'t> {
         let any = whole
             || if inc.moved_known {
                 // (the skipping plan compared them with the same signals as this buffer's)
+                // (the hint's: debug builds check the others against this buffer's copy)
                 if cfg!(debug_assertions) {
                     let mut again = vec![false; inc.moved.len()];
-                    compare_agents(&sig.data, &inc.sig, &mut again, &inc.read, None);
+                    inc.sig
+                        .compare(&sig.data, &mut again, &inc.read, Some(&inc.hint));
                     debug_assert!(again == inc.moved, "the agents that moved differ");
                 }
                 inc.moved.iter().any(|m| *m)
             } else {
                 let hint = inc.hinting.then_some(&inc.hint[..]);
-                compare_agents(&sig.data, &inc.sig, &mut inc.moved, &inc.read, hint)
+                inc.sig.compare(&sig.data, &mut inc.moved, &inc.read, hint)
             };
         let root = self.tape.root.index();
         if any || culling || skipping || inc.stale.any() || inc.stale.lagging {
@@ -1988,7 +1994,8 @@ impl<'t> Evaluator<'t> {
                 }
             }
             inc.groups.dead = dead;
-            copy_agents(&mut inc.sig, &sig.data, &inc.moved, whole, Some(&inc.read));
+            let told = inc.hinting;
+            (inc.sig).update(&sig.data, &inc.moved, whole, &inc.read, told);
         }
         // A root computed over the kept terms only must be recomputed over all of them by
         // the next pass that does not cull (or skip).
@@ -2944,6 +2951,38 @@ fn adjoint_order(
     }
 }
 
+/// The skipping plan's scan of the `n` root operands' bounds (`bound(j)`): the least upper
+/// bound `M`; which operands are kept (flags, and their positions ascending), those whose lower
+/// bound is not certainly above `M` (a NaN one never is); and per block of [`BLOCK`] operands
+/// the least lower bound of those skipped (+∞ when none is).
+fn skip_scan(
+    n: usize,
+    bound: impl Fn(usize) -> [f64; 2],
+    (ekept, list, block_low): (&mut Vec<bool>, &mut Vec<u32>, &mut Vec<f64>),
+) {
+    let m = least(n, |j| bound(j)[1]);
+    ekept.clear();
+    list.clear();
+    block_low.clear();
+    for b0 in (0..n).step_by(BLOCK) {
+        // (the block's least skipped bound in four runs, in registers)
+        let mut low = [f64::INFINITY; 4];
+        for q in (b0..n.min(b0 + BLOCK)).step_by(4) {
+            for (i, li) in low.iter_mut().enumerate().take(n - q) {
+                let l = bound(q + i)[0];
+                let skip = l > m;
+                if skip {
+                    *li = li.min(l);
+                } else {
+                    list.push((q + i) as u32);
+                }
+                ekept.push(!skip);
+            }
+        }
+        block_low.push(low[0].min(low[1]).min(low[2].min(low[3])));
+    }
+}
+
 /// The least and the largest of `xs` (NaNs ignored, as `f64::min` and `f64::max` ignore them;
 /// `(∞, -∞)` when there is no other value): four independent runs of comparisons, then their
 /// results, instead of one chain (the order does not change the answer, up to the sign of a
@@ -2997,7 +3036,35 @@ struct Bounds {
     /// Instruction `i`'s record: `code[start[i]..start[i + 1]]`.
     start: Vec<usize>,
     code: Vec<BoundOp>,
+    /// Per group: its program as a template (the records of its instructions, in order, with
+    /// places relative to the group's body and term, or the index of a shared place in its
+    /// list) and where its body, term and list start. The groups of one formula differ only
+    /// in the places of the shared loads they read, so a fleet's thousands of pair terms have
+    /// one template: re-bounding a group reads one entry and a list of a few places instead
+    /// of a record per instruction (at D = 256 most of the evaluator's misses beyond the
+    /// cache were those records).
+    group: Vec<GroupBounds>,
+    tstart: Vec<usize>,
+    tcode: Vec<BoundOp>,
+    ext: Vec<u32>,
 }
+
+/// A group's entry in [`Bounds`]: its template, where its places start in the bounds (body,
+/// term) and in the list of shared places.
+#[derive(Clone, Copy)]
+struct GroupBounds {
+    template: u32,
+    ext: u32,
+    body: u32,
+    term: u32,
+}
+
+/// A place in a template: in the group's body, in its term, or in its list of shared places
+/// (the tag in the top two bits).
+const T_BODY: u32 = 0;
+const T_TERM: u32 = 1 << 30;
+const T_EXT: u32 = 2 << 30;
+const T_TAG: u32 = 3 << 30;
 
 #[derive(Clone, Copy)]
 struct BoundOp {
@@ -3021,7 +3088,12 @@ const B_PASS: u32 = 6;
 const B_EITHER: u32 = 7;
 
 impl Bounds {
-    fn of(tape: &Tape, bpos: &[usize]) -> Bounds {
+    fn of(
+        tape: &Tape,
+        bpos: &[usize],
+        groups: &Groups,
+        (bbody, bterm): (&[usize], &[usize]),
+    ) -> Bounds {
         let mut start = Vec::with_capacity(tape.instrs.len() + 1);
         let mut code = Vec::new();
         let at = |s: &SlotId| u32::try_from(bpos[s.index()]).expect("the tape's size is limited");
@@ -3061,16 +3133,97 @@ impl Bounds {
             }
         }
         start.push(code.len());
-        Bounds { start, code }
+        let mut b = Bounds {
+            start,
+            code,
+            group: Vec::with_capacity(groups.count()),
+            tstart: vec![0],
+            tcode: Vec::new(),
+            ext: Vec::new(),
+        };
+        b.templates(groups, (bbody, bterm));
+        b
+    }
+
+    /// Each group's template (`group`, see [`Bounds`]): its instructions' records with each place
+    /// made relative, one template for the groups whose records are then the same.
+    fn templates(&mut self, groups: &Groups, (bbody, bterm): (&[usize], &[usize])) {
+        let place = |p: usize| u32::try_from(p).expect("the tape's size is limited");
+        // (a relative place below the tag bits; a record's operand count below 2^24)
+        let rel = |p: usize| {
+            (u32::try_from(p).ok())
+                .filter(|&v| v & T_TAG == 0)
+                .expect("the tape's size is limited")
+        };
+        let count = |n: usize| u32::try_from(n).ok().filter(|&n| n < 1 << 24);
+        let mut seen: std::collections::HashMap<Vec<(u32, u32, u64)>, u32> =
+            std::collections::HashMap::new();
+        let mut rec = Vec::new();
+        for g in 0..groups.count() {
+            let (b0, b1) = (bbody[g], bbody[g + 1]);
+            let (t0, t1) = (bterm[g], bterm[g + 1]);
+            let ext0 = self.ext.len();
+            rec.clear();
+            for &i in groups.instrs(g as u32) {
+                let r = &self.code[self.start[i as usize]..self.start[i as usize + 1]];
+                for (n, e) in r.iter().enumerate() {
+                    let q = e.pos as usize;
+                    let pos = if (b0..b1).contains(&q) {
+                        T_BODY | rel(q - b0)
+                    } else if (t0..t1).contains(&q) {
+                        T_TERM | rel(q - t0)
+                    } else {
+                        // (a group reads its own instructions and shared ones, laid out first)
+                        debug_assert!(q < bbody[0], "a group reads another's instruction");
+                        self.ext.push(e.pos);
+                        T_EXT | rel(self.ext.len() - 1 - ext0)
+                    };
+                    // (a record's head says how many operands follow)
+                    let kind = if n == 0 {
+                        let n = count(r.len() - 1).expect("the tape's size is limited");
+                        e.kind | (n << 8)
+                    } else {
+                        e.kind
+                    };
+                    rec.push((pos, kind, e.x.to_bits()));
+                }
+            }
+            let template = match seen.get(&rec) {
+                Some(&t) => t,
+                None => {
+                    (self.tcode).extend(rec.iter().map(|&(pos, kind, x)| BoundOp {
+                        pos,
+                        kind,
+                        x: f64::from_bits(x),
+                    }));
+                    self.tstart.push(self.tcode.len());
+                    let t = seen.len() as u32;
+                    seen.insert(rec.clone(), t);
+                    t
+                }
+            };
+            self.group.push(GroupBounds {
+                template,
+                ext: place(ext0),
+                body: place(b0),
+                term: place(t0),
+            });
+        }
     }
 
     /// Instruction `i`'s bound and its place, from its operands' bounds (`get` by place);
     /// `None` for a load (its bound is its signal's widened range, set apart).
     fn bound(&self, i: usize, get: impl Fn(usize) -> [f64; 2]) -> Option<(usize, [f64; 2])> {
         let rec = &self.code[self.start[i]..self.start[i + 1]];
+        let b = Self::eval(rec[0].kind, rec, |e| get(e.pos as usize))?;
+        Some((rec[0].pos as usize, b))
+    }
+
+    /// A record's bound (its kind `kind & 0xff`) from its operands' bounds (`get`); `None`
+    /// for a load.
+    fn eval(kind: u32, rec: &[BoundOp], get: impl Fn(&BoundOp) -> [f64; 2]) -> Option<[f64; 2]> {
         let (head, ops) = (rec[0], &rec[1..]);
-        let get = |e: &BoundOp| get(e.pos as usize);
-        let b = match head.kind {
+        let b = match kind & 0xff {
             B_LOAD => return None,
             B_CONST => [head.x, head.x],
             B_AFFINE => affine_bound(head.x, ops.iter().map(|e| (get(e), e.x))),
@@ -3080,7 +3233,47 @@ impl Bounds {
             B_PASS => get(&ops[0]),
             _ => either_bound(get(&ops[0]), get(&ops[1])),
         };
-        Some((head.pos as usize, no_nan(b)))
+        Some(no_nan(b))
+    }
+
+    /// Group `g`'s bounds from its template, each as [`Bounds::bound`] computes it, in the
+    /// same order: its body's into `body` (which starts at place `bbase`), its term's into
+    /// `tops` (from `tbase`), reading the shared instructions' in `shared` (from place 0).
+    fn write_group(
+        &self,
+        g: usize,
+        shared: &[[f64; 2]],
+        (body, bbase): (&mut [[f64; 2]], usize),
+        (tops, tbase): (&mut [[f64; 2]], usize),
+    ) {
+        let gb = self.group[g];
+        let t = gb.template as usize;
+        let code = &self.tcode[self.tstart[t]..self.tstart[t + 1]];
+        let ext = &self.ext[gb.ext as usize..];
+        let (bo, to) = (gb.body as usize - bbase, gb.term as usize - tbase);
+        let mut c = 0;
+        while c < code.len() {
+            let head = code[c];
+            let rec = &code[c..c + 1 + (head.kind >> 8) as usize];
+            c += rec.len();
+            let get = |e: &BoundOp| {
+                let v = (e.pos & !T_TAG) as usize;
+                match e.pos & T_TAG {
+                    T_BODY => body[bo + v],
+                    T_TERM => tops[to + v],
+                    _ => shared[ext[v] as usize],
+                }
+            };
+            let Some(b) = Self::eval(head.kind, rec, get) else {
+                continue;
+            };
+            let v = (head.pos & !T_TAG) as usize;
+            match head.pos & T_TAG {
+                T_BODY => body[bo + v] = b,
+                T_TERM => tops[to + v] = b,
+                _ => unreachable!("a group's instruction is bounded in its own places"),
+            }
+        }
     }
 
     /// Instruction `i`'s bound into `bnd` (a load's is left as it is).

@@ -335,6 +335,10 @@ pub(crate) struct InProcess<'p, 't> {
     grad: Signals,
     want: Vec<bool>,
     in_group: Vec<bool>,
+    /// Of an iteration: the agents of its group whose waypoints changed (a step can leave
+    /// them as they were, e.g. with a zero gradient: then neither their signals nor what
+    /// reads them is recomputed).
+    moved: Vec<bool>,
     /// The run's best point.
     abest: Vec<f64>,
     qp_s: f64,
@@ -376,6 +380,7 @@ impl<'p, 't> InProcess<'p, 't> {
             grad: Signals::zeros(agents, p.map.samples),
             want: vec![false; agents],
             in_group: vec![false; agents],
+            moved: vec![false; agents],
             abest: hover,
             qp_s: 0.0,
             tape_s: 0.0,
@@ -441,6 +446,7 @@ impl Fleet for InProcess<'_, '_> {
     ) -> Result<(f64, f64), Lost> {
         let p = self.p;
         self.in_group.iter_mut().for_each(|x| *x = false);
+        self.moved.iter_mut().for_each(|x| *x = false);
         for &a in group {
             self.in_group[a] = true;
         }
@@ -460,6 +466,7 @@ impl Fleet for InProcess<'_, '_> {
             grad,
             want,
             in_group,
+            moved,
             ev,
             ..
         } = self;
@@ -489,9 +496,16 @@ impl Fleet for InProcess<'_, '_> {
                     .filter(|(agent, _)| in_group[agent.index()])
                     .for_each(step);
             }
+            // (bit for bit: the same waypoints give the same signals)
+            let same =
+                |x: &[f64], y: &[f64]| x.iter().zip(y).all(|(a, b)| a.to_bits() == b.to_bits());
             for &a in group {
-                ex.publish(a, fleet[a].waypoints());
+                moved[a] = !same(fleet[a].waypoints(), ex.waypoints(a));
+                if moved[a] {
+                    ex.publish(a, fleet[a].waypoints());
+                }
             }
+            let moved = &moved[..];
             let qp_s = tq.elapsed().as_secs_f64();
             let tt = Instant::now();
             // Each agent's signals are its own run of the buffer; only those the tape reads
@@ -499,17 +513,18 @@ impl Fleet for InProcess<'_, '_> {
             let per = sig.data.len() / sig.agents.max(1);
             let (ex, data) = (&*ex, &mut sig.data);
             if serial {
-                for &a in group {
+                for &a in group.iter().filter(|&&a| moved[a]) {
                     p.fill_agent_only(ex.waypoints(a), &mut data[a * per..(a + 1) * per], loaded);
                 }
             } else {
                 data.par_chunks_mut(per)
                     .enumerate()
-                    .filter(|(a, _)| in_group[*a])
+                    .filter(|(a, _)| moved[*a])
                     .for_each(|(a, run)| p.fill_agent_only(ex.waypoints(a), run, loaded));
             }
-            // Only the group's signals changed since the last iteration's passes.
-            let r = ev.exact_and_gradient_moved(sig, k, grad, want, Some(in_group));
+            // Only the signals of the group's agents that moved changed since the last
+            // iteration's passes.
+            let r = ev.exact_and_gradient_moved(sig, k, grad, want, Some(moved));
             (r, qp_s, tt.elapsed().as_secs_f64())
         });
         self.qp_s += qp_s;

@@ -529,6 +529,46 @@ fn told_who_moved_the_planner_pass_compares_no_one_else_and_computes_the_same() 
 }
 
 #[test]
+fn a_pass_told_who_moved_leaves_their_copies_behind_and_the_next_compares_them() {
+    // Told that agents 0, 1 and 2 moved when only 0 did (a superset, as a planner's group with
+    // a zero step), the planner's pass copies none of their signals; agent 0 then goes back to
+    // the signals it had before and a pass that is not told runs: it must count agent 0 as
+    // moved (its copy is behind), not find it equal to the copy it kept of the old signals.
+    let (m, tape) = reach_avoid(8);
+    for parallel in [false, true] {
+        let mut inc = Evaluator::incremental(&tape);
+        inc.set_parallel(parallel);
+        let s0 = random_signals(&m, 5, 1.0);
+        let per = s0.data.len() / s0.agents;
+        let (mut g, mut gw) = (s0.clone(), s0.clone());
+        let want = vec![true; 8];
+        inc.exact_and_gradient(&s0, 50.0, &mut gw, &want);
+        let mut s1 = s0.clone();
+        // (far out: agent 0's terms become the least)
+        let fresh = random_signals(&m, 6, 20.0);
+        s1.data[..per].copy_from_slice(&fresh.data[..per]);
+        let told: Vec<bool> = (0..8).map(|a| a < 3).collect();
+        let mut whole = Evaluator::new(&tape);
+        let (e1, v1) = inc.exact_and_gradient_moved(&s1, 50.0, &mut gw, &want, Some(&told));
+        assert_eq!(e1.to_bits(), whole.exact(&s1).to_bits());
+        assert_eq!(v1.to_bits(), whole.gradient(&s1, 50.0, &mut g).to_bits());
+        assert_wanted_gradients(&want, &gw, &g, true);
+        let (e0, e1) = (whole.exact(&s0), whole.exact(&s1));
+        assert_ne!(
+            e0.to_bits(),
+            e1.to_bits(),
+            "the move changes the robustness"
+        );
+        // Back to the first signals, not told: every pass kind compares again.
+        assert_eq!(inc.exact(&s0).to_bits(), e0.to_bits());
+        let v0 = whole.gradient(&s0, 50.0, &mut g);
+        assert_eq!(inc.gradient(&s0, 50.0, &mut gw).to_bits(), v0.to_bits());
+        let (e, v) = inc.exact_and_gradient(&s0, 50.0, &mut gw, &want);
+        assert_eq!((e.to_bits(), v.to_bits()), (e0.to_bits(), v0.to_bits()));
+    }
+}
+
+#[test]
 fn incremental_passes_on_a_fleet_equal_whole_passes() {
     // reach_avoid with 8 agents and swarm with 32, moved in FBDL's halves, with the gradient
     // for the other half; the passes on one thread and (`set_parallel`) on two, the planner's
