@@ -625,18 +625,42 @@ struct Incremental {
     skipped: usize,
     /// Root operands culled by the last smooth pass.
     culled: usize,
-    /// The `k` of the culling plans, and each root operand's `[up/k, down/k]` for it; per
-    /// block of [`BLOCK`] root operands, the largest `down/k` (+∞ if one is NaN).
+    /// The `k` of the culling plans, and each root operand's `[up/k, down/k]` for it; the
+    /// largest `down/k` (+∞ if one is NaN).
     per_k: (f64, Vec<[f64; 2]>),
-    block_down: Vec<f64>,
-    /// Per block of [`BLOCK`] root operands, the least lower bound of the ones the exact pass
-    /// skips (+∞ when it skips none of them), from the skipping plan.
-    block_low: Vec<f64>,
+    most_down: f64,
+    /// The skipping plan's candidates ([`Candidates`]), the largest `up + down` of a root
+    /// operand (+∞ if one is NaN), and per group its positions among the root's operands
+    /// (`gpos[gstart[g]..gstart[g + 1]]`; those of a shared instruction are in `spos`).
+    cands: Candidates,
+    most_up_down: f64,
+    gstart: Vec<usize>,
+    gpos: Vec<u32>,
+    spos: Vec<u32>,
 }
 
-/// Root operands per block of the culling plan: a block whose skipped terms are all certainly
-/// negligible (by their least lower bound and largest `down/k`) is not looked at term by term.
-const BLOCK: usize = 64;
+/// The root operands that the skipping plan and the culling plan look at one by one. At its
+/// last full scan the skipping plan drew a line `t` (the least upper bound `M` then, plus a
+/// margin): the *candidates* are the operands whose lower bound is at most `t`. An operand's
+/// bound changes only when it is re-bounded, and then its flag is renewed, so every other
+/// operand's lower bound is above `t`. While the least upper bound over the candidates stays
+/// at most `t` (and within half the margin of the scan's), it is `M` over all of them, the
+/// others are all skipped (their lower bound is above `t`, so above `M`), and — the margin
+/// being twice `(CUT + 1)/k` plus the largest smoothing bounds — all of them are certainly
+/// negligible in the culling plan (checked there, sample by sample). So both plans look at the
+/// candidates only: in a D = 256 swarm about 1,500 of 33,000 terms, the pairs a few lanes
+/// apart. Otherwise the plan scans every operand and draws the line again.
+struct Candidates {
+    flag: Vec<bool>,
+    list: Vec<u32>,
+    /// The line, the `M` of the full scan that drew it and the `k` of its margin (NaN before
+    /// the first scan).
+    t: f64,
+    m: f64,
+    k: f64,
+    /// Full scans so far.
+    scans: usize,
+}
 
 /// The agents each instruction reads, in one array (instruction `i`'s are
 /// `agents[start[i]..start[i + 1]]`): the incremental passes scan them for every instruction,
@@ -1282,6 +1306,12 @@ impl<'t> Evaluator<'t> {
         (a, f, self.inc.as_ref().map_or(0, |i| i.parallel_bounds))
     }
 
+    /// How many of the skipping plans scanned every term of the top-level conjunction (the
+    /// others looked at its candidates only, see [`Evaluator::exact_and_gradient`]).
+    pub fn full_scans(&self) -> usize {
+        self.inc.as_ref().map_or(0, |i| i.cands.scans)
+    }
+
     /// The terms of the mission's top-level conjunction (the root's operands when it is a
     /// `min`, else the root alone), in tape order: what [`crate::ir::Coupling::terms`] lists.
     pub fn terms(&self) -> Vec<SlotId> {
@@ -1335,6 +1365,32 @@ impl<'t> Evaluator<'t> {
             .map(|s| bpos[s.index()])
             .collect();
         let bprog = Bounds::of(tape, &bpos, &groups, (&bbody, &bterm));
+        // (each group's positions among the root's operands; a shared term's apart)
+        let (mut gstart, mut spos) = (vec![0usize; ng + 1], Vec::new());
+        for (j, &g) in groups.pos.iter().enumerate() {
+            if groups.of[groups.top[g as usize] as usize] == SHARED {
+                spos.push(j as u32);
+            } else {
+                gstart[g as usize + 1] += 1;
+            }
+        }
+        for g in 0..ng {
+            gstart[g + 1] += gstart[g];
+        }
+        let mut fill = gstart.clone();
+        let mut gpos = vec![0u32; gstart[ng]];
+        for (j, &g) in groups.pos.iter().enumerate() {
+            if groups.of[groups.top[g as usize] as usize] != SHARED {
+                gpos[fill[g as usize]] = j as u32;
+                fill[g as usize] += 1;
+            }
+        }
+        let most = |xs: &[f64]| {
+            let nan = xs.iter().any(|x| x.is_nan());
+            let m = xs.iter().copied().fold(0.0, f64::max);
+            if nan { f64::INFINITY } else { m }
+        };
+        let most_up_down = most(&rterms.up) + most(&rterms.down);
         let ainstrs = (0..tape.agents)
             .map(|a| {
                 groups
@@ -1400,8 +1456,19 @@ impl<'t> Evaluator<'t> {
             skipping: false,
             skipped: 0,
             per_k: (f64::NAN, Vec::new()),
-            block_down: Vec::new(),
-            block_low: Vec::new(),
+            most_down: f64::INFINITY,
+            cands: Candidates {
+                flag: Vec::new(),
+                list: Vec::new(),
+                t: f64::NAN,
+                m: f64::NAN,
+                k: f64::NAN,
+                scans: 0,
+            },
+            most_up_down,
+            gstart,
+            gpos,
+            spos,
         });
         ev
     }
@@ -1415,7 +1482,9 @@ impl<'t> Evaluator<'t> {
     /// and to the gradient in a whole pass, so the result is bit-identical (docs/performance.md).
     /// Before that, its exact pass skips the terms whose interval bound is certainly above
     /// the minimum ([`Evaluator::skipped`]): the minimum of the others is the same, bit for
-    /// bit, and culling counts a skipped term with its lower bound.
+    /// bit, and culling counts a skipped term with its lower bound. Both plans look at the
+    /// terms near the minimum only, scanning every term when those leave a line drawn at the
+    /// last such scan ([`Evaluator::full_scans`]).
     pub fn exact_and_gradient(
         &mut self,
         sig: &Signals,
@@ -1447,7 +1516,7 @@ impl<'t> Evaluator<'t> {
             inc.hint.clear();
             inc.hint.extend_from_slice(hint.unwrap_or(&[]));
         }
-        self.plan_skipping(sig);
+        self.plan_skipping(sig, k);
         let exact = self.exact(sig);
         self.plan_culling(k);
         let smooth = self.gradient_for(sig, k, grad, want);
@@ -1468,7 +1537,7 @@ impl<'t> Evaluator<'t> {
     /// the minimum, so the minimum over the others is the mission's exact robustness, bit
     /// for bit. The bounds are rigorous in floating point: each is computed with the same
     /// operations, in the same order, as the value it bounds, and rounding is monotone.
-    fn plan_skipping(&mut self, sig: &Signals) {
+    fn plan_skipping(&mut self, sig: &Signals, k: f64) {
         let tape = self.tape;
         let Some(mut inc) = self.inc.take() else {
             return;
@@ -1599,14 +1668,31 @@ impl<'t> Evaluator<'t> {
         let told = inc.hinting;
         (inc.bsig).update(&sig.data, &inc.moved, whole, &inc.read, told);
         let (bnd, rpos) = (&inc.bnd, &inc.rpos);
-        let out = (&mut inc.ekept, &mut inc.ekept_list, &mut inc.block_low);
+        // The candidates' margin (see [`Candidates`]): +∞ (all are candidates) without a
+        // finite positive k or with unbounded smoothing.
+        let margin = if k.is_finite() && k > 0.0 {
+            2.0 * ((CUT + 1.0) / k + inc.most_up_down / k)
+        } else {
+            f64::INFINITY
+        };
+        let (gstart, gpos) = (&inc.gstart, &inc.gpos);
+        // (a full scan after bounding every instruction; else the terms re-bounded: those
+        // of the groups bounded again, and the shared ones)
+        let rebounded = (!whole).then(|| {
+            (inc.work.iter())
+                .flat_map(|&(g, _)| &gpos[gstart[g as usize]..gstart[g as usize + 1]])
+                .chain(&inc.spos)
+                .map(|&j| j as usize)
+        });
+        let out = (&mut inc.ekept, &mut inc.ekept_list);
+        let plan = (&mut inc.cands, margin, k);
         match inc.rrun {
             // (the terms' bounds one run: read as it is, not through their places)
             Some(r0) => {
                 let run = &bnd[r0..r0 + rpos.len()];
-                skip_scan(rpos.len(), |j| run[j], out);
+                plan_terms(rpos.len(), |j| run[j], rebounded, plan, out);
             }
-            None => skip_scan(rpos.len(), |j| bnd[rpos[j]], out),
+            None => plan_terms(rpos.len(), |j| bnd[rpos[j]], rebounded, plan, out),
         }
         inc.skipped = rpos.len() - inc.ekept_list.len();
         if inc.skipped > 0 {
@@ -1655,13 +1741,10 @@ impl<'t> Evaluator<'t> {
                     .zip(&rt.down)
                     .map(|(u, d)| [u / k, d / k])
                     .collect();
-                inc.block_down = (inc.per_k.1.chunks(BLOCK))
-                    .map(|c| {
-                        let nan = c.iter().any(|pk| pk[1].is_nan());
-                        let most = c.iter().map(|pk| pk[1]).fold(f64::NEG_INFINITY, f64::max);
-                        if nan { f64::INFINITY } else { most }
-                    })
-                    .collect();
+                let c = &inc.per_k.1;
+                let nan = c.iter().any(|pk| pk[1].is_nan());
+                let most = c.iter().map(|pk| pk[1]).fold(f64::NEG_INFINITY, f64::max);
+                inc.most_down = if nan { f64::INFINITY } else { most };
             }
             let (rt, val, per_k) = (&inc.rterms, &self.val, &inc.per_k.1);
             let (elist, kept) = (&inc.ekept_list, &mut inc.kept);
@@ -1701,25 +1784,19 @@ impl<'t> Evaluator<'t> {
                     (0..xs.len()).for_each(|j| term(j, kept, list));
                     continue;
                 }
-                // Block by block: one whose skipped terms are all certainly negligible (each
-                // one's `low` is at least the block's least bound less its largest down/k,
-                // and the test is monotone in `low`, in floating point too) is looked at in
-                // its kept terms only.
-                let mut e = 0;
-                for (b, (&bl, &bd)) in inc.block_low.iter().zip(&inc.block_down).enumerate() {
-                    let end = ((b + 1) * BLOCK).min(xs.len());
-                    let all_negligible = k * ((bl - bd) - ustar) > CULL_EXPONENT;
-                    if all_negligible {
-                        while e < elist.len() && (elist[e] as usize) < end {
-                            term(elist[e] as usize, kept, list);
-                            e += 1;
-                        }
-                    } else {
-                        (b * BLOCK..end).for_each(|j| term(j, kept, list));
-                        while e < elist.len() && (elist[e] as usize) < end {
-                            e += 1;
-                        }
-                    }
+                // The terms not candidates of the skipping plan are all skipped, with lower
+                // bounds above its line: each one's `low` is at least the line less the
+                // largest down/k, and the test is monotone in `low` (in floating point too),
+                // so when that passes they are all certainly negligible and only the
+                // candidates are looked at.
+                let line = inc.cands.t - inc.most_down;
+                if k * (line - ustar) > CULL_EXPONENT {
+                    inc.cands
+                        .list
+                        .iter()
+                        .for_each(|&j| term(j as usize, kept, list));
+                } else {
+                    (0..xs.len()).for_each(|j| term(j, kept, list));
                 }
             }
             if cfg!(debug_assertions) {
@@ -1738,7 +1815,10 @@ impl<'t> Evaluator<'t> {
                         *a |= !negligible;
                     }
                 }
-                debug_assert!(all == *inc.kept, "the culling plan's blocks kept otherwise");
+                debug_assert!(
+                    all == *inc.kept,
+                    "the culling plan's candidates kept otherwise"
+                );
             }
             if !one {
                 let list = &mut inc.kept_list;
@@ -2951,35 +3031,103 @@ fn adjoint_order(
     }
 }
 
+/// Whether a lower bound `l` is certainly above `x` (a NaN one never is).
+fn above(l: f64, x: f64) -> bool {
+    l > x
+}
+
 /// The skipping plan's scan of the `n` root operands' bounds (`bound(j)`): the least upper
-/// bound `M`; which operands are kept (flags, and their positions ascending), those whose lower
-/// bound is not certainly above `M` (a NaN one never is); and per block of [`BLOCK`] operands
-/// the least lower bound of those skipped (+∞ when none is).
+/// bound `M`, and which operands are kept (flags, and their positions ascending): those whose
+/// lower bound is not certainly above `M` (a NaN one never is).
 fn skip_scan(
     n: usize,
     bound: impl Fn(usize) -> [f64; 2],
-    (ekept, list, block_low): (&mut Vec<bool>, &mut Vec<u32>, &mut Vec<f64>),
-) {
+    (ekept, list): (&mut Vec<bool>, &mut Vec<u32>),
+) -> f64 {
     let m = least(n, |j| bound(j)[1]);
     ekept.clear();
     list.clear();
-    block_low.clear();
-    for b0 in (0..n).step_by(BLOCK) {
-        // (the block's least skipped bound in four runs, in registers)
-        let mut low = [f64::INFINITY; 4];
-        for q in (b0..n.min(b0 + BLOCK)).step_by(4) {
-            for (i, li) in low.iter_mut().enumerate().take(n - q) {
-                let l = bound(q + i)[0];
-                let skip = l > m;
-                if skip {
-                    *li = li.min(l);
-                } else {
-                    list.push((q + i) as u32);
-                }
-                ekept.push(!skip);
+    for j in 0..n {
+        let skip = above(bound(j)[0], m);
+        if !skip {
+            list.push(j as u32);
+        }
+        ekept.push(!skip);
+    }
+    m
+}
+
+/// The skipping plan over the `n` root operands (`bound(j)`): which the exact pass keeps, as
+/// [`skip_scan`] says, from the candidates ([`Candidates`]) when `rebounded` lists the
+/// operands re-bounded since the last plan and the line still holds; else from a full scan,
+/// which draws the line again (`M` plus `margin`, for the culling plans of `k`).
+fn plan_terms(
+    n: usize,
+    bound: impl Fn(usize) -> [f64; 2],
+    rebounded: Option<impl Iterator<Item = usize>>,
+    (c, margin, k): (&mut Candidates, f64, f64),
+    (ekept, list): (&mut Vec<bool>, &mut Vec<u32>),
+) {
+    let mut full = rebounded.is_none() || c.k.to_bits() != k.to_bits() || c.flag.len() != n;
+    let mut m = f64::NAN;
+    if let (false, Some(rebounded)) = (full, rebounded) {
+        let mut changed = false;
+        for j in rebounded {
+            // (a NaN bound is never certainly above)
+            let cand = !above(bound(j)[0], c.t);
+            changed |= cand != c.flag[j];
+            if cand && !c.flag[j] {
+                c.list.push(j as u32);
+            }
+            c.flag[j] = cand;
+        }
+        if changed {
+            let flag = &c.flag;
+            c.list.retain(|&j| flag[j as usize]);
+            c.list.sort_unstable();
+            c.list.dedup();
+        }
+        m = least(c.list.len(), |i| bound(c.list[i] as usize)[1]);
+        // (the line holds while the candidates' least upper bound is below it, and within half
+        // the margin of the scan's, for the culling plan)
+        full = !(m <= c.t && (m - c.m).abs() <= margin / 2.0);
+    }
+    if full {
+        let m = skip_scan(n, &bound, (ekept, list));
+        c.t = m + margin;
+        (c.m, c.k) = (m, k);
+        c.scans += 1;
+        c.flag.clear();
+        c.list.clear();
+        for j in 0..n {
+            let cand = !above(bound(j)[0], c.t);
+            c.flag.push(cand);
+            if cand {
+                c.list.push(j as u32);
             }
         }
-        block_low.push(low[0].min(low[1]).min(low[2].min(low[3])));
+        return;
+    }
+    for &j in list.iter() {
+        ekept[j as usize] = false;
+    }
+    list.clear();
+    for &j in &c.list {
+        if !above(bound(j as usize)[0], m) {
+            list.push(j);
+            ekept[j as usize] = true;
+        }
+    }
+    if cfg!(debug_assertions) {
+        // (every operand: the same `M` and the same kept ones; the others above the line)
+        let (mut e, mut l) = (Vec::new(), Vec::new());
+        let all = skip_scan(n, &bound, (&mut e, &mut l));
+        debug_assert!(
+            all == m && e == *ekept && l == *list,
+            "the candidates plan otherwise"
+        );
+        let above = (0..n).all(|j| c.flag[j] || bound(j)[0] > c.t);
+        debug_assert!(above, "a term not a candidate is not above the line");
     }
 }
 

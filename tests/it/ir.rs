@@ -2,6 +2,7 @@
 //! implementation of the contract's semantics, smoothing bounds, and adjoint gradients.
 
 use proptest::prelude::*;
+use stlc::ir::eval::signals_from_positions;
 use stlc::ir::{Evaluator, Signals, Smoothing};
 use stlc::sema::{
     AgentId, Axis, Cmp, Formula, FormulaKind as F, Mission, Signal, Term, TermKind as T,
@@ -565,6 +566,59 @@ fn a_pass_told_who_moved_leaves_their_copies_behind_and_the_next_compares_them()
         assert_eq!(inc.gradient(&s0, 50.0, &mut gw).to_bits(), v0.to_bits());
         let (e, v) = inc.exact_and_gradient(&s0, 50.0, &mut gw, &want);
         assert_eq!((e.to_bits(), v.to_bits()), (e0.to_bits(), v0.to_bits()));
+    }
+}
+
+#[test]
+fn the_planner_pass_over_candidates_equals_whole_passes_as_uavs_close_in() {
+    // swarm with 16 lanes flown straight ahead; one UAV per step drifts sideways a little
+    // (UAV 4 towards UAV 9, then back, the others a hair), so that pairs a few lanes apart
+    // come within the skipping plan's line and leave it again while the plan keeps its
+    // candidates (no full scan): the planner's pass must equal whole passes all along.
+    let (m, tape) = bundled("swarm", 16);
+    let n = m.samples;
+    let lanes = |shift: &[f64]| -> Vec<Vec<[f64; 3]>> {
+        (0..16)
+            .map(|a| {
+                (0..n)
+                    .map(|k| {
+                        let t = k as f64 / (n - 1) as f64;
+                        [a as f64 * 0.6 + shift[a] * t, 3.0 * t, 1.0]
+                    })
+                    .collect()
+            })
+            .collect()
+    };
+    for parallel in [false, true] {
+        let mut inc = Evaluator::incremental(&tape);
+        inc.set_parallel(parallel);
+        let mut shift = vec![0.0; 16];
+        let s = signals_from_positions(&lanes(&shift), n);
+        let (mut g, mut gw) = (s.clone(), s.clone());
+        let want = vec![true; 16];
+        inc.exact_and_gradient(&s, 50.0, &mut gw, &want);
+        let steps = 60;
+        for step in 0..steps {
+            let a = if step % 2 == 0 { 4 } else { (step * 5) % 16 };
+            // (UAV 4 out to 2.4 m and back; the others ±5 mm)
+            shift[a] = if a == 4 {
+                2.4 * (1.0 - ((step as f64 / 30.0) - 1.0).abs())
+            } else {
+                0.005 * (step % 3) as f64 - 0.005
+            };
+            let s = signals_from_positions(&lanes(&shift), n);
+            let moved: Vec<bool> = (0..16).map(|b| b == a).collect();
+            let (e, v) = inc.exact_and_gradient_moved(&s, 50.0, &mut gw, &want, Some(&moved));
+            let mut whole = Evaluator::new(&tape);
+            assert_eq!(e.to_bits(), whole.exact(&s).to_bits(), "step {step}");
+            let vw = whole.gradient(&s, 50.0, &mut g);
+            assert_eq!(v.to_bits(), vw.to_bits(), "step {step}");
+            assert_wanted_gradients(&want, &gw, &g, false);
+        }
+        assert!(inc.skipped() > 0, "the exact pass skips");
+        assert!(inc.culled() > 0, "the smooth pass culls");
+        let scans = inc.full_scans();
+        assert!(scans < steps / 4, "{scans} full scans in {steps} steps");
     }
 }
 
