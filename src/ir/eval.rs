@@ -1029,10 +1029,16 @@ impl Groups {
     }
 
     /// Per group: whether any of the root operand positions `kept` (ascending) is of it; and
-    /// those groups in `list`, in the order of their first position.
+    /// those groups in `list`, in the order of their first position. `live` and `list` are the
+    /// last call's (or all false and empty): only the groups it listed are reset.
     fn live_from(&self, kept: &[u32], live: &mut Vec<bool>, list: &mut Vec<u32>) {
-        live.clear();
-        live.resize(self.count(), false);
+        if live.len() == self.count() {
+            list.iter().for_each(|&g| live[g as usize] = false);
+        } else {
+            live.clear();
+            live.resize(self.count(), false);
+        }
+        debug_assert!(!live.iter().any(|&l| l), "a group left live");
         list.clear();
         for &j in kept {
             let g = self.pos[j as usize];
@@ -1429,7 +1435,7 @@ impl<'t> Evaluator<'t> {
             other_stale: Stale::new(n, ng, tape.agents),
             kept: Vec::new(),
             kept_list: Vec::new(),
-            live: vec![true; ng],
+            live: vec![false; ng],
             live_list: Vec::new(),
             culling: false,
             culled: 0,
@@ -1451,7 +1457,7 @@ impl<'t> Evaluator<'t> {
             widened: vec![false; tape.agents],
             ekept: Vec::new(),
             ekept_list: Vec::new(),
-            elive: vec![true; ng],
+            elive: vec![false; ng],
             elive_list: Vec::new(),
             skipping: false,
             skipped: 0,
@@ -1726,8 +1732,14 @@ impl<'t> Evaluator<'t> {
         let root = tape.get(tape.root);
         if let (Op::Min(xs, Soft::Lse), true) = (&root.op, k.is_finite() && k > 0.0) {
             // A term is kept when at some sample of the root it is not certainly negligible.
-            inc.kept.clear();
-            inc.kept.resize(xs.len(), false);
+            // (the flags set are the last plan's list, see below)
+            if inc.kept.len() == xs.len() {
+                (inc.kept_list.iter()).for_each(|&j| inc.kept[j as usize] = false);
+            } else {
+                inc.kept.clear();
+                inc.kept.resize(xs.len(), false);
+            }
+            debug_assert!(!inc.kept.iter().any(|&k| k), "a term left kept");
             // A term the exact pass skipped has no exact value: it counts with its lower
             // bound, and not in U* (a min over fewer terms is still at least m).
             let skipped = |j: usize| inc.skipping && !inc.ekept[j];
