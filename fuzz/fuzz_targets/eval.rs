@@ -241,7 +241,9 @@ fuzz_target!(|data: &[u8]| {
             g == smooth || (g.is_nan() && smooth.is_nan()),
             "gradient pass value {g} != smooth {smooth}:\n{src}"
         );
-        // The planner's pass on an incremental evaluator, then again after agent 0 moves.
+        // The planner's pass on an incremental evaluator, then again after agent 0 moves (told
+        // so, with other agents that did not move), then back (not told: agent 0's copies
+        // were left behind by the told pass).
         let agents = m.agents.len();
         let want: Vec<bool> = (0..agents)
             .map(|_| u.arbitrary::<bool>().unwrap_or(true))
@@ -257,13 +259,21 @@ fuzz_target!(|data: &[u8]| {
                 }
             }
         }
-        for (i, sg) in [&sig, &moved].into_iter().enumerate() {
+        let told: Vec<bool> = (0..agents)
+            .map(|a| a == 0 || u.arbitrary::<bool>().unwrap_or(false))
+            .collect();
+        for (i, sg) in [&sig, &moved, &sig].into_iter().enumerate() {
             let mut whole = Evaluator::new(&tape);
             let mut gw = Signals::zeros(agents, m.samples);
-            let (e, v) = inc.exact_and_gradient(sg, k, &mut g2, &want);
+            let (e, v) = if i == 1 {
+                inc.exact_and_gradient_moved(sg, k, &mut g2, &want, Some(&told))
+            } else {
+                inc.exact_and_gradient(sg, k, &mut g2, &want)
+            };
             let (we, wv) = (whole.exact(sg), whole.gradient(sg, k, &mut gw));
             assert!(
-                e.to_bits() == we.to_bits() && (v.to_bits() == wv.to_bits() || v.is_nan() && wv.is_nan()),
+                e.to_bits() == we.to_bits()
+                    && (v.to_bits() == wv.to_bits() || v.is_nan() && wv.is_nan()),
                 "pass {i}: incremental ({e}, {v}) vs whole ({we}, {wv}):\n{src}"
             );
             for (a, &w) in want.iter().enumerate() {
@@ -272,9 +282,14 @@ fuzz_target!(|data: &[u8]| {
                 }
                 for s in [Signal::Pos, Signal::Vel, Signal::Acc] {
                     for ax in [Axis::X, Axis::Y, Axis::Z] {
-                        let (x, y) = (g2.component(AgentId(a), s, ax), gw.component(AgentId(a), s, ax));
+                        let (x, y) = (
+                            g2.component(AgentId(a), s, ax),
+                            gw.component(AgentId(a), s, ax),
+                        );
                         assert!(
-                            x.iter().zip(y).all(|(x, y)| x.to_bits() == y.to_bits() || x.is_nan() && y.is_nan()),
+                            x.iter().zip(y).all(
+                                |(x, y)| x.to_bits() == y.to_bits() || x.is_nan() && y.is_nan()
+                            ),
                             "pass {i}: incremental gradient of agent {a} differs:\n{src}"
                         );
                     }
