@@ -764,17 +764,19 @@ impl SigCopy {
                     .any(|(x, y)| x.to_bits() != y.to_bits())
             })
         };
+        // (an agent the copy has no flag for counts as behind)
+        let behind = |a: usize| self.behind.get(a).copied().unwrap_or(true);
         let mut any = false;
         for (a, m) in moved.iter_mut().enumerate() {
             *m = match hint {
                 Some(h) => {
                     debug_assert!(
-                        h[a] || self.behind[a] || !differs(a),
+                        h[a] || behind(a) || !differs(a),
                         "agent {a}'s signals changed, but it was not said to have moved"
                     );
                     h[a]
                 }
-                None => self.behind[a] || differs(a),
+                None => behind(a) || differs(a),
             };
             any |= *m;
         }
