@@ -809,6 +809,28 @@ impl SigCopy {
 /// An instruction in no group ([`Groups::of`]).
 const SHARED: u32 = u32::MAX;
 
+/// The values of `pairs` (key, value) by key, in one array: key `k`'s are
+/// `values[start[k]..start[k + 1]]`, in the order of `pairs`; keys below `keys`.
+fn by_key(
+    keys: usize,
+    pairs: impl Iterator<Item = (usize, u32)> + Clone,
+) -> (Vec<usize>, Vec<u32>) {
+    let mut start = vec![0usize; keys + 1];
+    for (k, _) in pairs.clone() {
+        start[k + 1] += 1;
+    }
+    for k in 0..keys {
+        start[k + 1] += start[k];
+    }
+    let mut fill = start.clone();
+    let mut values = vec![0u32; start[keys]];
+    for (k, v) in pairs {
+        values[fill[k]] = v;
+        fill[k] += 1;
+    }
+    (start, values)
+}
+
 /// The instructions grouped by term, so that a pass visits only the terms that read an agent
 /// that moved (or that it needs) instead of every instruction. An instruction belongs to the
 /// group of a term of the top-level conjunction when that term's subtree alone holds it; one
@@ -881,46 +903,20 @@ impl Groups {
             }
         }
         let ng = top.len();
-        let mut start = vec![0usize; ng + 1];
         let mut shared = Vec::new();
         for (idx, &g) in of.iter().enumerate() {
-            if g == SHARED {
-                if !(conj && idx == root) && dead.binary_search(&(idx as u32)).is_err() {
-                    shared.push(idx as u32);
-                }
-            } else {
-                start[g as usize + 1] += 1;
+            if g == SHARED && !(conj && idx == root) && dead.binary_search(&(idx as u32)).is_err() {
+                shared.push(idx as u32);
             }
         }
-        for g in 0..ng {
-            start[g + 1] += start[g];
-        }
-        let mut fill = start.clone();
-        let mut instrs = vec![0u32; start[ng]];
-        for (idx, &g) in of.iter().enumerate() {
-            if g != SHARED {
-                instrs[fill[g as usize]] = idx as u32;
-                fill[g as usize] += 1;
-            }
-        }
+        let in_group = (of.iter().enumerate())
+            .filter(|(_, g)| **g != SHARED)
+            .map(|(idx, &g)| (g as usize, idx as u32));
+        let (start, instrs) = by_key(ng, in_group);
         // A group reads what its term reads.
-        let mut astart = vec![0usize; tape.agents + 1];
-        for &t in &top {
-            for &a in deps.get(t) {
-                astart[a as usize + 1] += 1;
-            }
-        }
-        for a in 0..tape.agents {
-            astart[a + 1] += astart[a];
-        }
-        let mut fill = astart.clone();
-        let mut agroups = vec![0u32; astart[tape.agents]];
-        for (g, &t) in top.iter().enumerate() {
-            for &a in deps.get(t) {
-                agroups[fill[a as usize]] = g as u32;
-                fill[a as usize] += 1;
-            }
-        }
+        let reading = (top.iter().enumerate())
+            .flat_map(|(g, &t)| deps.get(t).iter().map(move |&a| (a as usize, g as u32)));
+        let (astart, agroups) = by_key(tape.agents, reading);
         Groups {
             bstart: Vec::new(),
             tstart: Vec::new(),
@@ -1374,25 +1370,15 @@ impl<'t> Evaluator<'t> {
             .collect();
         let bprog = Bounds::of(tape, &bpos, &groups, (&bbody, &bterm));
         // (each group's positions among the root's operands; a shared term's apart)
-        let (mut gstart, mut spos) = (vec![0usize; ng + 1], Vec::new());
-        for (j, &g) in groups.pos.iter().enumerate() {
-            if groups.of[groups.top[g as usize] as usize] == SHARED {
-                spos.push(j as u32);
-            } else {
-                gstart[g as usize + 1] += 1;
-            }
-        }
-        for g in 0..ng {
-            gstart[g + 1] += gstart[g];
-        }
-        let mut fill = gstart.clone();
-        let mut gpos = vec![0u32; gstart[ng]];
-        for (j, &g) in groups.pos.iter().enumerate() {
-            if groups.of[groups.top[g as usize] as usize] != SHARED {
-                gpos[fill[g as usize]] = j as u32;
-                fill[g as usize] += 1;
-            }
-        }
+        let shared_term = |g: u32| groups.of[groups.top[g as usize] as usize] == SHARED;
+        let spos = (groups.pos.iter().enumerate())
+            .filter(|(_, g)| shared_term(**g))
+            .map(|(j, _)| j as u32)
+            .collect();
+        let positions = (groups.pos.iter().enumerate())
+            .filter(|(_, g)| !shared_term(**g))
+            .map(|(j, &g)| (g as usize, j as u32));
+        let (gstart, gpos) = by_key(ng, positions);
         let most = |xs: &[f64]| {
             let nan = xs.iter().any(|x| x.is_nan());
             let m = xs.iter().copied().fold(0.0, f64::max);
