@@ -644,11 +644,11 @@ struct Incremental {
 /// margin): the *candidates* are the operands whose lower bound is at most `t`. An operand's
 /// bound changes only when it is re-bounded, and then its flag is renewed, so every other
 /// operand's lower bound is above `t`. While the least upper bound over the candidates stays
-/// at most `t` (and within half the margin of the scan's), it is `M` over all of them, the
+/// at most `t` (and within half the margin of the scan's), it is `M` over all operands, the
 /// others are all skipped (their lower bound is above `t`, so above `M`), and — the margin
-/// being twice `(CUT + 1)/k` plus the largest smoothing bounds — all of them are certainly
+/// being twice `(CUT + 1)/k` and the largest `up/k` and `down/k` — all of them are certainly
 /// negligible in the culling plan (checked there, sample by sample). So both plans look at the
-/// candidates only: in a D = 256 swarm about 1,500 of 33,000 terms, the pairs a few lanes
+/// candidates only: in a D = 256 swarm about 1,000 of 33,000 terms, the pairs a few lanes
 /// apart. Otherwise the plan scans every operand and draws the line again.
 struct Candidates {
     flag: Vec<bool>,
