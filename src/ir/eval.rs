@@ -625,15 +625,15 @@ struct Incremental {
     skipped: usize,
     /// Root operands culled by the last smooth pass.
     culled: usize,
-    /// The `k` of the culling plans, and each root operand's `[up/k, down/k]` for it; the
-    /// largest `down/k` (+∞ if one is NaN).
+    /// The `k` of the culling plans, and each root operand's `[up/k, down/k]` for it.
     per_k: (f64, Vec<[f64; 2]>),
-    most_down: f64,
-    /// The skipping plan's candidates ([`Candidates`]), the largest `up + down` of a root
-    /// operand (+∞ if one is NaN), and per group its positions among the root's operands
-    /// (`gpos[gstart[g]..gstart[g + 1]]`; those of a shared instruction are in `spos`).
+    /// The largest `up` and `down` of a root operand (+∞ if one is NaN; divided by a `k > 0`,
+    /// the largest of the quotients, rounding being monotone).
+    most: [f64; 2],
+    /// The skipping plan's candidates ([`Candidates`]), and per group its positions among the
+    /// root's operands (`gpos[gstart[g]..gstart[g + 1]]`; those of a shared instruction are in
+    /// `spos`).
     cands: Candidates,
-    most_up_down: f64,
     gstart: Vec<usize>,
     gpos: Vec<u32>,
     spos: Vec<u32>,
@@ -1384,7 +1384,7 @@ impl<'t> Evaluator<'t> {
             let m = xs.iter().copied().fold(0.0, f64::max);
             if nan { f64::INFINITY } else { m }
         };
-        let most_up_down = most(&rterms.up) + most(&rterms.down);
+        let most = [most(&rterms.up), most(&rterms.down)];
         let ainstrs = (0..tape.agents)
             .map(|a| {
                 groups
@@ -1450,7 +1450,7 @@ impl<'t> Evaluator<'t> {
             skipping: false,
             skipped: 0,
             per_k: (f64::NAN, Vec::new()),
-            most_down: f64::INFINITY,
+            most,
             cands: Candidates {
                 flag: Vec::new(),
                 list: Vec::new(),
@@ -1459,7 +1459,6 @@ impl<'t> Evaluator<'t> {
                 k: f64::NAN,
                 scans: 0,
             },
-            most_up_down,
             gstart,
             gpos,
             spos,
@@ -1665,7 +1664,7 @@ impl<'t> Evaluator<'t> {
         // The candidates' margin (see [`Candidates`]): +∞ (all are candidates) without a
         // finite positive k or with unbounded smoothing.
         let margin = if k.is_finite() && k > 0.0 {
-            2.0 * ((CUT + 1.0) / k + inc.most_up_down / k)
+            2.0 * ((CUT + 1.0) / k + (inc.most[0] + inc.most[1]) / k)
         } else {
             f64::INFINITY
         };
@@ -1741,10 +1740,6 @@ impl<'t> Evaluator<'t> {
                     .zip(&rt.down)
                     .map(|(u, d)| [u / k, d / k])
                     .collect();
-                let c = &inc.per_k.1;
-                let nan = c.iter().any(|pk| pk[1].is_nan());
-                let most = c.iter().map(|pk| pk[1]).fold(f64::NEG_INFINITY, f64::max);
-                inc.most_down = if nan { f64::INFINITY } else { most };
             }
             let (rt, val, per_k) = (&inc.rterms, &self.val, &inc.per_k.1);
             let (elist, kept) = (&inc.ekept_list, &mut inc.kept);
@@ -1780,17 +1775,13 @@ impl<'t> Evaluator<'t> {
                     }
                 };
                 let list = &mut inc.kept_list;
-                if !inc.skipping {
-                    (0..xs.len()).for_each(|j| term(j, kept, list));
-                    continue;
-                }
-                // The terms not candidates of the skipping plan are all skipped, with lower
-                // bounds above its line: each one's `low` is at least the line less the
-                // largest down/k, and the test is monotone in `low` (in floating point too),
-                // so when that passes they are all certainly negligible and only the
-                // candidates are looked at.
-                let line = inc.cands.t - inc.most_down;
-                if k * (line - ustar) > CULL_EXPONENT {
+                // When the exact pass skipped, the terms not candidates of its plan are all
+                // skipped, with lower bounds above its line: each one's `low` is at least the
+                // line less the largest down/k, and the test is monotone in `low` (in floating
+                // point too), so when that passes they are all certainly negligible and only
+                // the candidates are looked at.
+                let line = inc.cands.t - inc.most[1] / k;
+                if inc.skipping && k * (line - ustar) > CULL_EXPONENT {
                     inc.cands
                         .list
                         .iter()
@@ -1946,7 +1937,6 @@ impl<'t> Evaluator<'t> {
         }
         let any = whole
             || if inc.moved_known {
-                // (the skipping plan compared them with the same signals as this buffer's)
                 // (the hint's: debug builds check the others against this buffer's copy)
                 if cfg!(debug_assertions) {
                     let mut again = vec![false; inc.moved.len()];
@@ -3126,8 +3116,8 @@ fn plan_terms(
             all == m && e == *ekept && l == *list,
             "the candidates plan otherwise"
         );
-        let above = (0..n).all(|j| c.flag[j] || bound(j)[0] > c.t);
-        debug_assert!(above, "a term not a candidate is not above the line");
+        let outside = (0..n).all(|j| c.flag[j] || above(bound(j)[0], c.t));
+        debug_assert!(outside, "a term not a candidate is not above the line");
     }
 }
 
@@ -3189,8 +3179,8 @@ struct Bounds {
     /// list) and where its body, term and list start. The groups of one formula differ only
     /// in the places of the shared loads they read, so a fleet's thousands of pair terms have
     /// one template: re-bounding a group reads one entry and a list of a few places instead
-    /// of a record per instruction (at D = 256 most of the evaluator's misses beyond the
-    /// cache were those records).
+    /// of a record per instruction (at D = 256 those records were 46% of the evaluator's
+    /// misses beyond the 32 MB cache).
     group: Vec<GroupBounds>,
     tstart: Vec<usize>,
     tcode: Vec<BoundOp>,

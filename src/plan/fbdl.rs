@@ -25,6 +25,7 @@
 //! same whatever the thread count. The bookkeeping is the [`Recorder`] the centralized
 //! solver uses too.
 
+use super::active_set::same_bits;
 use super::agent::{Agent, Exchange, Shared};
 use super::outcome::{Plan, Progress, Projections, QpFailures, StopReason, satisfies};
 use super::record::Recorder;
@@ -497,10 +498,8 @@ impl Fleet for InProcess<'_, '_> {
                     .for_each(step);
             }
             // (bit for bit: the same waypoints give the same signals)
-            let same =
-                |x: &[f64], y: &[f64]| x.iter().zip(y).all(|(a, b)| a.to_bits() == b.to_bits());
             for &a in group {
-                moved[a] = !same(fleet[a].waypoints(), ex.waypoints(a));
+                moved[a] = !same_bits(fleet[a].waypoints(), ex.waypoints(a));
                 if moved[a] {
                     ex.publish(a, fleet[a].waypoints());
                 }
