@@ -74,8 +74,10 @@ pub struct Polytope {
     /// The rows again, column by column (`cols[c * m + i]` is row `i`'s entry `c`): every
     /// row's product with a point in one pass that the compiler vectorizes across rows.
     cols: Arc<[f64]>,
-    lo: Vec<f64>,
-    hi: Vec<f64>,
+    /// The bounds (reference counted too: polytopes of agents that start at the same
+    /// coordinate have the same).
+    lo: Arc<[f64]>,
+    hi: Arc<[f64]>,
 }
 
 impl Polytope {
@@ -102,21 +104,28 @@ impl Polytope {
             n,
             rows: unit.into(),
             cols,
-            lo: l,
-            hi: h,
+            lo: l.into(),
+            hi: h.into(),
         }
     }
 
-    /// Makes this polytope hold `other`'s copy of the rows if they are the same, bit for bit
-    /// (then nothing else changes); returns whether they were.
+    /// Makes this polytope hold `other`'s copy of the rows if they are the same, bit for bit,
+    /// and `other`'s copies of the bounds if those are (then nothing else changes); returns
+    /// whether the rows were.
     pub fn share(&mut self, other: &Polytope) -> bool {
-        let same = self.n == other.n
-            && (Arc::ptr_eq(&self.rows, &other.rows) || same_bits(&self.rows, &other.rows));
+        let same = self.n == other.n && share_run(&mut self.rows, &other.rows);
         if same {
-            self.rows = Arc::clone(&other.rows);
             self.cols = Arc::clone(&other.cols);
         }
+        if share_run(&mut self.lo, &other.lo) {
+            share_run(&mut self.hi, &other.hi);
+        }
         same
+    }
+
+    /// The bits of the bounds (what [`Polytope::share`] compares to share them).
+    pub(crate) fn bound_bits(&self) -> impl Iterator<Item = u64> + '_ {
+        self.lo.iter().chain(self.hi.iter()).map(|x| x.to_bits())
     }
 
     /// Every row's product with `x` into `out`, each summed left to right from −0, as
@@ -136,6 +145,12 @@ impl Polytope {
     #[cfg(test)]
     pub(crate) fn row_data(&self) -> &[f64] {
         &self.rows
+    }
+
+    /// The lower bounds (for tests of [`Polytope::share`]).
+    #[cfg(test)]
+    pub(crate) fn lower_data(&self) -> &[f64] {
+        &self.lo
     }
 
     /// The number of variables.
@@ -249,6 +264,16 @@ thread_local! {
 /// Whether two runs hold the same numbers, bit for bit.
 pub(crate) fn same_bits(a: &[f64], b: &[f64]) -> bool {
     a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+}
+
+/// Makes `mine` hold `other`'s copy of a run if they are the same, bit for bit; returns
+/// whether they were.
+pub(crate) fn share_run(mine: &mut Arc<[f64]>, other: &Arc<[f64]>) -> bool {
+    let same = Arc::ptr_eq(mine, other) || same_bits(mine, other);
+    if same {
+        *mine = Arc::clone(other);
+    }
+    same
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {

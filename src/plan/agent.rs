@@ -14,6 +14,8 @@ use super::active_set::Polytope;
 use super::outcome::{Projections, QpFailures};
 use super::qp::{AxisQp, Outcome, Projector, Rows};
 use super::{PlanError, Problem};
+use std::collections::HashMap;
+use std::collections::hash_map::Entry;
 
 /// One vehicle of FBDL.
 pub struct Agent {
@@ -65,12 +67,24 @@ impl Agent {
     /// Makes the agents' projections hold one copy of each distinct constraint matrix
     /// ([`AxisQp::share`]): in a plan every agent and axis has the same rows (they depend on
     /// the spline map only), so a fleet of `D` reads one matrix instead of `3 D` of them,
-    /// which keeps a large fleet's projections in the cache. The same answers, bit for bit.
+    /// which keeps a large fleet's projections in the cache. The bounds depend on the start
+    /// coordinate too: the projections of agents that start at the same coordinate on an axis
+    /// (found by the bounds' bits) hold one copy of them. The same answers, bit for bit.
     pub fn share_matrices(agents: &mut [Agent]) {
         let mut distinct: Vec<(Rows, Option<Polytope>)> = Vec::new();
+        let mut bounds: HashMap<Vec<u64>, (Rows, Option<Polytope>)> = HashMap::new();
         for qp in agents.iter_mut().flat_map(|a| a.qps.iter_mut()) {
             if !distinct.iter().any(|(r, p)| qp.share_with(r, p.as_ref())) {
                 distinct.push(qp.matrices());
+            }
+            match bounds.entry(qp.bound_bits()) {
+                Entry::Occupied(e) => {
+                    let (r, p) = e.get();
+                    qp.share_with(r, p.as_ref());
+                }
+                Entry::Vacant(e) => {
+                    e.insert(qp.matrices());
+                }
             }
         }
     }

@@ -30,7 +30,7 @@
 //! ([`Rows::pull_back`]): a no-op or a 1e-12-sized shrink for the active-set answer, about
 //! 1e-8 for clarabel's.
 
-use super::active_set::{ActiveSet, Failure, PRODS, Polytope, same_bits};
+use super::active_set::{ActiveSet, Failure, PRODS, Polytope, share_run};
 use crate::traj::SplineMap;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
@@ -50,7 +50,9 @@ pub struct Limits {
 /// The dense rows `A x ≤ b` of one agent's polytope on one axis, over its waypoints
 /// `x = [p¹ .. p^N]`: what every answer is checked and pulled back against. `A` depends on
 /// the spline map only (and on whether the axis has a workspace), so every agent and axis of
-/// a plan can hold one reference-counted copy of it ([`AxisQp::share`]).
+/// a plan can hold one reference-counted copy of it ([`AxisQp::share`]); `b` and `A` times the
+/// hover point depend on the start coordinate too, so agents that start at the same
+/// coordinate on an axis (a row of UAVs at one height) can hold one copy of those.
 #[derive(Clone, Debug)]
 pub struct Rows {
     n: usize,
@@ -59,11 +61,11 @@ pub struct Rows {
     /// The upper sides again, column by column (`cols[c * m/2 + i]` is pair `i`'s entry `c`):
     /// every pair's product with a point in one pass vectorized across rows.
     cols: Arc<[f64]>,
-    b: Vec<f64>,
+    b: Arc<[f64]>,
     /// The start: the hover point is `x = p⁰` everywhere.
     p0: f64,
     /// `A` times the hover point.
-    a_hover: Vec<f64>,
+    a_hover: Arc<[f64]>,
 }
 
 /// How far (m) the relaxed answer may leave the workspace at a sample before the full QP is
@@ -191,22 +193,33 @@ impl Rows {
             n,
             a: a.into(),
             cols,
-            b,
+            b: b.into(),
             p0,
-            a_hover,
+            a_hover: a_hover.into(),
         })
     }
 
-    /// Makes these rows hold `other`'s copy of `A` if it is the same, bit for bit (then
-    /// nothing else changes); returns whether it was.
+    /// Makes these rows hold `other`'s copy of `A` if it is the same, bit for bit, and
+    /// `other`'s copies of `b` and `A` times the hover point if those are (then nothing else
+    /// changes); returns whether `A` was.
     pub fn share(&mut self, other: &Rows) -> bool {
-        let same =
-            self.n == other.n && (Arc::ptr_eq(&self.a, &other.a) || same_bits(&self.a, &other.a));
+        let same = self.n == other.n && share_run(&mut self.a, &other.a);
         if same {
-            self.a = Arc::clone(&other.a);
             self.cols = Arc::clone(&other.cols);
         }
+        if self.p0.to_bits() == other.p0.to_bits() && share_run(&mut self.b, &other.b) {
+            share_run(&mut self.a_hover, &other.a_hover);
+        }
         same
+    }
+
+    /// The bits of `b` and of `A` times the hover point (what [`Rows::share`] compares to
+    /// share them).
+    pub(crate) fn bound_bits(&self) -> impl Iterator<Item = u64> + '_ {
+        self.b
+            .iter()
+            .chain(self.a_hover.iter())
+            .map(|x| x.to_bits())
     }
 
     /// Makes every one of `rows` hold one copy of each distinct `A` among them
@@ -345,7 +358,7 @@ impl Rows {
     pub fn violation(&self, x: &[f64]) -> f64 {
         self.a
             .chunks_exact(self.n.max(1))
-            .zip(&self.b)
+            .zip(self.b.iter())
             .map(|(row, b)| dot(row, x) - b)
             .fold(f64::NEG_INFINITY, f64::max)
     }
@@ -480,6 +493,15 @@ impl AxisQp {
             _ => false,
         };
         shared && poly
+    }
+
+    /// The bits of its bounds (the rows' and the polytope's, [`Rows::share`],
+    /// [`Polytope::share`]): projections with the same can share them.
+    pub fn bound_bits(&self) -> Vec<u64> {
+        let poly = self.active.as_ref().map(|a| a.polytope());
+        (self.rows.bound_bits())
+            .chain(poly.into_iter().flat_map(|p| p.bound_bits()))
+            .collect()
     }
 
     /// What [`AxisQp::share_with`] takes: its rows and polytope (reference-counted copies).
@@ -738,7 +760,21 @@ mod tests {
         let mut d = AxisQp::new(&other, 0.5, &lim(ws), Projector::ActiveSet).unwrap();
         assert!(!d.share(&a));
         assert!(!Arc::ptr_eq(&a.rows.a, &d.rows.a));
-        // The shared projection answers what its own matrices answer, bit for bit, warm
+        // The bounds are shared by a projection with the same start and limits only.
+        let lower = |q: &AxisQp| q.active.as_ref().unwrap().polytope().lower_data().as_ptr();
+        assert!(!Arc::ptr_eq(&a.rows.b, &b.rows.b) && lower(&a) != lower(&b));
+        let mut twin =
+            AxisQp::new(&map, -1.2, &lim(Some((-3.0, 1.0))), Projector::ActiveSet).unwrap();
+        assert!(!Arc::ptr_eq(&twin.rows.b, &b.rows.b) && lower(&twin) != lower(&b));
+        assert_eq!(twin.bound_bits(), b.bound_bits());
+        assert_ne!(a.bound_bits(), b.bound_bits());
+        assert!(twin.share(&b));
+        assert!(
+            Arc::ptr_eq(&twin.rows.b, &b.rows.b)
+                && Arc::ptr_eq(&twin.rows.a_hover, &b.rows.a_hover)
+        );
+        assert_eq!(lower(&twin), lower(&b));
+        // The shared projections answer what their own matrices answer, bit for bit, warm
         // starts included.
         let n = map.segments;
         let current = b.rows().hover();
@@ -746,13 +782,13 @@ mod tests {
             let z: Vec<f64> = (0..n)
                 .map(|j| -1.2 + (0.37 * (t * n + j) as f64).sin() * 0.4 * (j + 1) as f64)
                 .collect();
-            let (mut x, mut y) = (vec![0.0; n], vec![0.0; n]);
-            assert_eq!(
-                b.project(&z, &current, &mut x),
-                own.project(&z, &current, &mut y)
-            );
+            let (mut x, mut y, mut w) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+            let mine = own.project(&z, &current, &mut y);
+            assert_eq!(b.project(&z, &current, &mut x), mine);
+            assert_eq!(twin.project(&z, &current, &mut w), mine);
             let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
             assert_eq!(bits(&x), bits(&y), "point {t}");
+            assert_eq!(bits(&w), bits(&y), "point {t}");
         }
     }
 
