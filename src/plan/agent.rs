@@ -186,3 +186,41 @@ impl Exchange for Shared {
         &self.y[b * self.per_agent..(b + 1) * self.per_agent]
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_row_of_uavs_shares_the_bounds_of_the_axes_it_starts_alike_on() {
+        // swarm's UAVs start on a row along x, all at y = 0 and z = 1.
+        let study = &crate::bench::suite("scale:16").unwrap()[0];
+        let inst = crate::bench::instance(study, 1).unwrap();
+        let p = Problem::new(&inst.mission, &inst.tape, inst.starts.clone()).unwrap();
+        let mut fleet: Vec<Agent> = (0..p.agents())
+            .map(|a| Agent::new(&p, a, Projector::ActiveSet).unwrap())
+            .collect();
+        let bounds = |f: &[Agent], l: usize| -> Vec<*const f64> {
+            f.iter()
+                .map(|a| a.qps[l].rows().bound_data().as_ptr())
+                .collect()
+        };
+        let distinct = |v: Vec<*const f64>| {
+            let mut v = v;
+            v.sort();
+            v.dedup();
+            v.len()
+        };
+        let n = p.agents();
+        assert!((0..3).all(|l| distinct(bounds(&fleet, l)) == n));
+        Agent::share_matrices(&mut fleet);
+        assert_eq!(distinct(bounds(&fleet, 0)), n, "x: every start its own");
+        assert_eq!(distinct(bounds(&fleet, 1)), 1, "y: one copy");
+        assert_eq!(distinct(bounds(&fleet, 2)), 1, "z: one copy");
+        // (and one matrix for every agent and axis)
+        let rows: Vec<*const f64> = (fleet.iter())
+            .flat_map(|a| a.qps.iter().map(|q| q.rows().row_data().as_ptr()))
+            .collect();
+        assert_eq!(distinct(rows), 1);
+    }
+}

@@ -233,6 +233,18 @@ impl Rows {
         }
     }
 
+    /// `b` (for tests of [`Rows::share`]).
+    #[cfg(test)]
+    pub(crate) fn bound_data(&self) -> &[f64] {
+        &self.b
+    }
+
+    /// `A` (for tests of [`Rows::share`]).
+    #[cfg(test)]
+    pub(crate) fn row_data(&self) -> &[f64] {
+        &self.a
+    }
+
     /// The number of waypoints per axis (the variables).
     pub fn dim(&self) -> usize {
         self.n
