@@ -70,6 +70,8 @@ pub struct Evaluator<'t> {
     /// Whether a gradient pass restricted to some agents leaves the others' parts of the
     /// gradient as they were instead of zeroing them ([`Evaluator::leave_unwanted`]).
     leave_unwanted: bool,
+    /// Debug builds: a whole-tape evaluator that checks the drift bounds ([`Drift`]).
+    check: Option<Box<Evaluator<'t>>>,
 }
 
 /// Scratch of the window, until and release instructions (forward and adjoint).
@@ -637,6 +639,7 @@ struct Incremental {
     gstart: Vec<usize>,
     gpos: Vec<u32>,
     spos: Vec<u32>,
+    drift: Drift,
 }
 
 /// The root operands that the skipping plan and the culling plan look at one by one. At its
@@ -660,6 +663,144 @@ struct Candidates {
     k: f64,
     /// Full scans so far.
     scans: usize,
+}
+
+/// Skipping by the terms' last exact values, when the caller tells how far each agent's
+/// signals moved ([`Evaluator::exact_and_gradient_drifted`]). Every instruction is Lipschitz
+/// in the largest change of a signal value it reads (sup norm over the samples and the
+/// agents; a load 1, an affine `Σ|w| L`, a Euclidean norm `√(Σ L²)`, min, max, windows,
+/// until and release the largest of their operands'), and its evaluation in floating point
+/// is within `R × max(1, magnitude)` of the same formula computed exactly on the same
+/// inputs (`R` from the affines' and norms' roundings, the magnitude the largest bound of its
+/// group, see [`lipschitz`]). So a term whose value `v` was computed when its agents' told
+/// drifts summed to `at`, and whose group's bounds then and now have magnitudes `m₀`, `m₁`,
+/// is now within `v ± (L × (Σ drift − at) + R (max(1, m₀) + max(1, m₁)))`: the *drift
+/// bound*. A term whose drift bound is above the least upper bound is skipped like one whose
+/// interval bound is: its value is left as it was, and stays the anchor of the next plans.
+struct Drift {
+    /// Per root operand: `L` and `R` (NaN for a shared term: never skipped by drift).
+    lip: Vec<f64>,
+    round: Vec<f64>,
+    /// Per agent: the sum of the drifts it was told (rounded up).
+    total: Vec<f64>,
+    /// Per root operand: whether its value in the exact buffer is an anchor, the sum of its
+    /// agents' totals when it was computed (rounded down), and its group's magnitude then.
+    anchored: Vec<bool>,
+    at: Vec<f64>,
+    mag: Vec<f64>,
+    /// Whether any is anchored.
+    some: bool,
+    /// This call's drifts, and whether it told them.
+    told: Vec<f64>,
+    telling: bool,
+    /// Whether the next exact pass is the one the last plan anchored its terms for.
+    planned: bool,
+    /// Root operands the last plan skipped by their drift bound (not by their interval), and
+    /// those operands with their drift bound's low end, ascending (for the culling plan).
+    skipped: usize,
+    low: Vec<(u32, f64)>,
+    /// Drift plans so far.
+    plans: usize,
+    /// Scratch of a plan: per kept term, its magnitude, its drift bound and its agents' totals.
+    scratch: Vec<[f64; 4]>,
+    /// Debug builds: the signals of the last call, to check the told drifts.
+    last: Vec<f64>,
+}
+
+/// Debug builds check the drift bounds against a whole exact pass on tapes of up to this many
+/// instructions.
+const DRIFT_CHECK: usize = 100_000;
+const DRIFT_EVERY: usize = 4;
+
+/// The next double above (`up`) or below a value, as `f64::next_up` and `f64::next_down`
+/// (stable only since Rust 1.86; this crate builds with 1.85): ±∞ and NaN as they are.
+pub(crate) trait Ulp {
+    fn up(self) -> Self;
+    fn down(self) -> Self;
+}
+
+impl Ulp for f64 {
+    fn up(self) -> f64 {
+        if self.is_nan() || self == f64::INFINITY {
+            self
+        } else if self == 0.0 {
+            f64::from_bits(1)
+        } else if self > 0.0 {
+            f64::from_bits(self.to_bits() + 1)
+        } else {
+            f64::from_bits(self.to_bits() - 1)
+        }
+    }
+
+    fn down(self) -> f64 {
+        -(-self).up()
+    }
+}
+
+/// The unit roundoff.
+const UNIT: f64 = f64::EPSILON / 2.0;
+
+/// `γₙ = n u / (1 − n u)`, the bound on the relative error of `n` roundings.
+fn gamma(n: usize) -> f64 {
+    let nu = n as f64 * UNIT;
+    nu / (1.0 - nu)
+}
+
+/// Per instruction: its Lipschitz constant in the largest change of a signal value it reads,
+/// and its rounding coefficient `R` (its exact-mode value in floating point is within `R ×
+/// max(1, M)` of the formula computed exactly on the same inputs, when every value of it and
+/// of the instructions it reads is at most `M` in magnitude). Both rounded up by far more
+/// than their own rounding.
+fn lipschitz(tape: &Tape) -> (Vec<f64>, Vec<f64>) {
+    let n = tape.instrs.len();
+    let (mut lip, mut round) = (vec![0.0f64; n], vec![0.0f64; n]);
+    let up = |x: f64| (x * (1.0 + 1e-9)).up();
+    for (i, ins) in tape.instrs.iter().enumerate() {
+        let (l, r) = match &ins.op {
+            Op::Load { .. } => (1.0, 0.0),
+            Op::Const(_) => (0.0, 0.0),
+            Op::Affine { c, terms } => {
+                // c, then += w x for each: a product and a sum each
+                let sw: f64 = terms.iter().map(|(_, w)| w.abs()).sum();
+                let l: f64 = terms.iter().map(|(x, w)| w.abs() * lip[x.index()]).sum();
+                let r: f64 = terms.iter().map(|(x, w)| w.abs() * round[x.index()]).sum();
+                let local = gamma(2 * terms.len() + 2) * (c.abs() + sw);
+                (l, r + local)
+            }
+            Op::Norm(v) => {
+                let l = v.iter().map(|x| lip[x.index()].powi(2)).sum::<f64>().sqrt();
+                // (the norm moves by at most √3 times its components' largest move; three
+                // squares, two sums and a root)
+                let r = v.iter().map(|x| round[x.index()]).fold(0.0, f64::max);
+                (l, 3f64.sqrt() * (r + gamma(6) * 3.0))
+            }
+            op @ (Op::Min(..)
+            | Op::Max(..)
+            | Op::WinMin { .. }
+            | Op::WinMax { .. }
+            | Op::Until { .. }
+            | Op::Release { .. }) => {
+                let ops = op.operands();
+                let l = ops.iter().map(|x| lip[x.index()]).fold(0.0, f64::max);
+                let r = ops.iter().map(|x| round[x.index()]).fold(0.0, f64::max);
+                (l, r)
+            }
+        };
+        lip[i] = up(l);
+        round[i] = up(r);
+    }
+    (lip, round)
+}
+
+/// The sum of `xs`, rounded up (`down`: rounded down) at each step.
+fn sum_dir(xs: impl Iterator<Item = f64>, down: bool) -> f64 {
+    xs.fold(0.0, |s, x| {
+        if down {
+            (s + x).down()
+        } else {
+            (s + x).up()
+        }
+    })
 }
 
 /// The agents each instruction reads, in one array (instruction `i`'s are
@@ -1242,6 +1383,7 @@ impl<'t> Evaluator<'t> {
             parallel: false,
             second: None,
             leave_unwanted: false,
+            check: None,
         }
     }
 
@@ -1394,6 +1536,37 @@ impl<'t> Evaluator<'t> {
                     .sum()
             })
             .collect();
+        let (lip, round) = lipschitz(tape);
+        let nterms = groups.pos.len();
+        let terms = tape.get(tape.root).op.operands();
+        // (no drift bound for a shared term, nor when the root is not a conjunction)
+        let conj = groups.conj && terms.len() == nterms;
+        let (tlip, tround) = (0..nterms)
+            .map(|j| {
+                if !conj || shared_term(groups.pos[j]) {
+                    (f64::NAN, f64::NAN)
+                } else {
+                    (lip[terms[j].index()], round[terms[j].index()])
+                }
+            })
+            .unzip();
+        let drift = Drift {
+            lip: tlip,
+            round: tround,
+            total: vec![0.0; tape.agents],
+            anchored: vec![false; nterms],
+            at: vec![0.0; nterms],
+            mag: vec![0.0; nterms],
+            some: false,
+            told: Vec::new(),
+            telling: false,
+            planned: false,
+            skipped: 0,
+            low: Vec::new(),
+            scratch: Vec::new(),
+            plans: 0,
+            last: Vec::new(),
+        };
         ev.inc = Some(Incremental {
             deps,
             rterms,
@@ -1462,6 +1635,7 @@ impl<'t> Evaluator<'t> {
             gstart,
             gpos,
             spos,
+            drift,
         });
         ev
     }
@@ -1523,6 +1697,41 @@ impl<'t> Evaluator<'t> {
         (exact, smooth)
     }
 
+    /// [`Evaluator::exact_and_gradient_moved`] told, besides who moved, how far: `drift[a]` is
+    /// at least the largest change of any signal value of agent `a` the tape reads since the
+    /// last call (0 for one that did not move; checked in debug builds). Then the exact pass
+    /// also skips the terms whose value when last computed, moved by at most what the drifts
+    /// since allow (and the rounding), is certainly above the minimum ([`Drift`],
+    /// [`Evaluator::drift_skipped`]): the same results, bit for bit, in fewer evaluations when
+    /// the agents move little against the gaps between the terms.
+    pub fn exact_and_gradient_drifted(
+        &mut self,
+        sig: &Signals,
+        k: f64,
+        grad: &mut Signals,
+        want: &[bool],
+        moved: &[bool],
+        drift: &[f64],
+    ) -> (f64, f64) {
+        if let Some(inc) = self.inc.as_mut() {
+            let d = &mut inc.drift;
+            d.telling = drift.len() == self.tape.agents && self.foreign.is_none();
+            d.told.clear();
+            d.told.extend_from_slice(drift);
+        }
+        let r = self.exact_and_gradient_moved(sig, k, grad, want, Some(moved));
+        if let Some(inc) = self.inc.as_mut() {
+            inc.drift.telling = false;
+        }
+        r
+    }
+
+    /// Root operands the exact pass of the last [`Evaluator::exact_and_gradient_drifted`]
+    /// skipped by their drift bound (those its interval bound skipped are not counted).
+    pub fn drift_skipped(&self) -> usize {
+        self.inc.as_ref().map_or(0, |i| i.drift.skipped)
+    }
+
     /// Bounds every instruction's exact values from the ranges of the signals it reads
     /// (interval arithmetic, one pass over the instructions instead of their samples), and
     /// decides which terms of the top-level conjunction the next exact pass may skip: those
@@ -1548,6 +1757,39 @@ impl<'t> Evaluator<'t> {
             inc.bsig.compare(&sig.data, &mut inc.moved, &inc.read, hint);
         }
         inc.moved_known = inc.hinting && !whole;
+        // The told drifts count when the hint does (and the signals' layout is the last
+        // call's); else no anchor holds past the next exact pass.
+        let drifting = inc.drift.telling && inc.hinting && !whole;
+        if cfg!(debug_assertions) {
+            let d = &mut inc.drift;
+            if drifting && d.last.len() == sig.data.len() {
+                for a in 0..tape.agents {
+                    for r in inc.read.ranges(a, sig.data.len() / tape.agents.max(1)) {
+                        let most = (sig.data[r.clone()].iter().zip(&d.last[r]))
+                            .map(|(x, y)| (x - y).abs())
+                            .fold(0.0, f64::max);
+                        debug_assert!(most <= d.told[a], "agent {a} drifted more than told");
+                    }
+                }
+            }
+            d.last.clear();
+            d.last.extend_from_slice(&sig.data);
+        }
+        if drifting {
+            let d = &mut inc.drift;
+            for (t, &x) in d.total.iter_mut().zip(&d.told) {
+                // (a NaN drift makes the total NaN: no drift bound of its terms holds again)
+                if x != 0.0 {
+                    *t = if x >= 0.0 {
+                        (*t + x).up()
+                    } else {
+                        f64::NAN
+                    };
+                }
+            }
+        }
+        inc.drift.planned = drifting;
+        inc.drift.skipped = 0;
         {
             let Incremental {
                 deps,
@@ -1687,7 +1929,141 @@ impl<'t> Evaluator<'t> {
             }
             None => plan_terms(rpos.len(), |j| bnd[rpos[j]], rebounded, plan, out),
         }
-        inc.skipped = rpos.len() - inc.ekept_list.len();
+        // The drift bounds of the terms the intervals keep (see [`Drift`]).
+        let root = tape.get(tape.root);
+        let exact_held = inc.key == Some(Key::Exact) || inc.other_key == Some(Key::Exact);
+        if inc.drift.planned && root.hi - root.lo == 1 && exact_held {
+            let in_val = inc.key == Some(Key::Exact);
+            let Incremental {
+                other,
+                most,
+                drift: d,
+                rterms: rt,
+                ekept,
+                ekept_list: list,
+                deps,
+                groups,
+                bnd,
+                bprog,
+                bbody,
+                bterm,
+                rpos,
+                rrun,
+                ..
+            } = &mut inc;
+            let val = if in_val { &self.val[..] } else { &other[..] };
+            let terms = root.op.operands();
+            let bound = |j: usize| match *rrun {
+                Some(r0) => bnd[r0 + j],
+                None => bnd[rpos[j]],
+            };
+            let now = |j: usize, down: bool| {
+                sum_dir(
+                    deps.get(terms[j].index())
+                        .iter()
+                        .map(|&a| d.total[a as usize]),
+                    down,
+                )
+            };
+            let mag = |j: usize| {
+                let g = groups.pos[j] as usize;
+                let ext = bprog.ext_of(g).iter().map(|&p| &bnd[p as usize]);
+                (bnd[bbody[g]..bbody[g + 1]].iter())
+                    .chain(&bnd[bterm[g]..bterm[g + 1]])
+                    .chain(ext)
+                    .map(|b| b[0].abs().max(b[1].abs()))
+                    .fold(0.0, f64::max)
+            };
+            // Per kept term: its magnitude now, the ends of its drift bound when anchored, and
+            // its agents' totals now (rounded down, its anchor if it is computed).
+            let sample = root.lo;
+            d.scratch.clear();
+            let mut m = f64::INFINITY;
+            for &j in list.iter() {
+                let j = j as usize;
+                // (the intervals' least upper bound is over the kept terms, which hold it)
+                m = m.min(bound(j)[1]);
+                if d.lip[j].is_nan() {
+                    d.scratch.push([f64::NAN; 4]);
+                    continue;
+                }
+                let now_mag = mag(j);
+                let (mut lo, mut hi) = (f64::NAN, f64::NAN);
+                if d.anchored[j] {
+                    let moved = (now(j, false) - d.at[j]).up();
+                    let r = d.round[j] * (d.mag[j].max(1.0) + now_mag.max(1.0));
+                    let margin = ((d.lip[j] * moved + r) * (1.0 + 1e-9)).up();
+                    let v = rt.value(val, j, sample);
+                    (lo, hi) = ((v - margin).down(), (v + margin).up());
+                    // (a NaN end is no bound: min ignores it)
+                    m = m.min(hi);
+                }
+                d.scratch.push([now_mag, lo, hi, now(j, true)]);
+            }
+            // (debug builds, on tapes of up to DRIFT_CHECK instructions, one plan in
+            // DRIFT_EVERY: every drift bound against the term's value in a whole exact pass)
+            d.plans += 1;
+            if cfg!(debug_assertions)
+                && tape.instrs.len() <= DRIFT_CHECK
+                && d.plans % DRIFT_EVERY == 1
+            {
+                let whole = self
+                    .check
+                    .get_or_insert_with(|| Box::new(Evaluator::new(tape)));
+                whole.exact(sig);
+                for (&j, e) in list.iter().zip(d.scratch.iter()) {
+                    let v = whole.value(terms[j as usize], sample);
+                    let [_, lo, hi, _] = *e;
+                    let holds = lo.is_nan() || hi.is_nan() || v.is_nan() || (lo <= v && v <= hi);
+                    debug_assert!(holds, "term {j}'s drift bound [{lo}, {hi}] misses {v}");
+                }
+            }
+            // A term is skipped when its drift bound is above that least upper bound, and so
+            // far above it that the culling plan finds it negligible too (else the smooth pass
+            // computes it anyway, and its exact value, cheaper, may let the culling drop it):
+            // `k (lo − down/k − (m + max up/k)) > CUT`, `m + max up/k` being at least the
+            // culling plan's `U*`.
+            let cull = |j: usize, lo: f64| {
+                k.is_finite() && k > 0.0 && {
+                    let ustar = m + most[0] / k;
+                    k * (lo - rt.down[j] / k - ustar) > CULL_EXPONENT
+                }
+            };
+            let before = list.len();
+            let Drift {
+                scratch,
+                anchored,
+                at,
+                mag: amag,
+                low,
+                some,
+                lip,
+                ..
+            } = d;
+            low.clear();
+            let mut pos = 0;
+            list.retain(|&j| {
+                let (j, [now_mag, lo, _, sum]) = (j as usize, scratch[pos]);
+                pos += 1;
+                if above(lo, m) && cull(j, lo) {
+                    ekept[j] = false;
+                    low.push((j as u32, lo));
+                    return false;
+                }
+                // (kept: computed by the coming pass, so anchored now)
+                if !lip[j].is_nan() {
+                    *some = true;
+                    anchored[j] = true;
+                    at[j] = sum;
+                    amag[j] = now_mag;
+                }
+                true
+            });
+            d.skipped = before - list.len();
+        } else {
+            inc.drift.planned = false;
+        }
+        inc.skipped = inc.rpos.len() - inc.ekept_list.len();
         if inc.skipped > 0 {
             inc.groups
                 .live_from(&inc.ekept_list, &mut inc.elive, &mut inc.elive_list);
@@ -1746,9 +2122,19 @@ impl<'t> Evaluator<'t> {
             let one = root.hi - root.lo == 1;
             // A term's least smooth value at `sample`: from its exact value, or its lower
             // bound when the exact pass skipped it.
+            // (a term skipped by its drift bound: the larger of its two lower bounds)
+            let dlow = |j: usize| {
+                let d = &inc.drift;
+                if d.skipped == 0 {
+                    return f64::NEG_INFINITY;
+                }
+                d.low
+                    .binary_search_by_key(&(j as u32), |e| e.0)
+                    .map_or(f64::NEG_INFINITY, |i| d.low[i].1)
+            };
             let low = |j: usize, sample: usize| {
                 let exact = if skipped(j) {
-                    inc.bnd[inc.rpos[j]][0]
+                    inc.bnd[inc.rpos[j]][0].max(dlow(j))
                 } else {
                     rt.value(val, j, sample)
                 };
@@ -1931,6 +2317,15 @@ impl<'t> Evaluator<'t> {
         let culling = inc.culling && matches!(mode, Mode::Smooth(_));
         let skipping = inc.skipping && mode == Mode::Exact;
         let whole = inc.key.is_none() || inc.sig.stale(&sig.data);
+        if mode == Mode::Exact {
+            // An exact pass that no drift plan anchored may change any term's value (and a
+            // whole one leaves the skipped terms' unset): no anchor holds after it.
+            if (whole || !inc.drift.planned) && inc.drift.some {
+                inc.drift.anchored.fill(false);
+                inc.drift.some = false;
+            }
+            inc.drift.planned = false;
+        }
         if !inc.hinting {
             // Not within `exact_and_gradient`: its next call compares every agent.
             inc.hint_ok = false;
@@ -3414,6 +3809,15 @@ impl Bounds {
         }
     }
 
+    /// The places of the shared instructions group `g` reads.
+    fn ext_of(&self, g: usize) -> &[u32] {
+        let end = self
+            .group
+            .get(g + 1)
+            .map_or(self.ext.len(), |n| n.ext as usize);
+        &self.ext[self.group[g].ext as usize..end]
+    }
+
     /// Instruction `i`'s bound into `bnd` (a load's is left as it is).
     fn write(&self, i: usize, bnd: &mut [[f64; 2]]) {
         if let Some((p, b)) = self.bound(i, |q| bnd[q]) {
@@ -3808,6 +4212,26 @@ pub fn signals_from_positions(p: &[Vec<[f64; 3]>], samples: usize) -> Signals {
 #[cfg(test)]
 mod tests {
     use super::{least, range};
+
+    #[test]
+    fn ulp_steps_are_the_next_doubles() {
+        use super::Ulp;
+        assert_eq!(1.0f64.up(), 1.0 + f64::EPSILON);
+        assert_eq!(1.0f64.down(), 1.0 - f64::EPSILON / 2.0);
+        assert_eq!((-1.0f64).up(), -1.0 + f64::EPSILON / 2.0);
+        assert_eq!(0.0f64.up().to_bits(), 1);
+        assert_eq!((-0.0f64).up().to_bits(), 1);
+        assert_eq!(0.0f64.down(), -f64::from_bits(1));
+        assert_eq!(f64::MAX.up(), f64::INFINITY);
+        assert_eq!(f64::NEG_INFINITY.up(), f64::MIN);
+        assert_eq!(f64::INFINITY.up(), f64::INFINITY);
+        assert_eq!(f64::NEG_INFINITY.down(), f64::NEG_INFINITY);
+        assert!(f64::NAN.up().is_nan() && f64::NAN.down().is_nan());
+        for x in [1e-300, 3.7, -2.5e10, f64::MIN_POSITIVE] {
+            assert!(x.up() > x && x.down() < x);
+            assert_eq!(x.up().down(), x);
+        }
+    }
 
     #[test]
     fn a_range_and_a_least_in_four_runs_are_the_one_chain_fold() {

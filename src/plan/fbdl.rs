@@ -340,6 +340,8 @@ pub(crate) struct InProcess<'p, 't> {
     /// them as they were, e.g. with a zero gradient: then neither their signals nor what
     /// reads them is recomputed).
     moved: Vec<bool>,
+    /// Scratch: how far each agent's signals moved in this iteration (0 if not).
+    drift: Vec<f64>,
     /// The run's best point.
     abest: Vec<f64>,
     qp_s: f64,
@@ -382,6 +384,7 @@ impl<'p, 't> InProcess<'p, 't> {
             want: vec![false; agents],
             in_group: vec![false; agents],
             moved: vec![false; agents],
+            drift: vec![0.0; agents],
             abest: hover,
             qp_s: 0.0,
             tape_s: 0.0,
@@ -468,6 +471,7 @@ impl Fleet for InProcess<'_, '_> {
             want,
             in_group,
             moved,
+            drift,
             ev,
             ..
         } = self;
@@ -511,19 +515,24 @@ impl Fleet for InProcess<'_, '_> {
             // are updated (the buffer is the evaluator's alone).
             let per = sig.data.len() / sig.agents.max(1);
             let (ex, data) = (&*ex, &mut sig.data);
+            // (and how far: the drift of each, for the evaluator's drift bounds)
+            drift.iter_mut().for_each(|d| *d = 0.0);
             if serial {
                 for &a in group.iter().filter(|&&a| moved[a]) {
-                    p.fill_agent_only(ex.waypoints(a), &mut data[a * per..(a + 1) * per], loaded);
+                    let run = &mut data[a * per..(a + 1) * per];
+                    drift[a] = p.fill_agent_drift(ex.waypoints(a), run, loaded);
                 }
             } else {
-                data.par_chunks_mut(per)
+                (data.par_chunks_mut(per).zip(drift.par_iter_mut()))
                     .enumerate()
                     .filter(|(a, _)| moved[*a])
-                    .for_each(|(a, run)| p.fill_agent_only(ex.waypoints(a), run, loaded));
+                    .for_each(|(a, (run, d))| {
+                        *d = p.fill_agent_drift(ex.waypoints(a), run, loaded)
+                    });
             }
             // Only the signals of the group's agents that moved changed since the last
-            // iteration's passes.
-            let r = ev.exact_and_gradient_moved(sig, k, grad, want, Some(moved));
+            // iteration's passes, each by at most its drift.
+            let r = ev.exact_and_gradient_drifted(sig, k, grad, want, moved, drift);
             (r, qp_s, tt.elapsed().as_secs_f64())
         });
         self.qp_s += qp_s;

@@ -622,6 +622,109 @@ fn the_planner_pass_over_candidates_equals_whole_passes_as_uavs_close_in() {
     }
 }
 
+/// The largest change of each agent's signal values from `old` to `new` (what the planner
+/// tells [`Evaluator::exact_and_gradient_drifted`]).
+fn drifts(old: &Signals, new: &Signals) -> Vec<f64> {
+    let per = new.data.len() / new.agents;
+    (0..new.agents)
+        .map(|a| {
+            (new.data[a * per..(a + 1) * per].iter())
+                .zip(&old.data[a * per..(a + 1) * per])
+                .map(|(x, y)| (x - y).abs())
+                .fold(0.0, f64::max)
+        })
+        .collect()
+}
+
+#[test]
+fn the_drifted_pass_equals_whole_passes_and_skips_by_the_terms_last_values() {
+    // swarm with 16 lanes, the whole row swinging 1.5 m sideways and back as it flies (so
+    // the UAVs' ranges overlap and the intervals keep the pairs of UAVs lanes apart, whose
+    // values are far above the minimum: what the drift bounds skip); per step one UAV moves
+    // a little (a few mm, the moves of a planner's step), and every fifth step UAV 4 bulges
+    // 6 cm more towards UAV 5 mid-flight (back in its lane at the end, so its goal term
+    // stays), until their pair is the minimum, then back. The pass told the drifts must
+    // equal whole passes all along, and skip terms by drift; debug builds check every drift
+    // bound of every plan against a whole pass (with the bound's margin taken as 0 this
+    // fails: checked).
+    let (m, tape) = bundled("swarm", 16);
+    let n = m.samples;
+    let lanes = |shift: &[f64], lift: &[f64]| -> Vec<Vec<[f64; 3]>> {
+        (0..16)
+            .map(|a| {
+                (0..n)
+                    .map(|k| {
+                        let t = k as f64 / (n - 1) as f64;
+                        let bulge = (std::f64::consts::PI * t).sin();
+                        let swing = 1.5 * (2.0 * std::f64::consts::PI * t).sin();
+                        let x = a as f64 * 0.6 + swing + shift[a] * bulge;
+                        [x, 3.0 * t, 1.0 + lift[a] * bulge]
+                    })
+                    .collect()
+            })
+            .collect()
+    };
+    for parallel in [false, true] {
+        let mut inc = Evaluator::incremental(&tape);
+        inc.set_parallel(parallel);
+        let (mut shift, mut lift) = (vec![0.0; 16], vec![0.0; 16]);
+        let mut s = signals_from_positions(&lanes(&shift, &lift), n);
+        let (mut g, mut gw) = (s.clone(), s.clone());
+        let want = vec![true; 16];
+        inc.exact_and_gradient(&s, 50.0, &mut gw, &want);
+        let (steps, mut by_drift, mut skipping_steps) = (80, 0, 0);
+        for step in 0..steps {
+            let a = if step % 5 == 0 { 4 } else { (step * 7) % 16 };
+            if a == 4 {
+                shift[4] += if step < 40 { 0.06 } else { -0.06 };
+            } else {
+                lift[a] += 0.004 * ((step % 3) as f64 - 1.0);
+            }
+            let next = signals_from_positions(&lanes(&shift, &lift), n);
+            let drift = drifts(&s, &next);
+            s = next;
+            let moved: Vec<bool> = (0..16).map(|b| b == a).collect();
+            let (e, v) = inc.exact_and_gradient_drifted(&s, 50.0, &mut gw, &want, &moved, &drift);
+            let mut whole = Evaluator::new(&tape);
+            assert_eq!(e.to_bits(), whole.exact(&s).to_bits(), "step {step}");
+            let vw = whole.gradient(&s, 50.0, &mut g);
+            assert_eq!(v.to_bits(), vw.to_bits(), "step {step}");
+            assert_wanted_gradients(&want, &gw, &g, false);
+            by_drift += inc.drift_skipped();
+            skipping_steps += usize::from(inc.drift_skipped() > 0);
+        }
+        assert!(
+            skipping_steps > steps / 2,
+            "{skipping_steps} of {steps} steps skip by drift"
+        );
+        assert!(by_drift > 0);
+    }
+}
+
+#[test]
+#[should_panic(expected = "drifted more than told")]
+fn a_drift_told_too_small_is_caught_in_debug_builds() {
+    let (m, tape) = bundled("swarm", 4);
+    let n = m.samples;
+    let at = |dx: f64| -> Vec<Vec<[f64; 3]>> {
+        (0..4)
+            .map(|a| {
+                (0..n)
+                    .map(|k| [a as f64 * 0.6 + dx * k as f64, 0.0, 1.0])
+                    .collect()
+            })
+            .collect()
+    };
+    let mut inc = Evaluator::incremental(&tape);
+    let s = signals_from_positions(&at(0.0), n);
+    let mut gw = s.clone();
+    let want = vec![true; 4];
+    inc.exact_and_gradient(&s, 50.0, &mut gw, &want);
+    let s2 = signals_from_positions(&at(1e-3), n);
+    let told = drifts(&s, &s2).iter().map(|d| d / 2.0).collect::<Vec<_>>();
+    inc.exact_and_gradient_drifted(&s2, 50.0, &mut gw, &want, &[true; 4], &told);
+}
+
 #[test]
 fn incremental_passes_on_a_fleet_equal_whole_passes() {
     // reach_avoid with 8 agents and swarm with 32, moved in FBDL's halves, with the gradient
