@@ -242,8 +242,8 @@ fuzz_target!(|data: &[u8]| {
             "gradient pass value {g} != smooth {smooth}:\n{src}"
         );
         // The planner's pass on an incremental evaluator, then again after agent 0 moves (told
-        // so, with other agents that did not move), then back (not told: agent 0's copies
-        // were left behind by the told pass).
+        // so, with other agents that did not move), half way back and forth again (told how
+        // far), then back (not told: agent 0's copies were left behind by the told passes).
         let agents = m.agents.len();
         let want: Vec<bool> = (0..agents)
             .map(|_| u.arbitrary::<bool>().unwrap_or(true))
@@ -262,13 +262,37 @@ fuzz_target!(|data: &[u8]| {
         let told: Vec<bool> = (0..agents)
             .map(|a| a == 0 || u.arbitrary::<bool>().unwrap_or(false))
             .collect();
-        for (i, sg) in [&sig, &moved, &sig].into_iter().enumerate() {
+        // (then agent 0 half way back and forth again, told how far: the drifted passes)
+        let mut half = moved.clone();
+        for s in [Signal::Pos, Signal::Vel, Signal::Acc] {
+            for ax in [Axis::X, Axis::Y, Axis::Z] {
+                for x in half.component_mut(AgentId(0), s, ax) {
+                    *x -= shift / 2.0;
+                }
+            }
+        }
+        let drift = |old: &Signals, new: &Signals| -> Vec<f64> {
+            let per = new.data.len() / agents.max(1);
+            (0..agents)
+                .map(|a| {
+                    (new.data[a * per..(a + 1) * per].iter())
+                        .zip(&old.data[a * per..(a + 1) * per])
+                        .map(|(x, y)| (x - y).abs())
+                        .fold(0.0, f64::max)
+                })
+                .collect()
+        };
+        let seq = [&sig, &moved, &half, &moved, &sig];
+        for (i, &sg) in seq.iter().enumerate() {
             let mut whole = Evaluator::new(&tape);
             let mut gw = Signals::zeros(agents, m.samples);
-            let (e, v) = if i == 1 {
-                inc.exact_and_gradient_moved(sg, k, &mut g2, &want, Some(&told))
-            } else {
-                inc.exact_and_gradient(sg, k, &mut g2, &want)
+            let (e, v) = match i {
+                1 => inc.exact_and_gradient_moved(sg, k, &mut g2, &want, Some(&told)),
+                2 | 3 => {
+                    let d = drift(seq[i - 1], sg);
+                    inc.exact_and_gradient_drifted(sg, k, &mut g2, &want, &told, &d)
+                }
+                _ => inc.exact_and_gradient(sg, k, &mut g2, &want),
             };
             let (we, wv) = (whole.exact(sg), whole.gradient(sg, k, &mut gw));
             assert!(
