@@ -794,13 +794,7 @@ fn lipschitz(tape: &Tape) -> (Vec<f64>, Vec<f64>) {
 
 /// The sum of `xs`, rounded up (`down`: rounded down) at each step.
 fn sum_dir(xs: impl Iterator<Item = f64>, down: bool) -> f64 {
-    xs.fold(0.0, |s, x| {
-        if down {
-            (s + x).down()
-        } else {
-            (s + x).up()
-        }
-    })
+    xs.fold(0.0, |s, x| if down { (s + x).down() } else { (s + x).up() })
 }
 
 /// The agents each instruction reads, in one array (instruction `i`'s are
@@ -1780,11 +1774,7 @@ impl<'t> Evaluator<'t> {
             for (t, &x) in d.total.iter_mut().zip(&d.told) {
                 // (a NaN drift makes the total NaN: no drift bound of its terms holds again)
                 if x != 0.0 {
-                    *t = if x >= 0.0 {
-                        (*t + x).up()
-                    } else {
-                        f64::NAN
-                    };
+                    *t = if x >= 0.0 { (*t + x).up() } else { f64::NAN };
                 }
             }
         }
