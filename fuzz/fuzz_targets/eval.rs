@@ -271,17 +271,6 @@ fuzz_target!(|data: &[u8]| {
                 }
             }
         }
-        let drift = |old: &Signals, new: &Signals| -> Vec<f64> {
-            let per = new.data.len() / agents.max(1);
-            (0..agents)
-                .map(|a| {
-                    (new.data[a * per..(a + 1) * per].iter())
-                        .zip(&old.data[a * per..(a + 1) * per])
-                        .map(|(x, y)| (x - y).abs())
-                        .fold(0.0, f64::max)
-                })
-                .collect()
-        };
         let seq = [&sig, &moved, &half, &moved, &sig];
         for (i, &sg) in seq.iter().enumerate() {
             let mut whole = Evaluator::new(&tape);
@@ -289,7 +278,7 @@ fuzz_target!(|data: &[u8]| {
             let (e, v) = match i {
                 1 => inc.exact_and_gradient_moved(sg, k, &mut g2, &want, Some(&told)),
                 2 | 3 => {
-                    let d = drift(seq[i - 1], sg);
+                    let d = sg.drifts(seq[i - 1]);
                     inc.exact_and_gradient_drifted(sg, k, &mut g2, &want, &told, &d)
                 }
                 _ => inc.exact_and_gradient(sg, k, &mut g2, &want),

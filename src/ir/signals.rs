@@ -46,6 +46,26 @@ impl Signals {
         &mut self.data[b..b + self.samples]
     }
 
+    /// Per agent, the largest change of any of its signal values from `old` (the same shape):
+    /// what [`crate::ir::Evaluator::exact_and_gradient_drifted`] is told (+∞ for an agent
+    /// with a value that is not a number in either).
+    pub fn drifts(&self, old: &Signals) -> Vec<f64> {
+        assert_eq!(self.data.len(), old.data.len(), "signals of another shape");
+        let per = self.data.len() / self.agents.max(1);
+        (0..self.agents)
+            .map(|a| {
+                let run = a * per..(a + 1) * per;
+                (self.data[run.clone()].iter())
+                    .zip(&old.data[run])
+                    .map(|(x, y)| (x - y).abs())
+                    .fold(
+                        0.0,
+                        |m, d| if d.is_nan() { f64::INFINITY } else { m.max(d) },
+                    )
+            })
+            .collect()
+    }
+
     /// Sets every value to 0.
     pub fn clear(&mut self) {
         self.data.iter_mut().for_each(|x| *x = 0.0);

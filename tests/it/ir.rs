@@ -622,20 +622,6 @@ fn the_planner_pass_over_candidates_equals_whole_passes_as_uavs_close_in() {
     }
 }
 
-/// The largest change of each agent's signal values from `old` to `new` (what the planner
-/// tells [`Evaluator::exact_and_gradient_drifted`]).
-fn drifts(old: &Signals, new: &Signals) -> Vec<f64> {
-    let per = new.data.len() / new.agents;
-    (0..new.agents)
-        .map(|a| {
-            (new.data[a * per..(a + 1) * per].iter())
-                .zip(&old.data[a * per..(a + 1) * per])
-                .map(|(x, y)| (x - y).abs())
-                .fold(0.0, f64::max)
-        })
-        .collect()
-}
-
 #[test]
 fn the_drifted_pass_equals_whole_passes_and_skips_by_the_terms_last_values() {
     // swarm with 16 lanes, the whole row swinging 1.5 m sideways and back as it flies (so
@@ -681,7 +667,7 @@ fn the_drifted_pass_equals_whole_passes_and_skips_by_the_terms_last_values() {
                 lift[a] += 0.004 * ((step % 3) as f64 - 1.0);
             }
             let next = signals_from_positions(&lanes(&shift, &lift), n);
-            let drift = drifts(&s, &next);
+            let drift = next.drifts(&s);
             s = next;
             let moved: Vec<bool> = (0..16).map(|b| b == a).collect();
             let (e, v) = inc.exact_and_gradient_drifted(&s, 50.0, &mut gw, &want, &moved, &drift);
@@ -721,7 +707,7 @@ fn a_drift_told_too_small_is_caught_in_debug_builds() {
     let want = vec![true; 4];
     inc.exact_and_gradient(&s, 50.0, &mut gw, &want);
     let s2 = signals_from_positions(&at(1e-3), n);
-    let told = drifts(&s, &s2).iter().map(|d| d / 2.0).collect::<Vec<_>>();
+    let told = s2.drifts(&s).iter().map(|d| d / 2.0).collect::<Vec<_>>();
     inc.exact_and_gradient_drifted(&s2, 50.0, &mut gw, &want, &[true; 4], &told);
 }
 
