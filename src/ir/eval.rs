@@ -672,8 +672,8 @@ struct Candidates {
 /// until and release the largest of their operands'), and its evaluation in floating point
 /// is within `R × max(1, magnitude)` of the same formula computed exactly on the same
 /// inputs (`R` from the affines' and norms' roundings, the magnitude the largest bound of its
-/// group, see [`lipschitz`]). So a term whose value `v` was computed when its agents' told
-/// drifts summed to `at`, and whose group's bounds then and now have magnitudes `m₀`, `m₁`,
+/// group and of the shared instructions, see [`lipschitz`]). So a term whose value `v` was computed when its agents' told
+/// drifts summed to `at`, and whose magnitudes (its group's and the shared bounds) then and now are `m₀`, `m₁`,
 /// is now within `v ± (L × (Σ drift − at) + R (max(1, m₀) + max(1, m₁)))`: the *drift
 /// bound*. A term whose drift bound is above the least upper bound is skipped like one whose
 /// interval bound is: its value is left as it was, and stays the anchor of the next plans.
@@ -1935,6 +1935,7 @@ impl<'t> Evaluator<'t> {
                 groups,
                 bnd,
                 bprog,
+                bpos,
                 bbody,
                 bterm,
                 rpos,
@@ -1955,14 +1956,21 @@ impl<'t> Evaluator<'t> {
                     down,
                 )
             };
+            // A term's magnitude: the largest of its group's bounds and of every shared
+            // instruction's (whose roundings its value carries too, with their operands').
+            // (bounds are never NaN: `no_nan`, `widen`)
+            let size = |b: &[f64; 2]| b[0].abs().max(b[1].abs());
+            let shared_mag = (groups.shared.iter())
+                .map(|&i| size(&bnd[bpos[i as usize]]))
+                .fold(0.0, f64::max);
             let mag = |j: usize| {
                 let g = groups.pos[j] as usize;
                 let ext = bprog.ext_of(g).iter().map(|&p| &bnd[p as usize]);
                 (bnd[bbody[g]..bbody[g + 1]].iter())
                     .chain(&bnd[bterm[g]..bterm[g + 1]])
                     .chain(ext)
-                    .map(|b| b[0].abs().max(b[1].abs()))
-                    .fold(0.0, f64::max)
+                    .map(size)
+                    .fold(shared_mag, f64::max)
             };
             // Per kept term: its magnitude now, the ends of its drift bound when anchored, and
             // its agents' totals now (rounded down, its anchor if it is computed).
