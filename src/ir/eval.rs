@@ -672,10 +672,10 @@ struct Candidates {
 /// until and release the largest of their operands'), and its evaluation in floating point
 /// is within `R × max(1, magnitude)` of the same formula computed exactly on the same
 /// inputs (`R` from the affines' and norms' roundings, the magnitude the largest bound of its
-/// group and of the shared instructions, see [`lipschitz`]). So a term whose value `v` was computed when its agents' told
-/// drifts summed to `at`, and whose magnitudes (its group's and the shared bounds) then and now are `m₀`, `m₁`,
-/// is now within `v ± (L × (Σ drift − at) + R (max(1, m₀) + max(1, m₁)))`: the *drift
-/// bound*. A term whose drift bound is above the least upper bound is skipped like one whose
+/// group and of the shared instructions, see [`lipschitz`]). So a term whose value `v` was
+/// computed when its agents' told drifts summed to `at`, and whose magnitudes then and now
+/// are `m₀`, `m₁`, is now within `v ± (L × (Σ drift − at) + R (max(1, m₀) + max(1, m₁)))`:
+/// the *drift bound*. A term whose drift bound is above the least upper bound is skipped like one whose
 /// interval bound is: its value is left as it was, and stays the anchor of the next plans.
 struct Drift {
     /// Per root operand: `L` and `R` (NaN for a shared term: never skipped by drift).
