@@ -671,12 +671,12 @@ struct Candidates {
 /// agents; a load 1, an affine `Σ|w| L`, a Euclidean norm `√(Σ L²)`, min, max, windows,
 /// until and release the largest of their operands'), and its evaluation in floating point
 /// is within `R × max(1, magnitude)` of the same formula computed exactly on the same
-/// inputs (`R` from the affines' and norms' roundings, the magnitude the largest bound of its
-/// group and of the shared instructions, see [`lipschitz`]). So a term whose value `v` was
-/// computed when its agents' told drifts summed to `at`, and whose magnitudes then and now
-/// are `m₀`, `m₁`, is now within `v ± (L × (Σ drift − at) + R (max(1, m₀) + max(1, m₁)))`:
-/// the *drift bound*. A term whose drift bound is above the least upper bound is skipped like one whose
-/// interval bound is: its value is left as it was, and stays the anchor of the next plans.
+/// inputs (`R` from the affines' and norms' roundings, the magnitude the largest of the
+/// loads' bounds, see [`lipschitz`]). So a term whose value `v` was computed when its agents'
+/// told drifts summed to `at`, with magnitudes `m₀` then and `m₁` now, is now within
+/// `v ± (L × (Σ drift − at) + R (max(1, m₀) + max(1, m₁)))`: the *drift bound*. A term whose
+/// drift bound is above the least upper bound is skipped like one whose interval bound is:
+/// its value is left as it was, and stays the anchor of the next plans.
 struct Drift {
     /// Per root operand: `L` and `R` (NaN for a shared term: never skipped by drift).
     lip: Vec<f64>,
@@ -684,7 +684,7 @@ struct Drift {
     /// Per agent: the sum of the drifts it was told (rounded up).
     total: Vec<f64>,
     /// Per root operand: whether its value in the exact buffer is an anchor, the sum of its
-    /// agents' totals when it was computed (rounded down), and its group's magnitude then.
+    /// agents' totals when it was computed (rounded down), and the signals' magnitude then.
     anchored: Vec<bool>,
     at: Vec<f64>,
     mag: Vec<f64>,
@@ -747,32 +747,39 @@ fn gamma(n: usize) -> f64 {
 }
 
 /// Per instruction: its Lipschitz constant in the largest change of a signal value it reads,
-/// and its rounding coefficient `R` (its exact-mode value in floating point is within `R ×
-/// max(1, M)` of the formula computed exactly on the same inputs, when every value of it and
-/// of the instructions it reads is at most `M` in magnitude). Both rounded up by far more
-/// than their own rounding.
+/// and its rounding coefficient `R`: its exact-mode value in floating point is within `R ×
+/// max(1, M)` of the formula computed exactly on the same inputs when every signal value it
+/// reads is at most `M` in magnitude. `R` carries each value's own bound `A × max(1, M)` (a
+/// load 1, a constant `|c|`, an affine `|c| + Σ|w| A`, a norm `√3 max A`, min, max, windows,
+/// until and release their operands' largest) into the roundings of the affines and norms
+/// that read it. All rounded up by far more than their own rounding.
 fn lipschitz(tape: &Tape) -> (Vec<f64>, Vec<f64>) {
     let n = tape.instrs.len();
-    let (mut lip, mut round) = (vec![0.0f64; n], vec![0.0f64; n]);
+    let (mut lip, mut round, mut amp) = (vec![0.0f64; n], vec![0.0f64; n], vec![0.0f64; n]);
     let up = |x: f64| (x * (1.0 + 1e-9)).up();
+    let largest =
+        |xs: &[f64], ops: &[SlotId]| ops.iter().map(|x| xs[x.index()]).fold(0.0, f64::max);
     for (i, ins) in tape.instrs.iter().enumerate() {
-        let (l, r) = match &ins.op {
-            Op::Load { .. } => (1.0, 0.0),
-            Op::Const(_) => (0.0, 0.0),
+        let (l, r, a) = match &ins.op {
+            Op::Load { .. } => (1.0, 0.0, 1.0),
+            Op::Const(c) => (0.0, 0.0, c.abs()),
             Op::Affine { c, terms } => {
                 // c, then += w x for each: a product and a sum each
-                let sw: f64 = terms.iter().map(|(_, w)| w.abs()).sum();
                 let l: f64 = terms.iter().map(|(x, w)| w.abs() * lip[x.index()]).sum();
                 let r: f64 = terms.iter().map(|(x, w)| w.abs() * round[x.index()]).sum();
-                let local = gamma(2 * terms.len() + 2) * (c.abs() + sw);
-                (l, r + local)
+                let a = c.abs()
+                    + terms
+                        .iter()
+                        .map(|(x, w)| w.abs() * amp[x.index()])
+                        .sum::<f64>();
+                (l, r + gamma(2 * terms.len() + 2) * a, a)
             }
             Op::Norm(v) => {
                 let l = v.iter().map(|x| lip[x.index()].powi(2)).sum::<f64>().sqrt();
                 // (the norm moves by at most √3 times its components' largest move; three
-                // squares, two sums and a root)
-                let r = v.iter().map(|x| round[x.index()]).fold(0.0, f64::max);
-                (l, 3f64.sqrt() * (r + gamma(6) * 3.0))
+                // squares, two sums and a root, each relative to at most √3 max A)
+                let a = 3f64.sqrt() * largest(&amp, v);
+                (l, 3f64.sqrt() * largest(&round, v) + gamma(6) * 3.0 * a, a)
             }
             op @ (Op::Min(..)
             | Op::Max(..)
@@ -781,13 +788,16 @@ fn lipschitz(tape: &Tape) -> (Vec<f64>, Vec<f64>) {
             | Op::Until { .. }
             | Op::Release { .. }) => {
                 let ops = op.operands();
-                let l = ops.iter().map(|x| lip[x.index()]).fold(0.0, f64::max);
-                let r = ops.iter().map(|x| round[x.index()]).fold(0.0, f64::max);
-                (l, r)
+                (
+                    largest(&lip, &ops),
+                    largest(&round, &ops),
+                    largest(&amp, &ops),
+                )
             }
         };
         lip[i] = up(l);
         round[i] = up(r);
+        amp[i] = up(a);
     }
     (lip, round)
 }
@@ -1932,12 +1942,9 @@ impl<'t> Evaluator<'t> {
                 ekept,
                 ekept_list: list,
                 deps,
-                groups,
                 bnd,
-                bprog,
                 bpos,
-                bbody,
-                bterm,
+                loads,
                 rpos,
                 rrun,
                 ..
@@ -1956,22 +1963,11 @@ impl<'t> Evaluator<'t> {
                     down,
                 )
             };
-            // A term's magnitude: the largest of its group's bounds and of every shared
-            // instruction's (whose roundings its value carries too, with their operands').
-            // (bounds are never NaN: `no_nan`, `widen`)
+            // The signals' magnitude: the largest of the loads' bounds (never NaN: `widen`).
             let size = |b: &[f64; 2]| b[0].abs().max(b[1].abs());
-            let shared_mag = (groups.shared.iter())
+            let now_mag = (loads.iter())
                 .map(|&i| size(&bnd[bpos[i as usize]]))
                 .fold(0.0, f64::max);
-            let mag = |j: usize| {
-                let g = groups.pos[j] as usize;
-                let ext = bprog.ext_of(g).iter().map(|&p| &bnd[p as usize]);
-                (bnd[bbody[g]..bbody[g + 1]].iter())
-                    .chain(&bnd[bterm[g]..bterm[g + 1]])
-                    .chain(ext)
-                    .map(size)
-                    .fold(shared_mag, f64::max)
-            };
             // Per kept term: its magnitude now, the ends of its drift bound when anchored, and
             // its agents' totals now (rounded down, its anchor if it is computed).
             let sample = root.lo;
@@ -1985,7 +1981,6 @@ impl<'t> Evaluator<'t> {
                     d.scratch.push([f64::NAN; 4]);
                     continue;
                 }
-                let now_mag = mag(j);
                 let (mut lo, mut hi) = (f64::NAN, f64::NAN);
                 if d.anchored[j] {
                     let moved = (now(j, false) - d.at[j]).up();
@@ -3805,15 +3800,6 @@ impl Bounds {
                 _ => unreachable!("a group's instruction is bounded in its own places"),
             }
         }
-    }
-
-    /// The places of the shared instructions group `g` reads.
-    fn ext_of(&self, g: usize) -> &[u32] {
-        let end = self
-            .group
-            .get(g + 1)
-            .map_or(self.ext.len(), |n| n.ext as usize);
-        &self.ext[self.group[g].ext as usize..end]
     }
 
     /// Instruction `i`'s bound into `bnd` (a load's is left as it is).

@@ -639,58 +639,27 @@ impl<'t> Problem<'t> {
     /// As [`Problem::fill_agent`], but only the signals marked in `which` (the others are left
     /// as they are): for a buffer only the tape reads ([`Problem::loaded_signals`]).
     pub fn fill_agent_only(&self, y: &[f64], run: &mut [f64], which: [bool; 3]) {
-        self.each_run(y, run, which, |apply, out| apply(out));
+        self.fill_agent_drift(y, run, which);
     }
 
     /// As [`Problem::fill_agent_only`], returning how far the values it wrote moved: at least
     /// the largest change of one (+∞ when one is not a number), what
     /// [`crate::ir::Evaluator::exact_and_gradient_drifted`] is told.
     pub fn fill_agent_drift(&self, y: &[f64], run: &mut [f64], which: [bool; 3]) -> f64 {
-        let mut old = [0.0; 512];
-        let mut most: f64 = 0.0;
-        self.each_run(y, run, which, |apply, out| {
-            let before: Vec<f64>;
-            let kept: &[f64] = if out.len() <= old.len() {
-                old[..out.len()].copy_from_slice(out);
-                &old[..out.len()]
-            } else {
-                before = out.to_vec();
-                &before
-            };
-            apply(out);
-            for (x, o) in out.iter().zip(kept) {
-                let d = (x - o).abs();
-                if d.is_nan() {
-                    most = f64::INFINITY;
-                } else if d > most {
-                    most = d;
-                }
-            }
-        });
-        // (the difference of two doubles is rounded: one ulp more covers it)
-        crate::ir::eval::Ulp::up(most * (1.0 + f64::EPSILON))
-    }
-
-    /// For each signal component marked in `which`, `f` with the map that writes it from the
-    /// waypoints `y` and its run of the agent's buffer `run`.
-    fn each_run(
-        &self,
-        y: &[f64],
-        run: &mut [f64],
-        which: [bool; 3],
-        mut f: impl FnMut(&dyn Fn(&mut [f64]), &mut [f64]),
-    ) {
         let (n1, s) = (self.n1(), self.map.samples);
+        let mut most: f64 = 0.0;
         for (i, signal) in Signal::ALL.into_iter().enumerate() {
             if !which[i] {
                 continue;
             }
             let start = sig_base(0, signal, s);
             for l in 0..3 {
-                let apply = |out: &mut [f64]| self.map.apply(i, &y[l * n1..(l + 1) * n1], out);
-                f(&apply, &mut run[start + l * s..start + (l + 1) * s]);
+                let out = &mut run[start + l * s..start + (l + 1) * s];
+                most = most.max(self.map.apply_drift(i, &y[l * n1..(l + 1) * n1], out));
             }
         }
+        // (the difference of two doubles is rounded: one ulp more covers it)
+        crate::ir::eval::Ulp::up(most * (1.0 + f64::EPSILON))
     }
 
     /// The gradient with respect to agent `a`'s waypoints (`(N+1) × 3`, column-major) of a

@@ -185,6 +185,21 @@ impl SplineMap {
         }
     }
 
+    /// [`SplineMap::apply`] (the same values, bit for bit), returning the largest change of a
+    /// value of `out` it overwrote (+∞ if one is not a number, before or after).
+    pub fn apply_drift(&self, which: usize, w: &[f64], out: &mut [f64]) -> f64 {
+        let (mut most, mut nan): (f64, bool) = (0.0, false);
+        for (k, o) in out.iter_mut().enumerate().take(self.samples) {
+            let v: f64 = self.row(which, k).iter().zip(w).map(|(a, b)| a * b).sum();
+            let d = (v - *o).abs();
+            // (no branch on the value: NaN is noted apart)
+            nan |= d.is_nan();
+            most = if d > most { d } else { most };
+            *o = v;
+        }
+        if nan { f64::INFINITY } else { most }
+    }
+
     /// `out += Lᵀ g` for one axis (see [`SplineMap::apply`]).
     pub fn apply_transpose(&self, which: usize, g: &[f64], out: &mut [f64]) {
         for (k, gk) in g.iter().enumerate().take(self.samples) {
