@@ -501,10 +501,13 @@ impl Fleet for InProcess<'_, '_> {
                     .filter(|(agent, _)| in_group[agent.index()])
                     .for_each(step);
             }
-            // (bit for bit: the same waypoints give the same signals)
+            // (bit for bit: the same waypoints give the same signals; and how far the signals
+            // of one that moved move, for the evaluator's drift bounds)
+            drift.iter_mut().for_each(|d| *d = 0.0);
             for &a in group {
                 moved[a] = !same_bits(fleet[a].waypoints(), ex.waypoints(a));
                 if moved[a] {
+                    drift[a] = p.signal_drift(fleet[a].waypoints(), ex.waypoints(a), loaded);
                     ex.publish(a, fleet[a].waypoints());
                 }
             }
@@ -515,20 +518,15 @@ impl Fleet for InProcess<'_, '_> {
             // are updated (the buffer is the evaluator's alone).
             let per = sig.data.len() / sig.agents.max(1);
             let (ex, data) = (&*ex, &mut sig.data);
-            // (and how far: the drift of each, for the evaluator's drift bounds)
-            drift.iter_mut().for_each(|d| *d = 0.0);
             if serial {
                 for &a in group.iter().filter(|&&a| moved[a]) {
-                    let run = &mut data[a * per..(a + 1) * per];
-                    drift[a] = p.fill_agent_drift(ex.waypoints(a), run, loaded);
+                    p.fill_agent_only(ex.waypoints(a), &mut data[a * per..(a + 1) * per], loaded);
                 }
             } else {
-                (data.par_chunks_mut(per).zip(drift.par_iter_mut()))
+                data.par_chunks_mut(per)
                     .enumerate()
                     .filter(|(a, _)| moved[*a])
-                    .for_each(|(a, (run, d))| {
-                        *d = p.fill_agent_drift(ex.waypoints(a), run, loaded)
-                    });
+                    .for_each(|(a, run)| p.fill_agent_only(ex.waypoints(a), run, loaded));
             }
             // Only the signals of the group's agents that moved changed since the last
             // iteration's passes, each by at most its drift.

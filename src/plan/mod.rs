@@ -639,15 +639,7 @@ impl<'t> Problem<'t> {
     /// As [`Problem::fill_agent`], but only the signals marked in `which` (the others are left
     /// as they are): for a buffer only the tape reads ([`Problem::loaded_signals`]).
     pub fn fill_agent_only(&self, y: &[f64], run: &mut [f64], which: [bool; 3]) {
-        self.fill_agent_drift(y, run, which);
-    }
-
-    /// As [`Problem::fill_agent_only`], returning how far the values it wrote moved: at least
-    /// the largest change of one (+∞ when one is not a number), what
-    /// [`crate::ir::Evaluator::exact_and_gradient_drifted`] is told.
-    pub fn fill_agent_drift(&self, y: &[f64], run: &mut [f64], which: [bool; 3]) -> f64 {
         let (n1, s) = (self.n1(), self.map.samples);
-        let mut most: f64 = 0.0;
         for (i, signal) in Signal::ALL.into_iter().enumerate() {
             if !which[i] {
                 continue;
@@ -655,11 +647,25 @@ impl<'t> Problem<'t> {
             let start = sig_base(0, signal, s);
             for l in 0..3 {
                 let out = &mut run[start + l * s..start + (l + 1) * s];
-                most = most.max(self.map.apply_drift(i, &y[l * n1..(l + 1) * n1], out));
+                self.map.apply(i, &y[l * n1..(l + 1) * n1], out);
             }
         }
-        // (the difference of two doubles is rounded: one ulp more covers it)
-        crate::ir::eval::Ulp::up(most * (1.0 + f64::EPSILON))
+    }
+
+    /// A bound on how far the signals marked in `which` move when an agent's waypoints go
+    /// from `old` to `new` (both laid out as [`Problem::fill_agent_only`] takes them), rounding
+    /// included ([`crate::traj::SplineMap::drift_bound`]): what
+    /// [`crate::ir::Evaluator::exact_and_gradient_drifted`] is told.
+    pub fn signal_drift(&self, new: &[f64], old: &[f64], which: [bool; 3]) -> f64 {
+        let n1 = self.n1();
+        let mut most: f64 = 0.0;
+        for i in (0..3).filter(|&i| which[i]) {
+            for l in 0..3 {
+                let axis = l * n1..(l + 1) * n1;
+                most = most.max(self.map.drift_bound(i, &new[axis.clone()], &old[axis]));
+            }
+        }
+        crate::ir::eval::Ulp::up(most)
     }
 
     /// The gradient with respect to agent `a`'s waypoints (`(N+1) × 3`, column-major) of a

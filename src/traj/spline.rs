@@ -45,6 +45,8 @@ pub struct SplineMap {
     /// `lp`, `lv`, `la` row-major, for the planner's inner loop ([`SplineMap::apply`],
     /// [`SplineMap::apply_transpose`]).
     rows: [Vec<f64>; 3],
+    /// Per signal, the largest sum of a row's absolute entries (`‖L‖∞`), rounded up.
+    abs_rows: [f64; 3],
     /// Each sample's row width ([`SplineMap::width`]), computed once.
     widths: Vec<usize>,
 }
@@ -111,9 +113,16 @@ impl SplineMap {
             la,
             vw,
             rows,
+            abs_rows: [0.0; 3],
             widths: Vec::new(),
         };
         map.widths = (0..samples).map(|k| map.width(k)).collect();
+        map.abs_rows = [0, 1, 2].map(|w| {
+            let most = (0..samples)
+                .map(|k| map.row(w, k).iter().map(|a| a.abs()).sum::<f64>())
+                .fold(0.0, f64::max);
+            most * (1.0 + 1e-9)
+        });
         map
     }
 
@@ -185,19 +194,25 @@ impl SplineMap {
         }
     }
 
-    /// [`SplineMap::apply`] (the same values, bit for bit), returning the largest change of a
-    /// value of `out` it overwrote (+∞ if one is not a number, before or after).
-    pub fn apply_drift(&self, which: usize, w: &[f64], out: &mut [f64]) -> f64 {
-        let (mut most, mut nan): (f64, bool) = (0.0, false);
-        for (k, o) in out.iter_mut().enumerate().take(self.samples) {
-            let v: f64 = self.row(which, k).iter().zip(w).map(|(a, b)| a * b).sum();
-            let d = (v - *o).abs();
-            // (no branch on the value: NaN is noted apart)
+    /// A bound on how far [`SplineMap::apply`]'s values (signal `which`) move when the
+    /// waypoints move from `old` to `new`: `‖L‖∞ max|new − old|` for the exact products, plus
+    /// the rounding of both (`γ_{N+1} ‖L‖∞ (max|new| + max|old|)`), rounded up; +∞ when a
+    /// waypoint is not a number.
+    pub fn drift_bound(&self, which: usize, new: &[f64], old: &[f64]) -> f64 {
+        let (mut dy, mut big, mut nan) = (0.0f64, 0.0f64, false);
+        for (a, b) in new.iter().zip(old) {
+            let d = (a - b).abs();
             nan |= d.is_nan();
-            most = if d > most { d } else { most };
-            *o = v;
+            dy = dy.max(d);
+            big = big.max(a.abs()).max(b.abs());
         }
-        if nan { f64::INFINITY } else { most }
+        if nan {
+            return f64::INFINITY;
+        }
+        let n = (self.segments + 2) as f64 * f64::EPSILON;
+        // (the difference rounded: 2u more; the products' sums: γ_{N+1} of each magnitude)
+        let b = self.abs_rows[which] * (dy * (1.0 + f64::EPSILON) + n * 2.0 * big);
+        b * (1.0 + 1e-9)
     }
 
     /// `out += Lᵀ g` for one axis (see [`SplineMap::apply`]).
