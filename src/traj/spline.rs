@@ -257,6 +257,42 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_drift_bound_holds_for_the_computed_samples() {
+        // Waypoints of a far lane (large magnitudes, where rounding is largest) moved by
+        // amounts from 1e-12 to 1 m, and the NaN case.
+        let map = SplineMap::new(8, 1.0, 0.05);
+        let n1 = map.segments + 1;
+        for (t, step) in [1e-12, 1e-6, 1e-3, 0.1, 1.0].into_iter().enumerate() {
+            let old: Vec<f64> = (0..n1)
+                .map(|j| 600.0 + (j as f64 * 0.7 + t as f64).sin())
+                .collect();
+            let new: Vec<f64> = (0..n1)
+                .map(|j| old[j] + step * ((j * 5 + t) as f64).cos())
+                .collect();
+            for which in 0..3 {
+                let (mut a, mut b) = (vec![0.0; map.samples], vec![0.0; map.samples]);
+                map.apply(which, &old, &mut a);
+                map.apply(which, &new, &mut b);
+                let most = a
+                    .iter()
+                    .zip(&b)
+                    .map(|(x, y)| (x - y).abs())
+                    .fold(0.0, f64::max);
+                let bound = map.drift_bound(which, &new, &old);
+                assert!(
+                    most <= bound,
+                    "signal {which}, step {step}: {most} > {bound}"
+                );
+                // (and not loose beyond the map's row norm: up to 21 times here)
+                assert!(step < 1e-9 || bound < 40.0 * most, "{bound} against {most}");
+            }
+        }
+        let mut bad = vec![0.0; n1];
+        bad[3] = f64::NAN;
+        assert_eq!(map.drift_bound(0, &bad, &vec![0.0; n1]), f64::INFINITY);
+    }
+
+    #[test]
     fn map_matches_direct_evaluation() {
         let m = SplineMap::new(4, 1.0, 0.05);
         let w = [0.0, 0.3, -0.2, 0.5, 0.45];
