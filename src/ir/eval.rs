@@ -695,14 +695,13 @@ struct Drift {
     telling: bool,
     /// Whether the next exact pass is the one the last plan anchored its terms for.
     planned: bool,
-    /// Root operands the last plan skipped by their drift bound (not by their interval), and
-    /// those operands with their drift bound's low end, ascending (for the culling plan).
-    skipped: usize,
+    /// The root operands the last plan skipped by their drift bound (not by their interval),
+    /// with their drift bound's low end, ascending (for the culling plan).
     low: Vec<(u32, f64)>,
     /// Drift plans so far.
     plans: usize,
-    /// Scratch of a plan: per kept term, its magnitude, its drift bound and its agents' totals.
-    scratch: Vec<[f64; 4]>,
+    /// Scratch of a plan: per kept term, its drift bound and its agents' totals.
+    scratch: Vec<[f64; 3]>,
     /// Debug builds: the signals of the last call, to check the told drifts.
     last: Vec<f64>,
 }
@@ -710,6 +709,7 @@ struct Drift {
 /// Debug builds check the drift bounds against a whole exact pass on tapes of up to this many
 /// instructions.
 const DRIFT_CHECK: usize = 100_000;
+/// ... one drift plan in this many.
 const DRIFT_EVERY: usize = 4;
 
 /// The next double above (`up`) or below a value, as `f64::next_up` and `f64::next_down`
@@ -1565,7 +1565,6 @@ impl<'t> Evaluator<'t> {
             told: Vec::new(),
             telling: false,
             planned: false,
-            skipped: 0,
             low: Vec::new(),
             scratch: Vec::new(),
             plans: 0,
@@ -1733,7 +1732,7 @@ impl<'t> Evaluator<'t> {
     /// Root operands the exact pass of the last [`Evaluator::exact_and_gradient_drifted`]
     /// skipped by their drift bound (those its interval bound skipped are not counted).
     pub fn drift_skipped(&self) -> usize {
-        self.inc.as_ref().map_or(0, |i| i.drift.skipped)
+        self.inc.as_ref().map_or(0, |i| i.drift.low.len())
     }
 
     /// Bounds every instruction's exact values from the ranges of the signals it reads
@@ -1789,7 +1788,7 @@ impl<'t> Evaluator<'t> {
             }
         }
         inc.drift.planned = drifting;
-        inc.drift.skipped = 0;
+        inc.drift.low.clear();
         {
             let Incremental {
                 deps,
@@ -1950,7 +1949,10 @@ impl<'t> Evaluator<'t> {
                 ..
             } = &mut inc;
             let val = if in_val { &self.val[..] } else { &other[..] };
-            let terms = root.op.operands();
+            // (borrowed: the root's operand list is the size of the mission)
+            let Op::Min(terms, _) = &root.op else {
+                unreachable!("skipping is planned for a conjunction root only")
+            };
             let bound = |j: usize| match *rrun {
                 Some(r0) => bnd[r0 + j],
                 None => bnd[rpos[j]],
@@ -1968,8 +1970,8 @@ impl<'t> Evaluator<'t> {
             let now_mag = (loads.iter())
                 .map(|&i| size(&bnd[bpos[i as usize]]))
                 .fold(0.0, f64::max);
-            // Per kept term: its magnitude now, the ends of its drift bound when anchored, and
-            // its agents' totals now (rounded down, its anchor if it is computed).
+            // Per kept term: the ends of its drift bound when anchored, and its agents' totals
+            // now (rounded down, its anchor if it is computed).
             let sample = root.lo;
             d.scratch.clear();
             let mut m = f64::INFINITY;
@@ -1978,7 +1980,7 @@ impl<'t> Evaluator<'t> {
                 // (the intervals' least upper bound is over the kept terms, which hold it)
                 m = m.min(bound(j)[1]);
                 if d.lip[j].is_nan() {
-                    d.scratch.push([f64::NAN; 4]);
+                    d.scratch.push([f64::NAN; 3]);
                     continue;
                 }
                 let (mut lo, mut hi) = (f64::NAN, f64::NAN);
@@ -1991,7 +1993,7 @@ impl<'t> Evaluator<'t> {
                     // (a NaN end is no bound: min ignores it)
                     m = m.min(hi);
                 }
-                d.scratch.push([now_mag, lo, hi, now(j, true)]);
+                d.scratch.push([lo, hi, now(j, true)]);
             }
             // (debug builds, on tapes of up to DRIFT_CHECK instructions, one plan in
             // DRIFT_EVERY: every drift bound against the term's value in a whole exact pass)
@@ -2006,7 +2008,7 @@ impl<'t> Evaluator<'t> {
                 whole.exact(sig);
                 for (&j, e) in list.iter().zip(d.scratch.iter()) {
                     let v = whole.value(terms[j as usize], sample);
-                    let [_, lo, hi, _] = *e;
+                    let [lo, hi, _] = *e;
                     let holds = lo.is_nan() || hi.is_nan() || v.is_nan() || (lo <= v && v <= hi);
                     debug_assert!(holds, "term {j}'s drift bound [{lo}, {hi}] misses {v}");
                 }
@@ -2022,7 +2024,6 @@ impl<'t> Evaluator<'t> {
                     k * (lo - rt.down[j] / k - ustar) > CULL_EXPONENT
                 }
             };
-            let before = list.len();
             let Drift {
                 scratch,
                 anchored,
@@ -2033,10 +2034,9 @@ impl<'t> Evaluator<'t> {
                 lip,
                 ..
             } = d;
-            low.clear();
             let mut pos = 0;
             list.retain(|&j| {
-                let (j, [now_mag, lo, _, sum]) = (j as usize, scratch[pos]);
+                let (j, [lo, _, sum]) = (j as usize, scratch[pos]);
                 pos += 1;
                 if above(lo, m) && cull(j, lo) {
                     ekept[j] = false;
@@ -2052,7 +2052,6 @@ impl<'t> Evaluator<'t> {
                 }
                 true
             });
-            d.skipped = before - list.len();
         } else {
             inc.drift.planned = false;
         }
@@ -2118,9 +2117,6 @@ impl<'t> Evaluator<'t> {
             // (a term skipped by its drift bound: the larger of its two lower bounds)
             let dlow = |j: usize| {
                 let d = &inc.drift;
-                if d.skipped == 0 {
-                    return f64::NEG_INFINITY;
-                }
                 d.low
                     .binary_search_by_key(&(j as u32), |e| e.0)
                     .map_or(f64::NEG_INFINITY, |i| d.low[i].1)
