@@ -1008,6 +1008,11 @@ struct Groups {
     agroups: Vec<u32>,
     /// Whether the root is a conjunction, apart from the groups.
     conj: bool,
+    /// Per group: whether an adjoint pass clears its body's adjoints when it reaches its term
+    /// (stored and its own: then only the term reads the body, and the root, which comes
+    /// first, only the term) rather than before the sweep, so that they are still in cache
+    /// when the sweep reads them ([`Evaluator::adjoint`]).
+    lazy: Vec<bool>,
 }
 
 impl Groups {
@@ -1075,6 +1080,7 @@ impl Groups {
             astart,
             agroups,
             conj,
+            lazy: Vec::new(),
         }
     }
 
@@ -1097,7 +1103,22 @@ impl Groups {
         };
         let (offset, bstart, tstart) = self.place(tape, size);
         (self.bstart, self.tstart) = (bstart, tstart);
+        self.lazy = (self.top.iter().enumerate())
+            .map(|(g, &t)| self.conj && self.of[t as usize] == g as u32 && !transient[t as usize])
+            .collect();
         offset
+    }
+
+    /// Whether instruction `i`'s adjoint is cleared with its group's body when the sweep
+    /// reaches the group's term ([`Groups::lazy`]), and the group whose term `i` is, if that
+    /// group is cleared so.
+    fn cleared_late(&self, i: usize) -> (bool, Option<usize>) {
+        match self.of[i] {
+            SHARED => (false, None),
+            g if !self.lazy[g as usize] => (false, None),
+            g if self.top[g as usize] as usize == i => (false, Some(g as usize)),
+            _ => (true, None),
+        }
     }
 
     /// The order of [`Groups::layout`] with instruction `i` taking `size(i)` places: where
@@ -2903,7 +2924,7 @@ impl<'t> Evaluator<'t> {
                         first,
                         samples,
                     };
-                    Self::adjoint(&cx, adj, sc, order, kept, k, &mut g);
+                    Self::adjoint(&cx, adj, sc, (order, parts.1), kept, k, &mut g);
                 };
                 rayon::join(
                     || run(adj1, sc1, l1, w1, &mut order, d1, 0),
@@ -2920,7 +2941,7 @@ impl<'t> Evaluator<'t> {
                     &cx,
                     &mut self.adj,
                     &mut self.sc,
-                    &order,
+                    (&order, &inc.groups),
                     kept,
                     k,
                     &mut GradRuns::of(grad),
@@ -2932,12 +2953,16 @@ impl<'t> Evaluator<'t> {
     }
 
     /// The adjoint pass over the instructions `order` (ascending; visited in reverse), from
-    /// the root's adjoint 1, if the root is among them.
+    /// the root's adjoint 1, if the root is among them. Every adjoint it visits is cleared
+    /// before anything adds to it: the bodies of the groups [`Groups::lazy`] holds when the
+    /// sweep reaches their term (which alone reads them), the rest first. (Clearing them all
+    /// first touched the groups' adjoints twice, the second time after the clearing of the
+    /// others had pushed them out of cache; the same sums in the same order either way.)
     fn adjoint(
         cx: &Ctx,
         adj: &mut [f64],
         sc: &mut Scratch,
-        order: &[u32],
+        (order, groups): (&[u32], &Groups),
         kept: Option<&[u32]>,
         k: f64,
         grad: &mut GradRuns,
@@ -2945,7 +2970,7 @@ impl<'t> Evaluator<'t> {
         let root = cx.tape.root.index();
         for &idx in order {
             let idx = idx as usize;
-            if !cx.transient[idx] {
+            if !cx.transient[idx] && !groups.cleared_late(idx).0 {
                 let (o, n) = (cx.offset[idx], cx.tape.instrs[idx].len());
                 adj[o..o + n].iter_mut().for_each(|x| *x = 0.0);
             }
@@ -2954,6 +2979,9 @@ impl<'t> Evaluator<'t> {
             adj[cx.offset[root]] = 1.0;
             for &idx in order.iter().rev() {
                 let idx = idx as usize;
+                if let (_, Some(g)) = groups.cleared_late(idx) {
+                    adj[groups.bstart[g]..groups.bstart[g + 1]].fill(0.0);
+                }
                 match kept {
                     Some(kept) if idx == root => Self::root_culled_backward(cx, adj, kept, k),
                     _ => Self::backward_one(cx, adj, sc, idx, k, grad),
