@@ -137,11 +137,19 @@ pub fn plan(
     p: &Problem,
     s: &Settings,
     sched: &Schedule,
-    progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
+    progress: &mut (dyn FnMut(&Progress) -> ControlFlow<()> + Send),
 ) -> Result<Plan, PlanError> {
     validate(p, s, sched)?;
     let mut fleet = InProcess::new(p, s)?;
-    let Driven { mut rec, stop, .. } = drive(p, s, sched, &mut fleet, progress);
+    // With threads, the whole run on a thread of the pool, the others kept awake: no
+    // hand-over from this thread per iteration, and no pool thread falling asleep between
+    // the parts of one (see [`awake`]).
+    let pool = std::sync::Arc::clone(&fleet.pool);
+    let Driven { mut rec, stop, .. } = on(&pool, s.threads, || {
+        awake(s.threads.saturating_sub(1), || {
+            drive(p, s, sched, &mut fleet, progress)
+        })
+    });
     let (failures, projections) = fleet.take_counts();
     rec.failures.merge(&failures);
     rec.projections.merge(&projections);
@@ -178,7 +186,7 @@ pub(crate) fn drive<'f>(
     s: &Settings,
     sched: &Schedule,
     fleet: &mut dyn Fleet,
-    progress: &'f mut dyn FnMut(&Progress) -> ControlFlow<()>,
+    progress: &'f mut (dyn FnMut(&Progress) -> ControlFlow<()> + Send),
 ) -> Driven<'f> {
     let mut rec = Recorder::start(s.max_iter, progress);
     rec.set_time_budget(super::run_budget(s.time_budget, s.finish));
@@ -313,10 +321,47 @@ fn phase_k(
     }
 }
 
-/// Runs `f` in `pool` (so that what it parallelises uses that pool's threads), or here with
-/// one thread (no hand-over).
+/// Runs `f` in `pool` (so that what it parallelises uses that pool's threads; on this thread
+/// when it is one of them already, as in [`plan`]), or here with one thread (no hand-over).
 fn on<R: Send>(pool: &rayon::ThreadPool, threads: usize, f: impl FnOnce() -> R + Send) -> R {
     if threads == 1 { f() } else { pool.install(f) }
+}
+
+/// Runs `f` on this thread of a pool while `others` of its threads wait for work without
+/// sleeping: each spins, taking any job `f` leaves for it ([`rayon::yield_now`]), until `f`
+/// returns (or unwinds). An iteration alternates short serial parts (tens of microseconds)
+/// with parallel ones, and a pool thread idle that long falls asleep: waking it cost about
+/// 35 µs on the 2-core VM of docs/performance.md, as much as the parallel part it was woken
+/// for. (No deadlock: the spinners are the oldest jobs on this thread's queue, so any thread
+/// that takes a job of `f` has taken one of them first, and none of `f`'s jobs waits for a
+/// spinner.)
+fn awake<R: Send>(others: usize, f: impl FnOnce() -> R + Send) -> R {
+    if others == 0 {
+        return f();
+    }
+    use std::sync::atomic::{AtomicBool, Ordering};
+    struct Done<'a>(&'a AtomicBool);
+    impl Drop for Done<'_> {
+        fn drop(&mut self) {
+            self.0.store(true, Ordering::Release);
+        }
+    }
+    let done = AtomicBool::new(false);
+    rayon::scope(|s| {
+        for _ in 0..others {
+            s.spawn(|_| {
+                while !done.load(Ordering::Acquire) {
+                    if rayon::yield_now() != Some(rayon::Yield::Executed) {
+                        // (the core to any other runnable thread: more threads than cores
+                        // must not starve the one running `f`)
+                        std::thread::yield_now();
+                    }
+                }
+            });
+        }
+        let _done = Done(&done);
+        f()
+    })
 }
 
 /// Every agent in this process, sharing one flat copy of the waypoints ([`Shared`]) and one
@@ -324,7 +369,7 @@ fn on<R: Send>(pool: &rayon::ThreadPool, threads: usize, f: impl FnOnce() -> R +
 pub(crate) struct InProcess<'p, 't> {
     p: &'p Problem<'t>,
     threads: usize,
-    pool: rayon::ThreadPool,
+    pool: std::sync::Arc<rayon::ThreadPool>,
     fleet: Vec<Agent>,
     ex: Shared,
     grads: Vec<Vec<f64>>,
@@ -353,7 +398,8 @@ impl<'p, 't> InProcess<'p, 't> {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(s.threads)
             .build()
-            .map_err(|e| PlanError::Setting(format!("cannot start threads: {e}")))?;
+            .map_err(|e| PlanError::Setting(format!("cannot start threads: {e}")))?
+            .into();
         let agents = p.agents();
         let n1 = p.n1();
         let hover = p.hover();
@@ -557,5 +603,42 @@ impl Fleet for InProcess<'_, '_> {
             pr.merge(&agent.take_projections());
         }
         (f, pr)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::awake;
+
+    #[test]
+    fn awake_returns_what_its_work_returns_and_lets_the_others_take_its_jobs() {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(3)
+            .build()
+            .unwrap();
+        for others in 0..3 {
+            let sums = pool.install(|| {
+                awake(others, || {
+                    // (parallel work inside: the spinners take its jobs or leave them)
+                    let (a, b) = rayon::join(|| (1..=100u64).sum::<u64>(), || 7u64);
+                    (a, b, rayon::current_num_threads())
+                })
+            });
+            assert_eq!(sums, (5050, 7, 3));
+        }
+    }
+
+    #[test]
+    fn awake_lets_its_spinners_go_when_its_work_panics() {
+        // Without the guard that flags the work done while it unwinds, the spinners would wait
+        // for it for ever and this test would hang.
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        let r = pool.install(|| {
+            std::panic::catch_unwind(|| awake(1, || -> u32 { panic!("the work fails") }))
+        });
+        assert!(r.is_err());
     }
 }

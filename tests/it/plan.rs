@@ -304,6 +304,17 @@ fn swarm_plan_is_the_same_on_one_and_two_threads() {
 }
 
 #[test]
+fn swarm_plan_is_the_same_on_more_threads_than_cores() {
+    // Seven of the eight threads wait for work without sleeping while the run goes on
+    // (`awake`); they must neither change the plan nor keep the run from finishing.
+    let base = Settings {
+        max_iter: 60,
+        ..Settings::default()
+    };
+    plans_on_threads("swarm", 16, 2, base, [1, 8]);
+}
+
+#[test]
 fn every_projection_is_counted_by_how_it_was_solved() {
     // Algorithm 1 alone: each iteration projects 3 axes for each agent of its group (two of
     // the four).
