@@ -615,6 +615,11 @@ struct Incremental {
     /// The loads, ascending; scratch: the agents some load's bound of changed.
     loads: Vec<u32>,
     widened: Vec<bool>,
+    /// Per load (in the order of `loads`): its signal's range when last computed and its
+    /// agent's drift total then ([`Drift::total`]; NaN: none holds). While the drifts told
+    /// since cannot take the range out of the load's widened bound, the bound holds as it is
+    /// and the range is not computed again.
+    lrange: Vec<[f64; 3]>,
     /// Of the next exact pass: the root operands it keeps (the others are certainly above the
     /// minimum; flags, and their positions ascending), and the groups it needs.
     ekept: Vec<bool>,
@@ -1640,6 +1645,7 @@ impl<'t> Evaluator<'t> {
                 .filter(|&i| matches!(tape.instrs[i as usize].op, Op::Load { .. }))
                 .collect(),
             widened: vec![false; tape.agents],
+            lrange: Vec::new(),
             ekept: Vec::new(),
             ekept_list: Vec::new(),
             elive: vec![false; ng],
@@ -1825,21 +1831,43 @@ impl<'t> Evaluator<'t> {
                 bterm,
                 loads,
                 widened,
+                lrange,
                 parallel_bounds,
+                drift,
                 ..
             } = &mut inc;
             let bprog = &*bprog;
             // A load's bound is its signal's range widened (`widen`); it changes only when the
             // range leaves it, and then so do the bounds of what reads that agent.
             widened.iter_mut().for_each(|x| *x = whole);
-            for &i in loads.iter() {
+            if lrange.len() != loads.len() {
+                lrange.clear();
+                lrange.resize(loads.len(), [f64::NAN; 3]);
+            }
+            for (&i, r) in loads.iter().zip(lrange.iter_mut()) {
                 let ins = &tape.instrs[i as usize];
                 let Op::Load { agent, .. } = ins.op else {
                     unreachable!("a load")
                 };
                 if whole || moved[agent.0] {
-                    let [l, h] = bound_one(ins, sig, |_| unreachable!("a load has no operand"));
                     let b = &mut bnd[bpos[i as usize]];
+                    // (every value moved by at most the drifts told since the range was
+                    // computed, whose sum is at least the difference of the totals: the range
+                    // widened by it, rounded outwards, still inside the bound leaves it as it is)
+                    if drifting && !whole {
+                        let moved_by = (drift.total[agent.0] - r[2]).up();
+                        if (r[0] - moved_by).down() >= b[0] && (r[1] + moved_by).up() <= b[1] {
+                            continue;
+                        }
+                    }
+                    let [l, h] = bound_one(ins, sig, |_| unreachable!("a load has no operand"));
+                    // (a told drift holds from the next plan on only if the totals are kept)
+                    let at = if drifting {
+                        drift.total[agent.0]
+                    } else {
+                        f64::NAN
+                    };
+                    *r = [l, h, at];
                     if whole || !(l >= b[0] && h <= b[1]) {
                         *b = widen(l, h);
                         widened[agent.0] = true;
@@ -1916,6 +1944,11 @@ impl<'t> Evaluator<'t> {
                         let same = b[0].to_bits() == bnd[bpos[i]][0].to_bits()
                             && b[1].to_bits() == bnd[bpos[i]][1].to_bits();
                         debug_assert!(same, "the bounds program differs at {i}");
+                    } else {
+                        // (a load's bound holds its signal's range, recomputed or not)
+                        let [l, h] = bound_one(ins, sig, |_| unreachable!("a load"));
+                        let b = bnd[bpos[i]];
+                        debug_assert!(l >= b[0] && h <= b[1], "load {i} left its bound");
                     }
                 }
             }
