@@ -53,6 +53,12 @@ pub struct Evaluator<'t> {
     /// Per instruction: whether it is transient ([`Tape::transient`]): not stored (no values
     /// in the buffers), recomputed by its one reader.
     transient: Vec<bool>,
+    /// Per instruction: for a load whose readers take its values from the signals themselves
+    /// instead of a copy in the value buffers ([`Evaluator::incremental`]: the shared loads
+    /// that are not the root's operands), its component's place among [`Signals`]' (agent,
+    /// signal and axis: its run starts at that times the samples); [`NOT_FROM_SIG`] for every
+    /// other instruction. Its adjoint is still stored.
+    from_sig: Vec<u32>,
     offset: Vec<usize>,
     val: Vec<f64>,
     adj: Vec<f64>,
@@ -136,8 +142,10 @@ impl Scratch {
 struct Ctx<'a> {
     tape: &'a Tape,
     transient: &'a [bool],
+    from_sig: &'a [u32],
     offset: &'a [usize],
     val: &'a [f64],
+    sig: &'a Signals,
     foreign: Option<&'a Foreign>,
 }
 
@@ -145,8 +153,20 @@ struct Ctx<'a> {
 struct Fwd<'a> {
     tape: &'a Tape,
     transient: &'a [bool],
+    from_sig: &'a [u32],
     offset: &'a [usize],
     foreign: Option<&'a Foreign>,
+}
+
+/// [`Evaluator`]'s `from_sig` for an instruction whose values are stored.
+const NOT_FROM_SIG: u32 = u32::MAX;
+
+/// Samples `[from, from + len)` (absolute samples) of the signal component at place `comp`
+/// ([`Evaluator`]'s `from_sig`).
+#[inline(always)]
+fn load_run(comp: u32, sig: &Signals, from: usize, len: usize) -> &[f64] {
+    let b = comp as usize * sig.samples + from;
+    &sig.data[b..b + len]
 }
 
 /// Where a forward pass reads operands: offsets below `low.len()` in `low` (the buffer's
@@ -203,9 +223,8 @@ fn fold_operands(out: &mut [f64], ops: &[&[f64]], init: f64, f: impl Fn(f64, f64
 /// samples are its own slots (operands are distinct slots or one slot repeated), so each slot
 /// receives its contributions in the operands' order, as sample by sample.
 #[inline(always)]
-fn adjoint_lse(
-    bases: &[usize],
-    val: &[f64],
+fn adjoint_lse<'x>(
+    ops: impl Iterator<Item = (&'x [f64], usize)>,
     abefore: &mut [f64],
     g: &[f64],
     v: &[f64],
@@ -215,8 +234,8 @@ fn adjoint_lse(
     let n = g.len();
     let never = lse_neutral(sk);
     let args = &mut args[..n];
-    for &b in bases {
-        let (xs, ax) = (&val[b..b + n], &mut abefore[b..b + n]);
+    for (xs, b) in ops {
+        let (xs, ax) = (&xs[..n], &mut abefore[b..b + n]);
         // Every sample's exponent (most samples have a gradient: computing them all, in
         // vectors, is cheaper than gathering those that do), then a select per sample.
         for ((a, &x), &vi) in args.iter_mut().zip(xs).zip(v) {
@@ -1403,6 +1422,7 @@ impl<'t> Evaluator<'t> {
         Evaluator {
             tape,
             transient,
+            from_sig: vec![NOT_FROM_SIG; tape.instrs.len()],
             offset,
             val: vec![0.0; total],
             adj: vec![0.0; total],
@@ -1535,6 +1555,23 @@ impl<'t> Evaluator<'t> {
         let (n, ng) = (tape.instrs.len(), groups.count());
         let mut groups = groups;
         ev.offset = groups.layout(tape, &ev.transient);
+        // The shared loads are read from the signals (no copy of the moved UAVs' signals in
+        // either value buffer per pass: at D = 256 a megabyte per iteration); not a root
+        // operand, whose value the root's passes read by place.
+        for &i in &groups.shared {
+            if let Op::Load {
+                agent,
+                signal,
+                axis,
+            } = tape.instrs[i as usize].op
+            {
+                let comp = Signals::flat_index(1, agent.0, signal, axis, 0);
+                ev.from_sig[i as usize] = comp as u32;
+            }
+        }
+        for s in tape.get(tape.root).op.operands() {
+            ev.from_sig[s.index()] = NOT_FROM_SIG;
+        }
         let rterms = RootTerms::of(tape, &ev.offset);
         let (bpos, bbody, bterm) = groups.place(tape, |_| 1);
         let rpos: Vec<usize> = (tape.get(tape.root).op.operands().iter())
@@ -2278,7 +2315,7 @@ impl<'t> Evaluator<'t> {
     /// agent, written into `grad` (which must have the shape of `sig`).
     pub fn gradient(&mut self, sig: &Signals, k: f64, grad: &mut Signals) -> f64 {
         let v = self.smooth(sig, k);
-        self.backward(k, grad, None);
+        self.backward(sig, k, grad, None);
         v
     }
 
@@ -2293,13 +2330,18 @@ impl<'t> Evaluator<'t> {
     ) -> f64 {
         assert_eq!(want.len(), self.tape.agents, "one flag per agent");
         let v = self.smooth(sig, k);
-        self.backward(k, grad, Some(want));
+        self.backward(sig, k, grad, Some(want));
         v
     }
 
-    /// The value of a slot at absolute sample `k` after the last forward pass.
+    /// The value of a slot at absolute sample `k` after the last forward pass. An incremental
+    /// evaluator keeps no copy of the signals its loads read (the signals are read instead):
+    /// there such a load, and a transient instruction over one, is NaN.
     pub fn value(&self, s: SlotId, k: usize) -> f64 {
         let i = self.tape.get(s);
+        if self.from_sig[s.index()] != NOT_FROM_SIG {
+            return f64::NAN;
+        }
         if self.transient[s.index()] {
             // Recomputed as its reader does, to the bit.
             let Op::Affine { c, terms } = &i.op else {
@@ -2558,6 +2600,7 @@ impl<'t> Evaluator<'t> {
         let cx = Fwd {
             tape: self.tape,
             transient: &self.transient,
+            from_sig: &self.from_sig,
             offset: &self.offset,
             foreign: self.foreign.as_ref(),
         };
@@ -2599,6 +2642,7 @@ impl<'t> Evaluator<'t> {
         let cx = Fwd {
             tape: self.tape,
             transient: &self.transient,
+            from_sig: &self.from_sig,
             offset: &self.offset,
             foreign: self.foreign.as_ref(),
         };
@@ -2624,8 +2668,8 @@ impl<'t> Evaluator<'t> {
         let tape = cx.tape;
         let ins = &tape.instrs[idx];
         let (lo, hi) = (ins.lo, ins.hi);
-        if cx.transient[idx] {
-            // Its reader computes it.
+        if cx.transient[idx] || cx.from_sig[idx] != NOT_FROM_SIG {
+            // Its reader computes it, or reads the signals.
             return;
         }
         if let Some(f) = cx.foreign
@@ -2646,10 +2690,11 @@ impl<'t> Evaluator<'t> {
         let n = hi - lo;
         let out = &mut out[..n];
         let offs = cx.offset;
-        let read = |s: SlotId, k: usize| src.at(offs[s.index()] + k - tape.get(s).lo, 1)[0];
-        let slice = |s: SlotId, from: usize, len: usize| {
-            src.at(offs[s.index()] + from - tape.get(s).lo, len)
+        let slice = |s: SlotId, from: usize, len: usize| match cx.from_sig[s.index()] {
+            NOT_FROM_SIG => src.at(offs[s.index()] + from - tape.get(s).lo, len),
+            comp => load_run(comp, sig, from, len),
         };
+        let read = |s: SlotId, k: usize| slice(s, k, 1)[0];
         // A transient affine `t` over samples `[from, from + buf.len())`, as its own forward
         // pass would compute it (the same operations in the same order).
         let fill = |buf: &mut [f64], t: SlotId, from: usize| affine_into(buf, tape, t, from, slice);
@@ -2815,7 +2860,7 @@ impl<'t> Evaluator<'t> {
         }
     }
 
-    fn backward(&mut self, k: f64, grad: &mut Signals, want: Option<&[bool]>) {
+    fn backward(&mut self, sig: &Signals, k: f64, grad: &mut Signals, want: Option<&[bool]>) {
         assert_eq!(
             self.smooth_k,
             Some(k),
@@ -2843,8 +2888,10 @@ impl<'t> Evaluator<'t> {
         let cx = Ctx {
             tape: self.tape,
             transient: &self.transient,
+            from_sig: &self.from_sig,
             offset: &self.offset,
             val: &self.val,
+            sig,
             foreign: self.foreign.as_ref(),
         };
         if !restricted {
@@ -3078,11 +3125,13 @@ impl<'t> Evaluator<'t> {
         let at = |s: SlotId, k: usize| offs[s.index()] + k - tape.get(s).lo;
         let v = &val[o..o + n];
         let transient = cx.transient;
-        // A transient affine `t` over samples `[from, from + buf.len())`, as the forward pass
-        // computed it.
-        let stored = |s: SlotId, from: usize, len: usize| {
-            let b = at(s, from);
-            &val[b..b + len]
+        // An operand's values over samples `[from, from + len)` (its adjoint is at `at`).
+        let stored = |s: SlotId, from: usize, len: usize| match cx.from_sig[s.index()] {
+            NOT_FROM_SIG => {
+                let b = at(s, from);
+                &val[b..b + len]
+            }
+            comp => load_run(comp, cx.sig, from, len),
         };
         let fill =
             |buf: &mut [f64], t: SlotId, from: usize| affine_into(buf, tape, t, from, stored);
@@ -3124,10 +3173,11 @@ impl<'t> Evaluator<'t> {
             }
             Op::Norm(c) => {
                 let b = [at(c[0], lo), at(c[1], lo), at(c[2], lo)];
+                let xs = c.map(|s| stored(s, lo, n));
                 for i in 0..n {
                     if v[i] > 0.0 && g[i] != 0.0 {
-                        for bj in b {
-                            abefore[bj + i] += g[i] * val[bj + i] / v[i];
+                        for (bj, x) in b.iter().zip(&xs) {
+                            abefore[bj + i] += g[i] * x[i] / v[i];
                         }
                     }
                 }
@@ -3152,11 +3202,13 @@ impl<'t> Evaluator<'t> {
                         let run = r * n..(r + 1) * n;
                         fill(&mut sc.rows[run.clone()], *s, lo);
                         sc.radj[run].iter_mut().for_each(|x| *x = 0.0);
-                        adjoint_lse(&[r * n], &sc.rows, &mut sc.radj, g, v, sk, args);
+                        let row = std::iter::once((&sc.rows[r * n..(r + 1) * n], r * n));
+                        adjoint_lse(row, &mut sc.radj, g, v, sk, args);
                         ts[nt] = (s.0, r);
                         nt += 1;
                     } else {
-                        adjoint_lse(&[at(*s, lo)], val, abefore, g, v, sk, args);
+                        let op = std::iter::once((stored(*s, lo, n), at(*s, lo)));
+                        adjoint_lse(op, abefore, g, v, sk, args);
                     }
                 }
                 let ts = &mut ts[..nt];
@@ -3168,22 +3220,27 @@ impl<'t> Evaluator<'t> {
             Op::Min(xs, soft) | Op::Max(xs, soft) => {
                 let max = matches!(ins.op, Op::Max(..));
                 // Where each operand's samples start (looked up once, not at every sample).
+                // (and their values)
                 let mut inline = [0usize; INLINE_OPERANDS];
-                let heap: Vec<usize>;
-                let bases: &[usize] = if xs.len() <= INLINE_OPERANDS {
-                    for (b, s) in inline.iter_mut().zip(xs) {
-                        *b = at(*s, lo);
+                let mut vinline: [&[f64]; INLINE_OPERANDS] = [&[]; INLINE_OPERANDS];
+                let (heap, vheap): (Vec<usize>, Vec<&[f64]>);
+                let (bases, vs): (&[usize], &[&[f64]]) = if xs.len() <= INLINE_OPERANDS {
+                    for ((b, x), s) in inline.iter_mut().zip(vinline.iter_mut()).zip(xs) {
+                        (*b, *x) = (at(*s, lo), stored(*s, lo, n));
                     }
-                    &inline[..xs.len()]
+                    (&inline[..xs.len()], &vinline[..xs.len()])
                 } else {
                     heap = xs.iter().map(|s| at(*s, lo)).collect();
-                    &heap
+                    vheap = xs.iter().map(|s| stored(*s, lo, n)).collect();
+                    (&heap, &vheap)
                 };
+                let vals = |j: usize| vs[j];
                 match (max, soft) {
                     // Operand by operand over all samples ([`adjoint_operands`]).
                     (max, Soft::Lse) => {
                         let sk = if max { kk } else { -kk };
-                        adjoint_lse(bases, val, abefore, g, v, sk, &mut sc.eargs)
+                        let ops = bases.iter().enumerate().map(|(j, &b)| (vals(j), b));
+                        adjoint_lse(ops, abefore, g, v, sk, &mut sc.eargs)
                     }
                     (_, Soft::Mean) => {
                         for i in 0..n {
@@ -3191,10 +3248,12 @@ impl<'t> Evaluator<'t> {
                                 continue;
                             }
                             let sgn = if max { 1.0 } else { -1.0 };
-                            let bz = boltz_max(bases.iter().map(|&b| sgn * val[b + i]), kk);
-                            for &b in bases {
-                                let p = b + i;
-                                abefore[p] += g[i] * bz.grad(sgn * val[p], sgn * v[i], kk);
+                            let ops = 0..bases.len();
+                            let bz = boltz_max(ops.clone().map(|j| sgn * vals(j)[i]), kk);
+                            for j in ops {
+                                let p = bases[j] + i;
+                                let x = vals(j)[i];
+                                abefore[p] += g[i] * bz.grad(sgn * x, sgn * v[i], kk);
                             }
                         }
                     }
@@ -3216,7 +3275,7 @@ impl<'t> Evaluator<'t> {
                 let (xs, ax): (&[f64], &mut [f64]) = if tr {
                     (&sc.rows[..nx], &mut sc.radj[..nx])
                 } else {
-                    (&val[xb..xb + nx], &mut abefore[xb..xb + nx])
+                    (stored(*x, lo + a, nx), &mut abefore[xb..xb + nx])
                 };
                 let sgn = if max { 1.0 } else { -1.0 };
                 match soft {
@@ -3355,7 +3414,7 @@ impl<'t> Evaluator<'t> {
                         cbar: &mut sc.ud[..b + 1],
                         bz: &mut sc.ubz[..b + 1],
                     };
-                    let (ls, rs) = (&val[lb..lb + b + 1], &val[rb..rb + b + 1]);
+                    let (ls, rs) = (stored(*l, k, b + 1), stored(*r, k, b + 1));
                     until_adjoint(
                         ls,
                         rs,

@@ -807,6 +807,40 @@ fn incremental_passes_on_a_fleet_equal_whole_passes() {
 }
 
 #[test]
+fn an_incremental_evaluator_reads_its_shared_loads_from_the_signals() {
+    // reach_avoid's positions are read by every pair term: shared loads, which the
+    // incremental evaluator does not copy into its value buffers (value() says NaN there), with
+    // the same robustness, gradient and terms as a whole evaluator.
+    let (m, tape) = reach_avoid(4);
+    let s = random_signals(&m, 3, 1.0);
+    let (mut inc, mut whole) = (Evaluator::incremental(&tape), Evaluator::new(&tape));
+    let (mut g, mut gw) = (s.clone(), s.clone());
+    assert_eq!(
+        inc.gradient(&s, 20.0, &mut g).to_bits(),
+        whole.gradient(&s, 20.0, &mut gw).to_bits()
+    );
+    assert!(
+        g.data
+            .iter()
+            .zip(&gw.data)
+            .all(|(x, y)| x.to_bits() == y.to_bits())
+    );
+    assert_eq!(inc.exact(&s).to_bits(), whole.exact(&s).to_bits());
+    let loads: Vec<stlc::ir::SlotId> = (tape.instrs().iter().enumerate())
+        .filter(|(_, i)| matches!(i.op, stlc::ir::Op::Load { .. }))
+        .map(|(j, _)| stlc::ir::SlotId(j as u32))
+        .collect();
+    assert!(!loads.is_empty());
+    for &l in &loads {
+        assert!(inc.value(l, 0).is_nan(), "load {l:?} stored");
+        assert!(!whole.value(l, 0).is_nan());
+    }
+    for t in inc.terms() {
+        assert_eq!(inc.value(t, 0).to_bits(), whole.value(t, 0).to_bits());
+    }
+}
+
+#[test]
 fn the_coupling_graph_follows_the_terms() {
     use stlc::sema::AgentId;
     let tape_of = |src: &str, agents| {
