@@ -160,7 +160,7 @@ pub fn run(
     args: &Args,
     s: &Setup,
     p: &Problem,
-    progress: &mut (dyn FnMut(&Progress) -> ControlFlow<()> + Send),
+    progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<(Plan, Distributed), Exit> {
     let color = args.solve.color;
     let Method::Fbdl {

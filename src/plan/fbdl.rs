@@ -137,19 +137,11 @@ pub fn plan(
     p: &Problem,
     s: &Settings,
     sched: &Schedule,
-    progress: &mut (dyn FnMut(&Progress) -> ControlFlow<()> + Send),
+    progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Plan, PlanError> {
     validate(p, s, sched)?;
     let mut fleet = InProcess::new(p, s)?;
-    // With threads, the whole run on a thread of the pool, the others kept awake: no
-    // hand-over from this thread per iteration, and no pool thread falling asleep between
-    // the parts of one (see [`awake`]).
-    let pool = std::sync::Arc::clone(&fleet.pool);
-    let Driven { mut rec, stop, .. } = on(&pool, s.threads, || {
-        awake(s.threads.saturating_sub(1), || {
-            drive(p, s, sched, &mut fleet, progress)
-        })
-    });
+    let Driven { mut rec, stop, .. } = drive(p, s, sched, &mut fleet, progress);
     let (failures, projections) = fleet.take_counts();
     rec.failures.merge(&failures);
     rec.projections.merge(&projections);
@@ -186,7 +178,7 @@ pub(crate) fn drive<'f>(
     s: &Settings,
     sched: &Schedule,
     fleet: &mut dyn Fleet,
-    progress: &'f mut (dyn FnMut(&Progress) -> ControlFlow<()> + Send),
+    progress: &'f mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Driven<'f> {
     let mut rec = Recorder::start(s.max_iter, progress);
     rec.set_time_budget(super::run_budget(s.time_budget, s.finish));
@@ -321,10 +313,17 @@ fn phase_k(
     }
 }
 
-/// Runs `f` in `pool` (so that what it parallelises uses that pool's threads; on this thread
-/// when it is one of them already, as in [`plan`]), or here with one thread (no hand-over).
+/// Runs `f` in `pool` (so that what it parallelises uses that pool's threads), the pool's
+/// other threads kept awake meanwhile ([`awake`]), or here with one thread (no hand-over).
+/// (The run itself stays on the caller's thread, and so do the progress callbacks: a
+/// callback may need to be there, as Python's signal checks do, and it stops the run at the
+/// iterate it is told of.)
 fn on<R: Send>(pool: &rayon::ThreadPool, threads: usize, f: impl FnOnce() -> R + Send) -> R {
-    if threads == 1 { f() } else { pool.install(f) }
+    if threads == 1 {
+        f()
+    } else {
+        pool.install(|| awake(threads - 1, f))
+    }
 }
 
 /// Runs `f` on this thread of a pool while `others` of its threads wait for work without
@@ -369,7 +368,7 @@ fn awake<R: Send>(others: usize, f: impl FnOnce() -> R + Send) -> R {
 pub(crate) struct InProcess<'p, 't> {
     p: &'p Problem<'t>,
     threads: usize,
-    pool: std::sync::Arc<rayon::ThreadPool>,
+    pool: rayon::ThreadPool,
     fleet: Vec<Agent>,
     ex: Shared,
     grads: Vec<Vec<f64>>,
@@ -398,8 +397,7 @@ impl<'p, 't> InProcess<'p, 't> {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(s.threads)
             .build()
-            .map_err(|e| PlanError::Setting(format!("cannot start threads: {e}")))?
-            .into();
+            .map_err(|e| PlanError::Setting(format!("cannot start threads: {e}")))?;
         let agents = p.agents();
         let n1 = p.n1();
         let hover = p.hover();

@@ -465,7 +465,7 @@ pub fn finish_plan(
     sweeps: usize,
     k: f64,
     time_budget: Option<f64>,
-    progress: &mut (dyn FnMut(&Progress) -> ControlFlow<()> + Send),
+    progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Plan, PlanError> {
     if sweeps == 0
         || matches!(first.stop, StopReason::Interrupted | StopReason::PeerLost)

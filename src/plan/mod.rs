@@ -168,12 +168,11 @@ pub fn quiet(_: &Progress) -> ControlFlow<()> {
 
 /// Plans `p` with `method`, reporting every iterate to `progress`. When `progress` returns
 /// `ControlFlow::Break`, the solve stops after that iterate and returns the best plan so far,
-/// with [`StopReason::Interrupted`] (and no polish). `progress` is `Send`: with threads, FBDL
-/// runs on a thread of its pool and calls it there.
+/// with [`StopReason::Interrupted`] (and no polish). It is called on this thread.
 pub fn solve(
     p: &Problem,
     method: &Method,
-    progress: &mut (dyn FnMut(&Progress) -> ControlFlow<()> + Send),
+    progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Plan, PlanError> {
     method.validate(p)?;
     match method {
@@ -215,7 +214,7 @@ pub fn after_fbdl(
     polish: Polish,
     sqp: &SqpSettings,
     first: Plan,
-    progress: &mut (dyn FnMut(&Progress) -> ControlFlow<()> + Send),
+    progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Plan, PlanError> {
     let each: Vec<Vec<usize>> = (0..p.agents()).map(|a| vec![a]).collect();
     let first = finish::finish_plan(p, first, &each, finish, sqp.k, sqp.time_budget, progress)?;

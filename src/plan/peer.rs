@@ -351,7 +351,7 @@ pub fn run(
     me: usize,
     link: &mut dyn Link,
     opts: &PeerOptions,
-    progress: &mut (dyn FnMut(&Progress) -> ControlFlow<()> + Send),
+    progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Report, PlanError> {
     fbdl::validate(p, s, sched)?;
     if me >= p.agents() {

@@ -15,7 +15,7 @@ use std::time::Instant;
 pub(crate) struct Recorder<'f> {
     t0: Instant,
     max_iter: usize,
-    progress: &'f mut (dyn FnMut(&Progress) -> ControlFlow<()> + Send),
+    progress: &'f mut dyn FnMut(&Progress) -> ControlFlow<()>,
     /// The callback asked to stop.
     interrupted: bool,
     /// Seconds this phase may take.
@@ -42,7 +42,7 @@ impl<'f> Recorder<'f> {
     /// Starts the clock. Call [`Recorder::initial`] with the initial point next.
     pub fn start(
         max_iter: usize,
-        progress: &'f mut (dyn FnMut(&Progress) -> ControlFlow<()> + Send),
+        progress: &'f mut dyn FnMut(&Progress) -> ControlFlow<()>,
     ) -> Self {
         Recorder {
             t0: Instant::now(),

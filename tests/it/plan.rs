@@ -315,6 +315,36 @@ fn swarm_plan_is_the_same_on_more_threads_than_cores() {
 }
 
 #[test]
+fn with_threads_the_progress_callback_runs_on_the_callers_thread_and_stops_at_its_iterate() {
+    // Python checks for Ctrl-C in its callback, which works on the main thread only; and a
+    // callback that asks to stop gets no iterate after that one.
+    let (m, t) = spec("swarm", Some(16));
+    let starts = plan::starts::resolve(&m, 1).unwrap();
+    let p = Problem::new(&m, &t, starts).unwrap();
+    let s = Settings {
+        threads: 2,
+        ..Settings::default()
+    };
+    let here = std::thread::current().id();
+    let mut calls = 0;
+    let plan = plan::fbdl::plan(&p, &s, &Schedule::default_for(&m), &mut |pr| {
+        assert_eq!(
+            std::thread::current().id(),
+            here,
+            "a callback on another thread"
+        );
+        calls += 1;
+        if pr.iter >= 12 {
+            std::ops::ControlFlow::Break(())
+        } else {
+            std::ops::ControlFlow::Continue(())
+        }
+    })
+    .unwrap();
+    assert_eq!((calls, plan.iterations), (13, 12));
+}
+
+#[test]
 fn every_projection_is_counted_by_how_it_was_solved() {
     // Algorithm 1 alone: each iteration projects 3 axes for each agent of its group (two of
     // the four).

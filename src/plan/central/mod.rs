@@ -162,7 +162,7 @@ impl Default for SqpSettings {
 pub fn plan(
     p: &Problem,
     s: &SqpSettings,
-    progress: &mut (dyn FnMut(&Progress) -> ControlFlow<()> + Send),
+    progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Plan, PlanError> {
     let s = &SqpSettings {
         time_budget: super::run_budget(s.time_budget, s.finish),
@@ -232,7 +232,7 @@ pub(crate) fn run_from(
     p: &Problem,
     s: &SqpSettings,
     y0: &[f64],
-    progress: &mut (dyn FnMut(&Progress) -> ControlFlow<()> + Send),
+    progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Plan, PlanError> {
     match s.algorithm {
         Algorithm::Spg => {
@@ -275,7 +275,7 @@ pub fn plan_from(
     p: &Problem,
     s: &SqpSettings,
     y0: &[f64],
-    progress: &mut (dyn FnMut(&Progress) -> ControlFlow<()> + Send),
+    progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Plan, PlanError> {
     s.validate()?;
     let agents = p.agents();

@@ -37,7 +37,7 @@ pub fn polish(
     p: &Problem,
     first: Plan,
     s: &SqpSettings,
-    progress: &mut (dyn FnMut(&Progress) -> ControlFlow<()> + Send),
+    progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Plan, PlanError> {
     let y0 = p.flat(&first.waypoints);
     follow(p, first, s, &y0, progress)
@@ -50,7 +50,7 @@ pub(crate) fn follow(
     first: Plan,
     s: &SqpSettings,
     y0: &[f64],
-    progress: &mut (dyn FnMut(&Progress) -> ControlFlow<()> + Send),
+    progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Plan, PlanError> {
     let (it0, t0) = (first.iterations, first.t_term);
     let mut on = |pr: &Progress| {

@@ -55,7 +55,7 @@ pub(super) fn spg_from(
     p: &Problem,
     s: &SqpSettings,
     y0: &[f64],
-    progress: &mut (dyn FnMut(&Progress) -> ControlFlow<()> + Send),
+    progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Plan, PlanError> {
     let agents = p.agents();
     let n1 = p.n1();
