@@ -398,6 +398,8 @@ impl<'p, 't> InProcess<'p, 't> {
             .num_threads(s.threads)
             .build()
             .map_err(|e| PlanError::Setting(format!("cannot start threads: {e}")))?;
+        // (`threads` 0 is every core: the evaluation then uses two threads too, when there are)
+        let threads = pool.current_num_threads();
         let agents = p.agents();
         let n1 = p.n1();
         let hover = p.hover();
@@ -410,14 +412,14 @@ impl<'p, 't> InProcess<'p, 't> {
         // the smooth minimum is exactly 0 (all bit-identical to whole passes).
         Ok(InProcess {
             p,
-            threads: s.threads,
+            threads,
             pool,
             fleet,
             ex: Shared::new(hover.clone(), 3 * n1),
             grads: vec![vec![0.0; 3 * n1]; agents],
             ev: {
                 let mut ev = Evaluator::incremental(p.tape);
-                ev.set_parallel(s.threads > 1);
+                ev.set_parallel(threads > 1);
                 // An iteration reads the gradients of the next group only.
                 ev.leave_unwanted(true);
                 ev
@@ -606,7 +608,28 @@ impl Fleet for InProcess<'_, '_> {
 
 #[cfg(test)]
 mod tests {
-    use super::awake;
+    use super::{Fleet, InProcess, awake};
+    use crate::plan::{Problem, Settings};
+
+    #[test]
+    fn the_default_threads_are_every_core_and_the_evaluation_uses_two() {
+        // `threads` 0 (the CLI's default): the pool has every core, and with two or more the
+        // evaluation runs its passes on two threads.
+        let study = &crate::bench::suite("scale:16").unwrap()[0];
+        let inst = crate::bench::instance(study, 1).unwrap();
+        let p = Problem::new(&inst.mission, &inst.tape, inst.starts.clone()).unwrap();
+        for (asked, want) in [(0, rayon::current_num_threads()), (1, 1), (2, 2)] {
+            let s = Settings {
+                threads: asked,
+                ..Settings::default()
+            };
+            let mut fleet = InProcess::new(&p, &s).unwrap();
+            assert_eq!(fleet.threads, want);
+            fleet.initial(s.k).unwrap();
+            let (adjoints, _, _) = fleet.ev.parallel_passes();
+            assert_eq!(adjoints > 0, want > 1, "threads {asked}");
+        }
+    }
 
     #[test]
     fn awake_returns_what_its_work_returns_and_lets_the_others_take_its_jobs() {
