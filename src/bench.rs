@@ -232,6 +232,9 @@ pub struct Run {
     pub subproblems_s: f64,
     /// Time in the tape (signals, smooth gradient, exact robustness), s.
     pub evaluation_s: f64,
+    /// Time in the finishing phase (`--finish`: whole-tape evaluations and one QP per step),
+    /// s; part of `t_term_s`, none of the two above.
+    pub finishing_s: f64,
     /// Why it stopped.
     pub stop: String,
     /// The command that repeats this run alone.
@@ -385,6 +388,10 @@ pub fn run(study: &Study, seed: u64, solver: Solver, opts: &Options) -> Result<R
         iterations: r.iterations,
         subproblems_s: r.qp_s,
         evaluation_s: r.tape_s,
+        finishing_s: (r.phases.iter())
+            .filter(|ph| ph.solver == crate::plan::finish::PHASE)
+            .map(|ph| ph.time_s)
+            .sum(),
         stop: r.stop.name().to_string(),
         replay: format!(
             "stlc bench {suite} --seed {seed} --runs 1 --solver {}{polish_flag}{projection_flag}{central_flag}{improve_flag}{finish_flag}{budget_flag}",
@@ -454,8 +461,9 @@ pub struct Row {
     pub iterations: f64,
     /// Time per iteration (all runs' T_term over all their iterations), ms.
     pub ms_per_iteration: f64,
-    /// Shares of the total time in the subproblems and in the tape; the rest is bookkeeping.
-    pub shares: (f64, f64),
+    /// Shares of the total time in the subproblems, in the tape and in the finishing phase;
+    /// the rest is bookkeeping.
+    pub shares: (f64, f64, f64),
 }
 
 /// Groups runs by (study, agents, solver), in first-seen order.
@@ -493,6 +501,7 @@ pub fn summarize(runs: &[Run]) -> Vec<Row> {
                     (
                         rs.iter().map(|r| r.subproblems_s).sum::<f64>() / t,
                         rs.iter().map(|r| r.evaluation_s).sum::<f64>() / t,
+                        rs.iter().map(|r| r.finishing_s).sum::<f64>() / t,
                     )
                 },
                 study,
@@ -511,7 +520,7 @@ fn pm((m, s): (f64, f64), digits: usize) -> String {
 /// ratio to it next to each mean where the paper has one.
 pub fn table(rows: &[Row]) -> String {
     let mut o = String::new();
-    o.push_str("| study | D | solver | T_sat (s) | paper | T_term (s) | paper | robustness | paper | iterations | ms/iteration (subproblems, evaluation) | success |\n");
+    o.push_str("| study | D | solver | T_sat (s) | paper | T_term (s) | paper | robustness | paper | iterations | ms/iteration (subproblems, evaluation, finishing) | success |\n");
     o.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for r in rows {
         let p = paper(&r.study, r.agents, &r.solver);
@@ -526,7 +535,7 @@ pub fn table(rows: &[Row]) -> String {
             None => "–".into(),
         };
         o.push_str(&format!(
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.0} | {:.3} ({:.0}%, {:.0}%) | {}/{} |\n",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.0} | {:.3} ({:.0}%, {:.0}%, {:.0}%) | {}/{} |\n",
             r.study,
             r.agents,
             r.solver,
@@ -540,6 +549,7 @@ pub fn table(rows: &[Row]) -> String {
             r.ms_per_iteration,
             100.0 * r.shares.0,
             100.0 * r.shares.1,
+            100.0 * r.shares.2,
             r.satisfied,
             r.runs
         ));

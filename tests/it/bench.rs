@@ -520,6 +520,7 @@ fn suites_and_the_summary_table() {
         iterations: 100,
         subproblems_s: 0.25 * (1.0 + seed as f64),
         evaluation_s: 0.5 * (1.0 + seed as f64),
+        finishing_s: 0.1 * (1.0 + seed as f64),
         stop: "Stalled".into(),
         replay: String::new(),
     };
@@ -538,9 +539,11 @@ fn suites_and_the_summary_table() {
     assert_eq!(rows[0].t_sat, Some((0.1, 0.0)));
     assert!((rows[0].robustness.0 - 0.05).abs() < 1e-15);
     assert_eq!(rows[0].t_term.0, 2.5);
-    // 5 s over 200 iterations; a quarter in the subproblems, half in the tape.
+    // 5 s over 200 iterations; a quarter in the subproblems, half in the tape, a tenth in the
+    // finishing phase.
     assert!((rows[0].ms_per_iteration - 25.0).abs() < 1e-12);
     assert!((rows[0].shares.0 - 0.25).abs() < 1e-12 && (rows[0].shares.1 - 0.5).abs() < 1e-12);
+    assert!((rows[0].shares.2 - 0.1).abs() < 1e-12);
     let t = bench::table(&rows);
     let lines: Vec<&str> = t.lines().collect();
     assert_eq!(lines.len(), 4, "{t}");
@@ -551,7 +554,7 @@ fn suites_and_the_summary_table() {
         lines[2]
     );
     assert!(
-        lines[2].ends_with("| 25.000 (25%, 50%) | 1/2 |"),
+        lines[2].ends_with("| 25.000 (25%, 50%, 10%) | 1/2 |"),
         "{}",
         lines[2]
     );
