@@ -1471,6 +1471,17 @@ impl<'t> Evaluator<'t> {
         }
     }
 
+    /// Makes an incremental evaluator store its loads' values as a whole evaluator does (so
+    /// that [`Evaluator::value`] holds for every slot, as [`crate::ir::model`] needs) instead of
+    /// reading them from the signals; the next pass is then a whole one.
+    pub fn store_loads(&mut self) {
+        self.from_sig.fill(NOT_FROM_SIG);
+        if let Some(inc) = self.inc.as_mut() {
+            inc.key = None;
+            inc.other_key = None;
+        }
+    }
+
     /// With `on`, a gradient pass for some agents only ([`Evaluator::gradient_for`],
     /// [`Evaluator::exact_and_gradient`]) writes the wanted agents' parts of the gradient and
     /// leaves the others' as they were, instead of setting them to 0: a caller that reads

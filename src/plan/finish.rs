@@ -210,9 +210,17 @@ pub fn finish(
         .map(|(s, ag)| (*s, ag.iter().map(|a| a.0).collect()))
         .collect();
     let mut sig = p.signals(y);
-    let mut ev = Evaluator::new(p.tape);
+    // Incremental: a step recomputes the terms of the agents it moved (and of the last kept
+    // step's, in the other evaluator), the same values as whole passes; storing the loads,
+    // which the pieces read.
+    let incremental = || {
+        let mut ev = Evaluator::incremental(p.tape);
+        ev.store_loads();
+        ev
+    };
+    let mut ev = incremental();
     let mut rho = ev.exact(&sig);
-    let mut cand_ev = Evaluator::new(p.tape);
+    let mut cand_ev = incremental();
     let mut cand_sig = sig.clone();
     let mut cand_y = y.to_vec();
     let mut delta = vec![START_DELTA; sets.len()];

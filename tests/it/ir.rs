@@ -838,6 +838,23 @@ fn an_incremental_evaluator_reads_its_shared_loads_from_the_signals() {
     for t in inc.terms() {
         assert_eq!(inc.value(t, 0).to_bits(), whole.value(t, 0).to_bits());
     }
+    // Told to store them (the finishing phase, whose model reads every slot), it holds every
+    // value a whole evaluator does, before and after an agent moves.
+    inc.store_loads();
+    let mut s = s;
+    for step in 0..2 {
+        assert_eq!(inc.exact(&s).to_bits(), whole.exact(&s).to_bits());
+        for j in 0..tape.instrs().len() {
+            let slot = stlc::ir::SlotId(j as u32);
+            let (x, y) = (inc.values(slot), whole.values(slot));
+            assert!(
+                x.iter().zip(&y).all(|(x, y)| x.to_bits() == y.to_bits()),
+                "slot {j}, step {step}"
+            );
+        }
+        let per = s.data.len() / s.agents;
+        s.data[per..2 * per].iter_mut().for_each(|x| *x += 0.05);
+    }
 }
 
 #[test]
