@@ -232,8 +232,8 @@ pub struct Run {
     pub subproblems_s: f64,
     /// Time in the tape (signals, smooth gradient, exact robustness), s.
     pub evaluation_s: f64,
-    /// Time in the finishing phase (`--finish`: whole-tape evaluations and one QP per step),
-    /// s; part of `t_term_s`, none of the two above.
+    /// Time in the finishing phase (`--finish`: exact evaluations and one QP per step), s;
+    /// part of `t_term_s`, none of the two above.
     pub finishing_s: f64,
     /// Why it stopped.
     pub stop: String,

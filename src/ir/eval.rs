@@ -55,7 +55,7 @@ pub struct Evaluator<'t> {
     transient: Vec<bool>,
     /// Per instruction: for a load whose readers take its values from the signals themselves
     /// instead of a copy in the value buffers ([`Evaluator::incremental`]: the shared loads
-    /// that are not the root's operands), its component's place among [`Signals`]' (agent,
+    /// that are not the root's operands, unless [`Evaluator::store_loads`]), its component's place among [`Signals`]' (agent,
     /// signal and axis: its run starts at that times the samples); [`NOT_FROM_SIG`] for every
     /// other instruction. Its adjoint is still stored.
     from_sig: Vec<u32>,
@@ -2346,8 +2346,9 @@ impl<'t> Evaluator<'t> {
     }
 
     /// The value of a slot at absolute sample `k` after the last forward pass. An incremental
-    /// evaluator keeps no copy of the signals its loads read (the signals are read instead):
-    /// there such a load, and a transient instruction over one, is NaN.
+    /// evaluator keeps no copy of the signals its shared loads read (the signals are read
+    /// instead) unless told to ([`Evaluator::store_loads`]): there such a load, and a
+    /// transient instruction over one, is NaN.
     pub fn value(&self, s: SlotId, k: usize) -> f64 {
         let i = self.tape.get(s);
         if self.from_sig[s.index()] != NOT_FROM_SIG {
