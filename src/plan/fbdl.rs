@@ -53,6 +53,10 @@ fn restart_target(p: &Problem, a: usize, rng: &mut ChaCha8Rng) -> [f64; 3] {
 }
 
 /// Copies every agent's published waypoints into `out`, laid out as [`Problem::hover`].
+/// One agent of a group, as its step takes it: the agent and its gradient buffer, its run of
+/// the signals buffer, and its flags whether it moved and how far.
+type Step<'a> = ((&'a mut Agent, &'a mut Vec<f64>), (&'a mut [f64], (&'a mut bool, &'a mut f64)));
+
 fn gather(ex: &dyn Exchange, agents: usize, out: &mut [f64]) {
     let per = out.len() / agents.max(1);
     for b in 0..agents {
@@ -527,53 +531,47 @@ impl Fleet for InProcess<'_, '_> {
         // not one per parallel phase), or here with one thread.
         let (r, qp_s, tape_s) = on(pool, threads, || {
             let tq = Instant::now();
-            let g = &*grad;
-            let step = |(agent, gs): (&mut Agent, &mut Vec<f64>)| {
-                p.pull_gradient_only(agent.index(), g, gs, loaded);
+            // Each agent of the group steps, then (on the same thread, while its waypoints
+            // are in cache) compares them with those it last published, bit for bit (the same
+            // waypoints give the same signals), bounds how far its signals move (for the
+            // evaluator's drift bounds) and refills its own run of the signals buffer (only
+            // the signals the tape reads; the buffer is the evaluator's alone). The group's
+            // members are listed first, so that two threads share out the group and not the
+            // fleet (a group is often one contiguous half of it).
+            let (g, old) = (&*grad, &*ex);
+            let per = sig.data.len() / sig.agents.max(1);
+            let runs = (sig.data.chunks_mut(per.max(1)))
+                .chain(std::iter::repeat_with(<&mut [f64]>::default));
+            drift.iter_mut().for_each(|d| *d = 0.0);
+            let mine = (fleet.iter_mut().zip(grads.iter_mut()))
+                .zip(runs.zip(moved.iter_mut().zip(drift.iter_mut())))
+                .filter(|((agent, _), _)| in_group[agent.index()]);
+            let step = |((agent, gs), (run, (moved, drift))): Step| {
+                let a = agent.index();
+                p.pull_gradient_only(a, g, gs, loaded);
                 agent.step(gs, alpha, gamma);
+                let (y, before) = (agent.waypoints(), old.waypoints(a));
+                *moved = !same_bits(y, before);
+                if *moved {
+                    *drift = p.signal_drift(y, before, loaded);
+                    p.fill_agent_only(y, run, loaded);
+                }
             };
             if serial {
                 // (no hand-over to the other thread: one agent's step is tens of
                 // microseconds)
-                fleet
-                    .iter_mut()
-                    .zip(grads.iter_mut())
-                    .filter(|(agent, _)| in_group[agent.index()])
-                    .for_each(step);
+                mine.for_each(step);
             } else {
-                fleet
-                    .par_iter_mut()
-                    .zip(grads.par_iter_mut())
-                    .filter(|(agent, _)| in_group[agent.index()])
-                    .for_each(step);
+                mine.collect::<Vec<_>>().into_par_iter().for_each(step);
             }
-            // (bit for bit: the same waypoints give the same signals; and how far the signals
-            // of one that moved move, for the evaluator's drift bounds)
-            drift.iter_mut().for_each(|d| *d = 0.0);
             for &a in group {
-                moved[a] = !same_bits(fleet[a].waypoints(), ex.waypoints(a));
                 if moved[a] {
-                    drift[a] = p.signal_drift(fleet[a].waypoints(), ex.waypoints(a), loaded);
                     ex.publish(a, fleet[a].waypoints());
                 }
             }
             let moved = &moved[..];
             let qp_s = tq.elapsed().as_secs_f64();
             let tt = Instant::now();
-            // Each agent's signals are its own run of the buffer; only those the tape reads
-            // are updated (the buffer is the evaluator's alone).
-            let per = sig.data.len() / sig.agents.max(1);
-            let (ex, data) = (&*ex, &mut sig.data);
-            if serial {
-                for &a in group.iter().filter(|&&a| moved[a]) {
-                    p.fill_agent_only(ex.waypoints(a), &mut data[a * per..(a + 1) * per], loaded);
-                }
-            } else {
-                data.par_chunks_mut(per)
-                    .enumerate()
-                    .filter(|(a, _)| moved[*a])
-                    .for_each(|(a, run)| p.fill_agent_only(ex.waypoints(a), run, loaded));
-            }
             // Only the signals of the group's agents that moved changed since the last
             // iteration's passes, each by at most its drift.
             let r = ev.exact_and_gradient_drifted(sig, k, grad, want, moved, drift);
