@@ -309,7 +309,7 @@ pub fn run(
     });
     let stopped = first.stop == plan::StopReason::Interrupted;
     let result = if lost.is_none() && !stopped {
-        plan::after_fbdl(p, settings.finish, *polish, sqp, first, progress)
+        plan::after_fbdl(p, settings, *polish, sqp, first, progress)
             .map_err(|e| plan_error(e, color))?
     } else {
         first

@@ -720,8 +720,10 @@ struct Drift {
     /// Whether the next exact pass is the one the last plan anchored its terms for.
     planned: bool,
     /// The root operands the last plan skipped by their drift bound (not by their interval),
-    /// with their drift bound's low end, ascending (for the culling plan).
-    low: Vec<(u32, f64)>,
+    /// ascending, and per root operand its drift bound's low end if so (else −∞; for the
+    /// culling plan, which looks up thousands per plan).
+    low: Vec<u32>,
+    lows: Vec<f64>,
     /// Drift plans so far.
     plans: usize,
     /// Scratch of a plan: per kept term, its drift bound and its agents' totals.
@@ -1640,6 +1642,7 @@ impl<'t> Evaluator<'t> {
             telling: false,
             planned: false,
             low: Vec::new(),
+            lows: Vec::new(),
             scratch: Vec::new(),
             plans: 0,
             last: Vec::new(),
@@ -1863,7 +1866,11 @@ impl<'t> Evaluator<'t> {
             }
         }
         inc.drift.planned = drifting;
-        inc.drift.low.clear();
+        let d = &mut inc.drift;
+        d.low
+            .iter()
+            .for_each(|&j| d.lows[j as usize] = f64::NEG_INFINITY);
+        d.low.clear();
         {
             let Incremental {
                 deps,
@@ -2132,17 +2139,23 @@ impl<'t> Evaluator<'t> {
                 at,
                 mag: amag,
                 low,
+                lows,
                 some,
                 lip,
                 ..
             } = d;
+            if lows.len() != terms.len() {
+                lows.clear();
+                lows.resize(terms.len(), f64::NEG_INFINITY);
+            }
             let mut pos = 0;
             list.retain(|&j| {
                 let (j, [lo, _, sum]) = (j as usize, scratch[pos]);
                 pos += 1;
                 if above(lo, m) && cull(j, lo) {
                     ekept[j] = false;
-                    low.push((j as u32, lo));
+                    low.push(j as u32);
+                    lows[j] = lo;
                     return false;
                 }
                 // (kept: computed by the coming pass, so anchored now)
@@ -2217,12 +2230,7 @@ impl<'t> Evaluator<'t> {
             // A term's least smooth value at `sample`: from its exact value, or its lower
             // bound when the exact pass skipped it.
             // (a term skipped by its drift bound: the larger of its two lower bounds)
-            let dlow = |j: usize| {
-                let d = &inc.drift;
-                d.low
-                    .binary_search_by_key(&(j as u32), |e| e.0)
-                    .map_or(f64::NEG_INFINITY, |i| d.low[i].1)
-            };
+            let dlow = |j: usize| inc.drift.lows.get(j).copied().unwrap_or(f64::NEG_INFINITY);
             let low = |j: usize, sample: usize| {
                 let exact = if skipped(j) {
                     inc.bnd[inc.rpos[j]][0].max(dlow(j))

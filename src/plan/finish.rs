@@ -28,6 +28,12 @@
 //! FBDL step. A sweep steps every set once, in order; the phase ends after a sweep that kept
 //! no step, when every trust region is below [`MIN_DELTA`], after `sweeps` sweeps, or at
 //! the time budget.
+//!
+//! With two threads, a set's first epigraph problem is solved beside the next set's, from the
+//! same plan ([`Ahead`]); the next set takes that answer when its own first problem turns out
+//! the same, bit for bit (the same pieces, trust region, rows and waypoints: the step before
+//! did not change what it sees), and solves its own otherwise. The phase's result is the
+//! same whatever the threads.
 
 use super::outcome::{HistoryEntry, Phase, Plan, Progress, StopReason, satisfies};
 use super::qp::{QpKind, Rows, clarabel_settings, lifted, solved};
@@ -76,6 +82,8 @@ pub struct Finished {
     pub tightened: usize,
     /// The exact and the smooth robustness (at the `k` given) after each sweep.
     pub history: Vec<(f64, f64)>,
+    /// Steps that took the answer solved ahead beside the set before theirs (two threads).
+    pub ahead: usize,
     /// Whether `on_sweep` stopped the phase.
     pub stopped: bool,
 }
@@ -171,12 +179,14 @@ fn between_samples_inside(p: &Problem, a: usize, l: usize, w: &[f64]) -> bool {
 /// stopping at `deadline`. `y` must be feasible; it stays feasible. After each sweep
 /// `on_sweep` gets its exact and smooth robustness, and stops the phase by returning
 /// `ControlFlow::Break` (then [`Finished::stopped`] is set).
+#[allow(clippy::too_many_arguments)]
 pub fn finish(
     p: &Problem,
     y: &mut [f64],
     sets: &[Vec<usize>],
     sweeps: usize,
     k: f64,
+    threads: usize,
     deadline: Option<Instant>,
     on_sweep: &mut dyn FnMut(f64, f64) -> ControlFlow<()>,
 ) -> Result<Finished, PlanError> {
@@ -184,6 +194,15 @@ pub fn finish(
     if sweeps == 0 || sets.is_empty() {
         return Ok(out);
     }
+    // (two threads at most: one solves ahead; none when they cannot be started, with the
+    // same result)
+    let pool = (threads != 1 && sets.len() > 1)
+        .then(|| rayon::ThreadPoolBuilder::new().num_threads(2).build().ok())
+        .flatten()
+        .filter(|_| {
+            threads >= 2 || std::thread::available_parallelism().is_ok_and(|n| n.get() > 1)
+        });
+    let mut ahead: Option<Ahead> = None;
     let agents = p.agents();
     let n1 = p.n1();
     let n = n1 - 1;
@@ -253,6 +272,8 @@ pub fn finish(
             if mine.is_empty() {
                 continue;
             }
+            // (solved ahead for this set from the plan before the last set's steps)
+            let mut ahead_mine = ahead.take().filter(|a| a.set == si);
             let low = |ev: &Evaluator| {
                 mine.iter()
                     .map(|&s| ev.value(s, 0))
@@ -267,20 +288,55 @@ pub fn finish(
                 if delta[si] < MIN_DELTA || deadline.is_some_and(|d| Instant::now() >= d) {
                     break;
                 }
-                let m = low(&ev);
+                let (m, level) = lowest(&ev, mine, delta[si]);
                 if !m.is_finite() {
                     break;
                 }
-                let level = m + LEVEL * delta[si];
                 model.clear();
-                for &s in mine {
-                    if ev.value(s, 0) <= level {
-                        pieces(&ev, s, 0, level, samples, MAX_PIECES, &mut model);
-                    }
-                }
+                model_of(&ev, mine, level, samples, &mut model);
                 out.steps += 1;
                 let rows_of = &blocks[usize::from(tight[si])];
-                let Some(x) = epigraph(p, rows_of, set, y, &model, delta[si]) else {
+                let now = Ahead::inputs(si, set, y, n1, m, delta[si], tight[si]);
+                let x = match ahead_mine.take() {
+                    Some(a) if a.same(&now, &model) => {
+                        out.ahead += 1;
+                        a.x
+                    }
+                    _ => match (&pool, next_set(&mine_of, si, &delta)) {
+                        // This set's problem and the next one's side by side, the next from
+                        // this plan.
+                        (Some(pool), Some(sj)) => {
+                            let (mj, level) = lowest(&ev, &mine_of[sj], delta[sj]);
+                            let mut mdl = Vec::new();
+                            if mj.is_finite() {
+                                model_of(&ev, &mine_of[sj], level, samples, &mut mdl);
+                            }
+                            let rows_j = &blocks[usize::from(tight[sj])];
+                            let (dj, yy, mm) = (delta[sj], &*y, &model);
+                            let (x, xj) = pool.install(|| {
+                                rayon::join(
+                                    || epigraph(p, rows_of, set, yy, mm, delta[si]),
+                                    || {
+                                        mj.is_finite()
+                                            .then(|| epigraph(p, rows_j, &sets[sj], yy, &mdl, dj))
+                                            .flatten()
+                                    },
+                                )
+                            });
+                            if mj.is_finite() {
+                                ahead = Some(Ahead {
+                                    set: sj,
+                                    inputs: Ahead::inputs(sj, &sets[sj], y, n1, mj, dj, tight[sj]),
+                                    model: mdl,
+                                    x: xj,
+                                });
+                            }
+                            x
+                        }
+                        _ => epigraph(p, rows_of, set, y, &model, delta[si]),
+                    },
+                };
+                let Some(x) = x else {
                     out.failures += 1;
                     delta[si] *= 0.5;
                     tries += 1;
@@ -338,6 +394,64 @@ pub fn finish(
         }
     }
     Ok(out)
+}
+
+/// The lowest value of the terms `mine` and the level up to which their pieces are modelled
+/// with trust region `delta`.
+fn lowest(ev: &Evaluator, mine: &[SlotId], delta: f64) -> (f64, f64) {
+    let m = (mine.iter())
+        .map(|&s| ev.value(s, 0))
+        .fold(f64::INFINITY, f64::min);
+    (m, m + LEVEL * delta)
+}
+
+/// The pieces of the terms `mine` whose value is at most `level` into `model`.
+fn model_of(ev: &Evaluator, mine: &[SlotId], level: f64, samples: usize, model: &mut Vec<Piece>) {
+    for &s in mine {
+        if ev.value(s, 0) <= level {
+            pieces(ev, s, 0, level, samples, MAX_PIECES, model);
+        }
+    }
+}
+
+/// The set after `si` that has terms and a trust region left, if it is the next one.
+fn next_set(mine_of: &[Vec<SlotId>], si: usize, delta: &[f64]) -> Option<usize> {
+    let sj = si + 1;
+    (sj < mine_of.len() && !mine_of[sj].is_empty() && delta[sj] >= MIN_DELTA).then_some(sj)
+}
+
+/// A set's first epigraph problem solved ahead, beside the set before it's: what it was
+/// solved from and its answer.
+struct Ahead {
+    set: usize,
+    /// The bits of its lowest value, trust region, rows (tightened or not) and its agents'
+    /// waypoints.
+    inputs: Vec<u64>,
+    model: Vec<Piece>,
+    x: Option<Vec<f64>>,
+}
+
+impl Ahead {
+    fn inputs(si: usize, set: &[usize], y: &[f64], n1: usize, m: f64, d: f64, t: bool) -> Vec<u64> {
+        let mut v = vec![si as u64, m.to_bits(), d.to_bits(), u64::from(t)];
+        for &a in set {
+            v.extend(y[a * 3 * n1..(a + 1) * 3 * n1].iter().map(|x| x.to_bits()));
+        }
+        v
+    }
+
+    /// Whether a problem from `inputs` and `model` is the one it solved.
+    fn same(&self, inputs: &[u64], model: &[Piece]) -> bool {
+        let piece = |a: &Piece, b: &Piece| {
+            a.value.to_bits() == b.value.to_bits()
+                && a.grad.len() == b.grad.len()
+                && (a.grad.iter().zip(&b.grad))
+                    .all(|(x, y)| x.0 == y.0 && x.1.to_bits() == y.1.to_bits())
+        };
+        self.inputs == inputs
+            && self.model.len() == model.len()
+            && self.model.iter().zip(model).all(|(a, b)| piece(a, b))
+    }
 }
 
 /// Solves the epigraph problem of the module doc for `set` at `y` with `model`'s pieces and
@@ -466,6 +580,7 @@ pub const PHASE: &str = "finish";
 /// both: a sweep is an iteration numbered on from `first`'s, with its history entry; times
 /// are from the start of `first`; one more [`Phase`]. `first` comes back as it is when
 /// `sweeps` is 0, when it was interrupted or lost an agent, or when no time is left.
+#[allow(clippy::too_many_arguments)]
 pub fn finish_plan(
     p: &Problem,
     first: Plan,
@@ -473,6 +588,7 @@ pub fn finish_plan(
     sweeps: usize,
     k: f64,
     time_budget: Option<f64>,
+    threads: usize,
     progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Plan, PlanError> {
     if sweeps == 0
@@ -497,7 +613,7 @@ pub fn finish_plan(
             max_iter: it0 + sweeps,
         })
     };
-    let done = finish(p, &mut y, sets, sweeps, k, deadline, &mut on_sweep)?;
+    let done = finish(p, &mut y, sets, sweeps, k, threads, deadline, &mut on_sweep)?;
     let time_s = start.elapsed().as_secs_f64();
     let signals = p.signals(&y);
     let mut ev = Evaluator::new(p.tape);

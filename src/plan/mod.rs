@@ -183,13 +183,14 @@ pub fn solve(
             sqp,
         } => {
             let first = fbdl::plan(p, settings, schedule, progress)?;
-            after_fbdl(p, settings.finish, *polish, sqp, first, progress)
+            after_fbdl(p, settings, *polish, sqp, first, progress)
         }
         Method::Centralized(s) => {
             let first = central::plan(p, s, progress)?;
             // Jointly over every agent: the centralized solver's finishing phase.
             let all: Vec<usize> = (0..p.agents()).collect();
-            finish::finish_plan(p, first, &[all], s.finish, s.k, s.time_budget, progress)
+            // (one set: nothing to solve ahead)
+            finish::finish_plan(p, first, &[all], s.finish, s.k, s.time_budget, 1, progress)
         }
     }
 }
@@ -205,19 +206,29 @@ pub(crate) fn run_budget(budget: Option<f64>, finish: usize) -> Option<f64> {
 }
 
 /// What follows FBDL's plan `first` in [`solve`] (and in a distributed plan, once the
-/// agents' parts are put together): the finishing phase (`finish` sweeps, each agent on
-/// its own), then the centralized polish when `polish` wants it, the run was neither
-/// interrupted nor lost an agent, and time is left.
+/// agents' parts are put together): the finishing phase (`settings.finish` sweeps, each
+/// agent on its own, with `settings.threads`), then the centralized polish when `polish`
+/// wants it, the run was neither interrupted nor lost an agent, and time is left.
 pub fn after_fbdl(
     p: &Problem,
-    finish: usize,
+    settings: &Settings,
     polish: Polish,
     sqp: &SqpSettings,
     first: Plan,
     progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Plan, PlanError> {
     let each: Vec<Vec<usize>> = (0..p.agents()).map(|a| vec![a]).collect();
-    let first = finish::finish_plan(p, first, &each, finish, sqp.k, sqp.time_budget, progress)?;
+    let (finish, threads) = (settings.finish, settings.threads);
+    let first = finish::finish_plan(
+        p,
+        first,
+        &each,
+        finish,
+        sqp.k,
+        sqp.time_budget,
+        threads,
+        progress,
+    )?;
     let left = sqp.time_budget.map(|b| b - first.t_term);
     if polish.wanted(first.robustness)
         && !matches!(first.stop, StopReason::Interrupted | StopReason::PeerLost)

@@ -335,7 +335,7 @@ fn the_finishing_phase_tightens_the_workspace_only_where_a_step_leaves_it() {
             let mut y = p.flat(&first.waypoints);
             let mut go = |_: f64, _: f64| std::ops::ControlFlow::Continue(());
             let each: Vec<Vec<usize>> = (0..p.agents()).map(|a| vec![a]).collect();
-            let done = plan::finish::finish(p, &mut y, &each, 30, 50.0, None, &mut go).unwrap();
+            let done = plan::finish::finish(p, &mut y, &each, 30, 50.0, 1, None, &mut go).unwrap();
             let mut finished = first.clone();
             finished.waypoints = p.waypoints_of(&y);
             assert_inside_between_samples(&inst.mission, p, &finished);
@@ -381,7 +381,7 @@ fn the_finishing_phase_moves_only_the_agents_of_its_sets() {
         let mut y = p.flat(&first.waypoints);
         let before = y.clone();
         let mut go = |_: f64, _: f64| std::ops::ControlFlow::Continue(());
-        let done = plan::finish::finish(p, &mut y, &[vec![0]], 30, 50.0, None, &mut go).unwrap();
+        let done = plan::finish::finish(p, &mut y, &[vec![0]], 30, 50.0, 1, None, &mut go).unwrap();
         let per = y.len() / 2;
         assert_eq!(y[per..], before[per..]);
         assert!(done.steps >= 1 && done.kept <= done.steps, "{done:?}");
@@ -392,7 +392,7 @@ fn the_finishing_phase_moves_only_the_agents_of_its_sets() {
         }
         // No sweeps, no change.
         let mut z = before.clone();
-        let none = plan::finish::finish(p, &mut z, &[vec![0]], 0, 50.0, None, &mut go).unwrap();
+        let none = plan::finish::finish(p, &mut z, &[vec![0]], 0, 50.0, 1, None, &mut go).unwrap();
         assert_eq!((none.sweeps, z == before), (0, true));
     });
 }
@@ -750,4 +750,42 @@ fn an_unsatisfied_fbdl_plan_gets_a_last_polish_by_default() {
     let (code, _, doc) = run(&["--polish"]);
     assert_eq!(code, Some(3));
     assert_eq!(doc["polish"], true);
+}
+
+#[test]
+fn the_finishing_phase_is_the_same_when_it_solves_ahead_on_two_threads() {
+    // swarm D = 8 from a short FBDL run: the same waypoints and the same record of the phase
+    // with two threads, where a share of the steps (8 of 21 when written) took the answer
+    // solved beside the step before theirs.
+    on_instance("scale:8", 1, |_, p, sched| {
+        let s = Settings {
+            seed: 1,
+            max_iter: 200,
+            finish: 0,
+            improve: 0,
+            ..Settings::default()
+        };
+        let first = plan::fbdl::plan(p, &s, sched, &mut plan::quiet).unwrap();
+        let each: Vec<Vec<usize>> = (0..p.agents()).map(|a| vec![a]).collect();
+        let run = |threads: usize| {
+            let mut y = p.flat(&first.waypoints);
+            let mut go = |_: f64, _: f64| std::ops::ControlFlow::Continue(());
+            let done = plan::finish::finish(p, &mut y, &each, 30, 50.0, threads, None, &mut go);
+            (y, done.unwrap())
+        };
+        let (y1, one) = run(1);
+        let (y2, two) = run(2);
+        let bits = |y: &[f64]| y.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&y1), bits(&y2));
+        assert_eq!(one.ahead, 0);
+        assert!(one.steps >= 8, "{one:?}");
+        assert!(
+            2 * two.ahead >= one.steps / 2,
+            "{} of {}",
+            two.ahead,
+            one.steps
+        );
+        let plain = plan::finish::Finished { ahead: 0, ..two };
+        assert_eq!(one, plain);
+    });
 }
