@@ -73,6 +73,10 @@ pub struct Evaluator<'t> {
     /// second one's buffers.
     parallel: bool,
     second: Option<Box<Second>>,
+    /// Root operands the skipping and culling plans look at from which they do it on two
+    /// threads ([`Evaluator::set_parallel_terms`]), and how often they did.
+    parallel_terms: usize,
+    parallel_plans: usize,
     /// Whether a gradient pass restricted to some agents leaves the others' parts of the
     /// gradient as they were instead of zeroing them ([`Evaluator::leave_unwanted`]).
     leave_unwanted: bool,
@@ -609,6 +613,8 @@ struct Incremental {
     /// ascending), and which groups it needed (flags, and a list of them).
     kept: Vec<bool>,
     kept_list: Vec<u32>,
+    /// Scratch of a culling plan on two threads: the second half's kept operands.
+    kept_list2: Vec<u32>,
     live: Vec<bool>,
     live_list: Vec<u32>,
     /// Whether the last smooth pass culled (then `kept` and `live` apply to it and its adjoint).
@@ -731,6 +737,10 @@ struct Drift {
     /// Debug builds: the signals of the last call, to check the told drifts.
     last: Vec<f64>,
 }
+
+/// Terms the exact pass keeps by their intervals from which the skipping plan computes their
+/// drift bounds on two threads (a D = 256 swarm has about 7,000 after a restart, 80 ns each).
+const PARALLEL_DRIFT: usize = 2048;
 
 /// Debug builds check the drift bounds against a whole exact pass on tapes of up to this many
 /// instructions.
@@ -1434,6 +1444,8 @@ impl<'t> Evaluator<'t> {
             foreign: None,
             parallel: false,
             second: None,
+            parallel_terms: PARALLEL_DRIFT,
+            parallel_plans: 0,
             leave_unwanted: false,
             check: None,
         }
@@ -1506,6 +1518,19 @@ impl<'t> Evaluator<'t> {
         if !on {
             self.second = None;
         }
+    }
+
+    /// With [`Evaluator::set_parallel`], the skipping plan's drift bounds and the culling
+    /// plan's look at the candidates run on two threads from `n` root operands (in halves;
+    /// 2,048 unless set: fewer are not worth the hand-over). Same results, bit for bit.
+    pub fn set_parallel_terms(&mut self, n: usize) {
+        self.parallel_terms = n.max(2);
+    }
+
+    /// How many of the plans of [`Evaluator::set_parallel_terms`] (drift bounds, culling)
+    /// ran on two threads.
+    pub fn parallel_plans(&self) -> usize {
+        self.parallel_plans
     }
 
     /// How many adjoint and forward passes, and how many plans of the exact pass's skipping
@@ -1676,6 +1701,7 @@ impl<'t> Evaluator<'t> {
             other_stale: Stale::new(n, ng, tape.agents),
             kept: Vec::new(),
             kept_list: Vec::new(),
+            kept_list2: Vec::new(),
             live: vec![false; ng],
             live_list: Vec::new(),
             culling: false,
@@ -2042,6 +2068,7 @@ impl<'t> Evaluator<'t> {
         let exact_held = inc.key == Some(Key::Exact) || inc.other_key == Some(Key::Exact);
         if inc.drift.planned && root.hi - root.lo == 1 && exact_held {
             let in_val = inc.key == Some(Key::Exact);
+            let parallel = self.parallel;
             let Incremental {
                 other,
                 most,
@@ -2082,15 +2109,14 @@ impl<'t> Evaluator<'t> {
             // Per kept term: the ends of its drift bound when anchored, and its agents' totals
             // now (rounded down, its anchor if it is computed).
             let sample = root.lo;
-            d.scratch.clear();
-            let mut m = f64::INFINITY;
-            for &j in list.iter() {
+            // A kept term's entry, and the least of its upper ends (its interval's, and its
+            // drift bound's: a NaN end is no bound, which min ignores).
+            let entry = |j: u32| -> ([f64; 3], f64) {
                 let j = j as usize;
                 // (the intervals' least upper bound is over the kept terms, which hold it)
-                m = m.min(bound(j)[1]);
+                let up = bound(j)[1];
                 if d.lip[j].is_nan() {
-                    d.scratch.push([f64::NAN; 3]);
-                    continue;
+                    return ([f64::NAN; 3], up);
                 }
                 let (mut lo, mut hi) = (f64::NAN, f64::NAN);
                 if d.anchored[j] {
@@ -2099,11 +2125,32 @@ impl<'t> Evaluator<'t> {
                     let margin = ((d.lip[j] * moved + r) * (1.0 + 1e-9)).up();
                     let v = rt.value(val, j, sample);
                     (lo, hi) = ((v - margin).down(), (v + margin).up());
-                    // (a NaN end is no bound: min ignores it)
-                    m = m.min(hi);
                 }
-                d.scratch.push([lo, hi, now(j, true)]);
-            }
+                ([lo, hi, now(j, true)], up.min(hi))
+            };
+            let fill = |list: &[u32], out: &mut [[f64; 3]]| {
+                (list.iter().zip(out)).fold(f64::INFINITY, |m, (&j, e)| {
+                    let (x, up) = entry(j);
+                    *e = x;
+                    m.min(up)
+                })
+            };
+            // (on two threads, halves of the list: the same entries, and the same least
+            // value, min being exact and the order of its operands making no difference to
+            // what the plan decides from it)
+            let mut scratch = std::mem::take(&mut d.scratch);
+            scratch.clear();
+            scratch.resize(list.len(), [0.0; 3]);
+            let m = if parallel && list.len() >= self.parallel_terms {
+                self.parallel_plans += 1;
+                let half = list.len() / 2;
+                let ((l1, l2), (s1, s2)) = (list.split_at(half), scratch.split_at_mut(half));
+                let (m1, m2) = rayon::join(|| fill(l1, s1), || fill(l2, s2));
+                m1.min(m2)
+            } else {
+                fill(list, &mut scratch)
+            };
+            d.scratch = scratch;
             // (debug builds, on tapes of up to DRIFT_CHECK instructions, one plan in
             // DRIFT_EVERY: every drift bound against the term's value in a whole exact pass)
             d.plans += 1;
@@ -2227,6 +2274,8 @@ impl<'t> Evaluator<'t> {
             let (rt, val, per_k) = (&inc.rterms, &self.val, &inc.per_k.1);
             let (elist, kept) = (&inc.ekept_list, &mut inc.kept);
             let one = root.hi - root.lo == 1;
+            let (parallel, second_list) = (self.parallel, &mut inc.kept_list2);
+            let parallel_plans = &mut self.parallel_plans;
             // A term's least smooth value at `sample`: from its exact value, or its lower
             // bound when the exact pass skipped it.
             // (a term skipped by its drift bound: the larger of its two lower bounds)
@@ -2251,10 +2300,11 @@ impl<'t> Evaluator<'t> {
                 } else {
                     least(xs.len(), |j| rt.value(val, j, sample) + per_k[j][0])
                 };
-                let term = |j: usize, kept: &mut [bool], list: &mut Vec<u32>| {
+                // (`kept` from operand `base` on)
+                let term = |j: usize, kept: &mut [bool], base: usize, list: &mut Vec<u32>| {
                     // (NaN compares false: kept)
                     let negligible = k * (low(j, sample) - ustar) > CULL_EXPONENT;
-                    kept[j] |= !negligible;
+                    kept[j - base] |= !negligible;
                     if one && !negligible {
                         list.push(j as u32);
                     }
@@ -2266,13 +2316,29 @@ impl<'t> Evaluator<'t> {
                 // point too), so when that passes they are all certainly negligible and only
                 // the candidates are looked at.
                 let line = inc.cands.t - inc.most[1] / k;
+                let cands = &inc.cands.list;
                 if inc.skipping && k * (line - ustar) > CULL_EXPONENT {
-                    inc.cands
-                        .list
-                        .iter()
-                        .for_each(|&j| term(j as usize, kept, list));
+                    if parallel && one && cands.len() >= self.parallel_terms {
+                        *parallel_plans += 1;
+                        // (on two threads, halves of the candidates, ascending: each sets the
+                        // flags of its own operands, and the second half's list follows the
+                        // first's)
+                        let (c1, c2) = cands.split_at(cands.len() / 2);
+                        let (k1, k2) = kept.split_at_mut(c2[0] as usize);
+                        let mut l2 = std::mem::take(second_list);
+                        l2.clear();
+                        let base = c2[0] as usize;
+                        rayon::join(
+                            || c1.iter().for_each(|&j| term(j as usize, k1, 0, list)),
+                            || (c2.iter()).for_each(|&j| term(j as usize, k2, base, &mut l2)),
+                        );
+                        list.extend_from_slice(&l2);
+                        *second_list = l2;
+                    } else {
+                        cands.iter().for_each(|&j| term(j as usize, kept, 0, list));
+                    }
                 } else {
-                    (0..xs.len()).for_each(|j| term(j, kept, list));
+                    (0..xs.len()).for_each(|j| term(j, kept, 0, list));
                 }
             }
             if cfg!(debug_assertions) {

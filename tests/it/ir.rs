@@ -632,7 +632,8 @@ fn the_drifted_pass_equals_whole_passes_and_skips_by_the_terms_last_values() {
     // stays), until their pair is the minimum, then back. The pass told the drifts must
     // equal whole passes all along, and skip terms by drift; debug builds check every drift
     // bound of every plan against a whole pass (with the bound's margin taken as 0 this
-    // fails: checked).
+    // fails: checked). On two threads too, and with the drift bounds and the culling plan's
+    // candidates in halves on two threads (`set_parallel_terms`, from 2 terms here).
     let (m, tape) = bundled("swarm", 16);
     let n = m.samples;
     let lanes = |shift: &[f64], lift: &[f64]| -> Vec<Vec<[f64; 3]>> {
@@ -650,9 +651,16 @@ fn the_drifted_pass_equals_whole_passes_and_skips_by_the_terms_last_values() {
             })
             .collect()
     };
-    for parallel in [false, true] {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    for (parallel, halves) in [(false, false), (true, false), (true, true)] {
         let mut inc = Evaluator::incremental(&tape);
         inc.set_parallel(parallel);
+        if halves {
+            inc.set_parallel_terms(2);
+        }
         let (mut shift, mut lift) = (vec![0.0; 16], vec![0.0; 16]);
         let mut s = signals_from_positions(&lanes(&shift, &lift), n);
         let (mut g, mut gw) = (s.clone(), s.clone());
@@ -670,7 +678,9 @@ fn the_drifted_pass_equals_whole_passes_and_skips_by_the_terms_last_values() {
             let drift = next.drifts(&s);
             s = next;
             let moved: Vec<bool> = (0..16).map(|b| b == a).collect();
-            let (e, v) = inc.exact_and_gradient_drifted(&s, 50.0, &mut gw, &want, &moved, &drift);
+            let (e, v) = pool.install(|| {
+                inc.exact_and_gradient_drifted(&s, 50.0, &mut gw, &want, &moved, &drift)
+            });
             let mut whole = Evaluator::new(&tape);
             assert_eq!(e.to_bits(), whole.exact(&s).to_bits(), "step {step}");
             let vw = whole.gradient(&s, 50.0, &mut g);
@@ -684,6 +694,14 @@ fn the_drifted_pass_equals_whole_passes_and_skips_by_the_terms_last_values() {
             "{skipping_steps} of {steps} steps skip by drift"
         );
         assert!(by_drift > 0);
+        // (at most one of each per step, and the culling plan of the first pass: more than
+        // steps + 1 means both ran in halves)
+        let plans = inc.parallel_plans();
+        if halves {
+            assert!(plans > steps + 1, "{plans}");
+        } else {
+            assert_eq!(plans, 0);
+        }
     }
 }
 
