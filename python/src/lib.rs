@@ -880,8 +880,8 @@ impl Mission {
     ///         every agent's waypoints at once).
     ///     starts: starts to use instead of the file's, array-like of shape (agents, 3) in
     ///         the mission's agent order.
-    ///     threads: threads for the agents of a group (default: all cores); the plan does
-    ///         not depend on it.
+    ///     threads: threads for the agents of a group, the evaluation and the finishing
+    ///         phase (default: all cores); the plan does not depend on it.
     ///     progress: a callable `progress(iteration, best_robustness)` called after every
     ///         iterate; returning False stops planning and returns the best plan so far
     ///         (`plan.stop == "Interrupted"`, `plan.complete == False`); an exception it

@@ -99,8 +99,9 @@ pub struct SolveArgs {
     /// Consecutive iterations per group (block-cyclic schedule; 1 is cyclic).
     #[arg(long, value_name = "B", default_value_t = 1)]
     block: usize,
-    /// Threads for the agents of a group and the evaluation (default: all cores; the
-    /// evaluation uses two at most). Does not change the result.
+    /// Threads for the agents of a group, the evaluation and the finishing phase (default:
+    /// all cores; the evaluation and the finishing phase use two at most). Does not change
+    /// the result.
     #[arg(long, value_name = "T", value_parser = stlc::plan::parse_threads)]
     pub threads: Option<usize>,
     /// Colour diagnostics.

@@ -32,14 +32,15 @@
 //! With two threads, a set's first epigraph problem is solved beside the next set's, from the
 //! same plan ([`Ahead`]); the next set takes that answer when its own first problem turns out
 //! the same, bit for bit (the same pieces, trust region, rows and waypoints: the step before
-//! did not change what it sees), and solves its own otherwise. The phase's result is the
-//! same whatever the threads.
+//! did not change what it sees), and solves its own otherwise; and the evaluations run on
+//! both threads ([`Evaluator::set_parallel`]). The phase's result is the same whatever the
+//! threads.
 
 use super::outcome::{HistoryEntry, Phase, Plan, Progress, StopReason, satisfies};
 use super::qp::{QpKind, Rows, clarabel_settings, lifted, solved};
 use super::{PlanError, Problem};
 use crate::ir::model::{Piece, pieces};
-use crate::ir::{Evaluator, SlotId};
+use crate::ir::{Evaluator, Signals, SlotId};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSolver, IPSolver, NonnegativeConeT, SupportedConeT, ZeroConeT};
 use std::ops::ControlFlow;
@@ -231,14 +232,19 @@ pub fn finish(
     let mut sig = p.signals(y);
     // Incremental: a step recomputes the terms of the agents it moved (and of the last kept
     // step's, in the other evaluator), the same values as whole passes; storing the loads,
-    // which the pieces read.
+    // which the pieces read; on the two threads when there are (the same values).
     let incremental = || {
         let mut ev = Evaluator::incremental(p.tape);
         ev.store_loads();
+        ev.set_parallel(pool.is_some());
         ev
     };
+    let exact = |ev: &mut Evaluator, sig: &Signals| match &pool {
+        Some(pool) => pool.install(|| ev.exact(sig)),
+        None => ev.exact(sig),
+    };
     let mut ev = incremental();
-    let mut rho = ev.exact(&sig);
+    let mut rho = exact(&mut ev, &sig);
     let mut cand_ev = incremental();
     let mut cand_sig = sig.clone();
     let mut cand_y = y.to_vec();
@@ -368,7 +374,7 @@ pub fn finish(
                 for &a in set {
                     p.fill_signals(a, &cand_y[a * 3 * n1..(a + 1) * 3 * n1], &mut cand_sig);
                 }
-                let r = cand_ev.exact(&cand_sig);
+                let r = exact(&mut cand_ev, &cand_sig);
                 if low(&cand_ev) > m {
                     std::mem::swap(&mut ev, &mut cand_ev);
                     std::mem::swap(&mut sig, &mut cand_sig);
@@ -383,7 +389,10 @@ pub fn finish(
             }
         }
         // (the candidate's evaluator is free until the next step, which refills it whole)
-        let smooth = cand_ev.smooth(&sig, k);
+        let smooth = match &pool {
+            Some(pool) => pool.install(|| cand_ev.smooth(&sig, k)),
+            None => cand_ev.smooth(&sig, k),
+        };
         out.history.push((rho, smooth));
         if on_sweep(rho, smooth).is_break() {
             out.stopped = true;

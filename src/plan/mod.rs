@@ -384,9 +384,9 @@ pub struct Settings {
     pub patience: usize,
     /// See `patience`, m.
     pub threshold: f64,
-    /// Threads for the agents of one group and the evaluation (0: all cores), at most
-    /// [`MAX_THREADS`]; the evaluation uses two when there are several. The result does not
-    /// depend on it.
+    /// Threads for the agents of one group, the evaluation and the finishing phase (0: all
+    /// cores), at most [`MAX_THREADS`]; the evaluation and the finishing phase use two when
+    /// there are several. The result does not depend on it.
     pub threads: usize,
     /// Multi-start: when a run of Algorithm 1 ends without satisfying the mission, run it
     /// again (up to this many times) from a new random feasible initial point; the best plan
