@@ -77,8 +77,8 @@ pub struct Args {
     /// Write every run (seed, starts, figures) and the summary as JSON.
     #[arg(long, short, value_name = "FILE")]
     out: Option<String>,
-    /// Threads for FBDL's agents (default: all cores). The results do not depend on it; the
-    /// times do.
+    /// Threads for FBDL's agents, its evaluation and the finishing phase (default: all
+    /// cores). The results do not depend on it; the times do.
     #[arg(long, value_name = "T", value_parser = stlc::plan::parse_threads)]
     threads: Option<usize>,
     /// No progress bar (it is only drawn when stderr is a terminal anyway).
