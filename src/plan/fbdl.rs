@@ -52,7 +52,6 @@ fn restart_target(p: &Problem, a: usize, rng: &mut ChaCha8Rng) -> [f64; 3] {
     })
 }
 
-/// Copies every agent's published waypoints into `out`, laid out as [`Problem::hover`].
 /// One agent of a group, as its step takes it: the agent and its gradient buffer, its run of
 /// the signals buffer, and its flags whether it moved and how far.
 type Step<'a> = (
@@ -60,6 +59,7 @@ type Step<'a> = (
     (&'a mut [f64], (&'a mut bool, &'a mut f64)),
 );
 
+/// Copies every agent's published waypoints into `out`, laid out as [`Problem::hover`].
 fn gather(ex: &dyn Exchange, agents: usize, out: &mut [f64]) {
     let per = out.len() / agents.max(1);
     for b in 0..agents {
