@@ -55,9 +55,9 @@ pub struct Evaluator<'t> {
     transient: Vec<bool>,
     /// Per instruction: for a load whose readers take its values from the signals themselves
     /// instead of a copy in the value buffers ([`Evaluator::incremental`]: the shared loads
-    /// that are not the root's operands, unless [`Evaluator::store_loads`]), its component's place among [`Signals`]' (agent,
-    /// signal and axis: its run starts at that times the samples); [`NOT_FROM_SIG`] for every
-    /// other instruction. Its adjoint is still stored.
+    /// that are not the root's operands, unless [`Evaluator::store_loads`]), its component's
+    /// place among [`Signals`]' (agent, signal and axis: its run starts at that times the
+    /// samples); [`NOT_FROM_SIG`] for every other instruction. Its adjoint is still stored.
     from_sig: Vec<u32>,
     offset: Vec<usize>,
     val: Vec<f64>,
@@ -644,7 +644,7 @@ struct Incremental {
     /// agent's drift total then ([`Drift::total`]; NaN: none holds). While the drifts told
     /// since cannot take the range out of the load's widened bound, the bound holds as it is
     /// and the range is not computed again.
-    lrange: Vec<[f64; 3]>,
+    lrange: Vec<LoadRange>,
     /// Of the next exact pass: the root operands it keeps (the others are certainly above the
     /// minimum; flags, and their positions ascending), and the groups it needs.
     ekept: Vec<bool>,
@@ -738,9 +738,10 @@ struct Drift {
     last: Vec<f64>,
 }
 
-/// Terms the exact pass keeps by their intervals from which the skipping plan computes their
-/// drift bounds on two threads (a D = 256 swarm has about 7,000 after a restart, 80 ns each).
-const PARALLEL_DRIFT: usize = 2048;
+/// Root operands from which the skipping plan computes its kept terms' drift bounds, and the
+/// culling plan looks at its candidates, in two halves on two threads (a D = 256 swarm keeps
+/// about 7,000 by their intervals once satisfied, 80 ns each; [`Evaluator::set_parallel_terms`]).
+const PARALLEL_TERMS: usize = 2048;
 
 /// Debug builds check the drift bounds against a whole exact pass on tapes of up to this many
 /// instructions.
@@ -1444,7 +1445,7 @@ impl<'t> Evaluator<'t> {
             foreign: None,
             parallel: false,
             second: None,
-            parallel_terms: PARALLEL_DRIFT,
+            parallel_terms: PARALLEL_TERMS,
             parallel_plans: 0,
             leave_unwanted: false,
             check: None,
@@ -1923,7 +1924,7 @@ impl<'t> Evaluator<'t> {
             widened.iter_mut().for_each(|x| *x = whole);
             if lrange.len() != loads.len() {
                 lrange.clear();
-                lrange.resize(loads.len(), [f64::NAN; 3]);
+                lrange.resize(loads.len(), LoadRange::NONE);
             }
             for (&i, r) in loads.iter().zip(lrange.iter_mut()) {
                 let ins = &tape.instrs[i as usize];
@@ -1936,8 +1937,8 @@ impl<'t> Evaluator<'t> {
                     // computed, whose sum is at least the difference of the totals: the range
                     // widened by it, rounded outwards, still inside the bound leaves it as it is)
                     if drifting && !whole {
-                        let moved_by = (drift.total[agent.0] - r[2]).up();
-                        if (r[0] - moved_by).down() >= b[0] && (r[1] + moved_by).up() <= b[1] {
+                        let moved_by = (drift.total[agent.0] - r.at).up();
+                        if (r.lo - moved_by).down() >= b[0] && (r.hi + moved_by).up() <= b[1] {
                             continue;
                         }
                     }
@@ -1948,7 +1949,7 @@ impl<'t> Evaluator<'t> {
                     } else {
                         f64::NAN
                     };
-                    *r = [l, h, at];
+                    *r = LoadRange { lo: l, hi: h, at };
                     if whole || !(l >= b[0] && h <= b[1]) {
                         *b = widen(l, h);
                         widened[agent.0] = true;
@@ -3320,12 +3321,11 @@ impl<'t> Evaluator<'t> {
                     vheap = xs.iter().map(|s| stored(*s, lo, n)).collect();
                     (&heap, &vheap)
                 };
-                let vals = |j: usize| vs[j];
                 match (max, soft) {
                     // Operand by operand over all samples ([`adjoint_operands`]).
                     (max, Soft::Lse) => {
                         let sk = if max { kk } else { -kk };
-                        let ops = bases.iter().enumerate().map(|(j, &b)| (vals(j), b));
+                        let ops = vs.iter().copied().zip(bases.iter().copied());
                         adjoint_lse(ops, abefore, g, v, sk, &mut sc.eargs)
                     }
                     (_, Soft::Mean) => {
@@ -3335,10 +3335,10 @@ impl<'t> Evaluator<'t> {
                             }
                             let sgn = if max { 1.0 } else { -1.0 };
                             let ops = 0..bases.len();
-                            let bz = boltz_max(ops.clone().map(|j| sgn * vals(j)[i]), kk);
+                            let bz = boltz_max(ops.clone().map(|j| sgn * vs[j][i]), kk);
                             for j in ops {
                                 let p = bases[j] + i;
-                                let x = vals(j)[i];
+                                let x = vs[j][i];
                                 abefore[p] += g[i] * bz.grad(sgn * x, sgn * v[i], kk);
                             }
                         }
@@ -3520,6 +3520,23 @@ impl<'t> Evaluator<'t> {
             }
         }
     }
+}
+
+/// A load's signal range as the skipping plan last computed it ([`Incremental::lrange`]), and
+/// its agent's drift total then (NaN: no drift holds).
+#[derive(Clone, Copy, Debug)]
+struct LoadRange {
+    lo: f64,
+    hi: f64,
+    at: f64,
+}
+
+impl LoadRange {
+    const NONE: LoadRange = LoadRange {
+        lo: f64::NAN,
+        hi: f64::NAN,
+        at: f64::NAN,
+    };
 }
 
 /// A signal's range `[l, h]` widened by its width on each side and a thousandth of its size,

@@ -280,13 +280,8 @@ pub fn finish(
             }
             // (solved ahead for this set from the plan before the last set's steps)
             let mut ahead_mine = ahead.take().filter(|a| a.set == si);
-            let low = |ev: &Evaluator| {
-                mine.iter()
-                    .map(|&s| ev.value(s, 0))
-                    .fold(f64::INFINITY, f64::min)
-            };
             // Only the sets near the lowest term: the others cannot raise it.
-            if low(&ev) > rho + FOCUS {
+            if lowest(&ev, mine) > rho + FOCUS {
                 continue;
             }
             let mut tries = 0;
@@ -294,17 +289,18 @@ pub fn finish(
                 if delta[si] < MIN_DELTA || deadline.is_some_and(|d| Instant::now() >= d) {
                     break;
                 }
-                let (m, level) = lowest(&ev, mine, delta[si]);
+                let m = lowest(&ev, mine);
                 if !m.is_finite() {
                     break;
                 }
                 model.clear();
-                model_of(&ev, mine, level, samples, &mut model);
+                model_of(&ev, mine, m + LEVEL * delta[si], samples, &mut model);
                 out.steps += 1;
                 let rows_of = &blocks[usize::from(tight[si])];
-                let now = Ahead::inputs(si, set, y, n1, m, delta[si], tight[si]);
+                // (this problem's inputs only when an answer was solved ahead to compare with)
+                let now = || Ahead::inputs(si, set, y, n1, m, delta[si], tight[si]);
                 let x = match ahead_mine.take() {
-                    Some(a) if a.same(&now, &model) => {
+                    Some(a) if a.same(&now(), &model) => {
                         out.ahead += 1;
                         a.x
                     }
@@ -312,9 +308,10 @@ pub fn finish(
                         // This set's problem and the next one's side by side, the next from
                         // this plan.
                         (Some(pool), Some(sj)) => {
-                            let (mj, level) = lowest(&ev, &mine_of[sj], delta[sj]);
+                            let mj = lowest(&ev, &mine_of[sj]);
                             let mut mdl = Vec::new();
                             if mj.is_finite() {
+                                let level = mj + LEVEL * delta[sj];
                                 model_of(&ev, &mine_of[sj], level, samples, &mut mdl);
                             }
                             let rows_j = &blocks[usize::from(tight[sj])];
@@ -375,7 +372,7 @@ pub fn finish(
                     p.fill_signals(a, &cand_y[a * 3 * n1..(a + 1) * 3 * n1], &mut cand_sig);
                 }
                 let r = exact(&mut cand_ev, &cand_sig);
-                if low(&cand_ev) > m {
+                if lowest(&cand_ev, mine) > m {
                     std::mem::swap(&mut ev, &mut cand_ev);
                     std::mem::swap(&mut sig, &mut cand_sig);
                     y.copy_from_slice(&cand_y);
@@ -405,13 +402,12 @@ pub fn finish(
     Ok(out)
 }
 
-/// The lowest value of the terms `mine` and the level up to which their pieces are modelled
-/// with trust region `delta`.
-fn lowest(ev: &Evaluator, mine: &[SlotId], delta: f64) -> (f64, f64) {
-    let m = (mine.iter())
+/// The lowest value of the terms `mine` (their pieces within `LEVEL` times a set's trust
+/// region of it are modelled).
+fn lowest(ev: &Evaluator, mine: &[SlotId]) -> f64 {
+    (mine.iter())
         .map(|&s| ev.value(s, 0))
-        .fold(f64::INFINITY, f64::min);
-    (m, m + LEVEL * delta)
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// The pieces of the terms `mine` whose value is at most `level` into `model`.
